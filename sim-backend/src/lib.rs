@@ -1,0 +1,22 @@
+//! The physics of the knee rig, in-process: the quadriceps actuator's drive
+//! train, the strap chain, the VIVO's stepping program and stages, the knee
+//! under test and the sensors that measure it, all speaking the message
+//! types of `firmware-protocol`.
+//!
+//! Every physics step is explicit: it takes its parameters and `dt` and
+//! keeps its state in plain structs, so a rig built from the same parameters
+//! and seed produces the same samples. Nothing here knows about the daemon.
+
+pub mod chain;
+pub mod delay;
+pub mod drive;
+pub mod knee;
+pub mod noise;
+pub mod params;
+pub mod rig;
+pub mod sensors;
+pub mod vivo;
+
+pub use params::{ParamError, RigParams};
+pub use rig::{SimRig, SimSamples};
+pub use vivo::{VivoProgram, VivoProgramKind};

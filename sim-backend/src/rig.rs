@@ -1,0 +1,468 @@
+//! The simulated rig: drive train, strap chain, knee, VIVO program and
+//! sensors composed into one machine that takes actuator commands and emits
+//! the messages the real devices would, on rig (simulation) time.
+//!
+//! [`SimRig::advance_to`] runs fixed physics substeps up to the requested
+//! time, so whoever calls it owns the clock: a lockstep controller advances
+//! it one control period per tick, a paced one to the wall clock.
+
+use crate::chain::ChainParams;
+use crate::delay::DelayLine;
+use crate::drive::{self, DriveState};
+use crate::knee::reduced::ReducedKnee;
+use crate::knee::{KneeModel, KneeOutputs};
+use crate::noise::{Gaussian, stream};
+use crate::params::{KneeKind, ParamError, RigParams};
+use crate::sensors::{LoadCell, LoadCellParams, TrackedBody};
+use crate::vivo::{VivoProgram, VivoRunner};
+use firmware_protocol::{
+    ActuatorCommand, DriveFeedback, JointCoords, PfLoadSample, Pose, QuadLoadSample, RigidBody, TrackerFrame,
+    VivoState, VivoStep, Wrench,
+};
+use nalgebra::Isometry3;
+
+/// One message from a simulated device.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SimMessage {
+    /// Uniaxial quadriceps load cell sample.
+    Quad(QuadLoadSample),
+    /// Triaxial P-F cell sample.
+    Pf(PfLoadSample),
+    /// VIVO stepping command.
+    Step(VivoStep),
+    /// VIVO state (tibial load cell, stage kinematics).
+    Vivo(VivoState),
+    /// Tracker frame of one body.
+    Tracker(TrackerFrame),
+    /// Drive feedback at a SYNC.
+    Drive(DriveFeedback),
+}
+
+/// Latest samples of every device, for callers that only want the newest.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SimSamples {
+    /// Latest quadriceps load sample.
+    pub quad: QuadLoadSample,
+    /// Latest P-F sample.
+    pub pf: PfLoadSample,
+    /// Latest VIVO step, if any yet.
+    pub step: Option<VivoStep>,
+    /// Latest VIVO state.
+    pub vivo: VivoState,
+    /// Latest tracker frame per body.
+    pub tracker: [TrackerFrame; 3],
+    /// Latest drive feedback.
+    pub drive: DriveFeedback,
+}
+
+/// Model-only truths at the current time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimTruth {
+    /// True quadriceps strap tension (N).
+    pub quad_tension_n: f64,
+    /// Strap chain stretch (mm; negative while slack).
+    pub chain_stretch_mm: f64,
+    /// Drive train state.
+    pub drive: DriveState,
+    /// The knee model's outputs.
+    pub knee: KneeOutputs,
+}
+
+/// A periodic sample clock on integer microseconds without drift.
+#[derive(Debug, Clone, Copy)]
+struct SampleClock {
+    rate_hz: f64,
+    k: u64,
+}
+
+impl SampleClock {
+    fn new(rate_hz: f64) -> Self {
+        SampleClock { rate_hz, k: 0 }
+    }
+    fn next_us(&self) -> u64 {
+        (self.k as f64 * 1e6 / self.rate_hz).round() as u64
+    }
+    /// Whether a sample is due at or before `t_us`; advances if so.
+    fn due(&mut self, t_us: u64) -> bool {
+        if self.next_us() <= t_us {
+            self.k += 1;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// The whole simulated rig.
+pub struct SimRig {
+    p: RigParams,
+    t_us: u64,
+    drive: DriveState,
+    knee: Box<dyn KneeModel>,
+    vivo: VivoRunner,
+    quad_cell: LoadCell,
+    pf_cells: [LoadCell; 3],
+    tibial_cells: [LoadCell; 6],
+    tracker: [TrackedBody; 3],
+    commands: DelayLine<f32>,
+    enables: DelayLine<bool>,
+    velocity_cmd_mm_s: f64,
+    taut_path_mm: f64,
+    path_mm: f64,
+    path_rate_mm_s: f64,
+    tension_n: f64,
+    stretch_mm: f64,
+    knee_due_us: u64,
+    daq_clock: SampleClock,
+    tracker_clock: SampleClock,
+    vivo_clock: SampleClock,
+    seq: u32,
+    latest: SimSamples,
+}
+
+impl std::fmt::Debug for SimRig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SimRig")
+            .field("t_us", &self.t_us)
+            .field("knee", &self.knee.name())
+            .finish_non_exhaustive()
+    }
+}
+
+impl SimRig {
+    /// A rig with the knee model its parameters select, at rest at the
+    /// program's starting flexion, drive disabled.
+    pub fn new(params: RigParams, program: VivoProgram, seed: u64) -> Result<Self, ParamError> {
+        params.validate()?;
+        program.validate()?;
+        let flexion0 = program.flexion_deg(0.0);
+        let knee: Box<dyn KneeModel> = match params.knee_model {
+            KneeKind::Reduced => Box::new(ReducedKnee::new(params.reduced_knee, flexion0)),
+        };
+        Self::with_knee(params, program, seed, knee)
+    }
+
+    /// A rig around a given knee model.
+    pub fn with_knee(
+        params: RigParams,
+        program: VivoProgram,
+        seed: u64,
+        knee: Box<dyn KneeModel>,
+    ) -> Result<Self, ParamError> {
+        params.validate()?;
+        program.validate()?;
+        let cell = |p: LoadCellParams, id: u64| LoadCell::new(p, Gaussian::new(seed, id));
+        let pf = params.pf_cell;
+        let tib = params.tibial_cell;
+        let moment = LoadCellParams {
+            noise_rms_n: tib.noise_rms_n * 0.1,
+            resolution_n: tib.resolution_n * 0.1,
+            full_scale_n: tib.full_scale_n * 0.1,
+            offset_n: tib.offset_n * 0.1,
+            ..tib
+        };
+        let tr = params.tracker;
+        let path_mm = knee.outputs().quad_path_mm;
+        let latency_slots = (params.command_latency_us / params.physics_dt_us.max(1)) as usize + 8;
+        Ok(SimRig {
+            t_us: 0,
+            drive: DriveState::default(),
+            vivo: VivoRunner::new(program),
+            quad_cell: cell(params.quad_cell, stream::QUAD_CELL),
+            pf_cells: [0, 1, 2].map(|i| cell(pf, stream::PF_CELL + i)),
+            tibial_cells: [0, 1, 2, 3, 4, 5].map(|i| cell(if i < 3 { tib } else { moment }, stream::TIBIAL_CELL + i)),
+            tracker: [0, 1, 2].map(|i| TrackedBody::new(tr, Gaussian::new(seed, stream::TRACKER + i))),
+            commands: DelayLine::new(params.command_latency_us, latency_slots),
+            enables: DelayLine::new(params.command_latency_us, 8),
+            velocity_cmd_mm_s: 0.0,
+            taut_path_mm: path_mm + params.chain.initial_slack_mm,
+            path_mm,
+            path_rate_mm_s: 0.0,
+            tension_n: 0.0,
+            stretch_mm: -params.chain.initial_slack_mm,
+            knee_due_us: 0,
+            daq_clock: SampleClock::new(params.daq_rate_hz),
+            tracker_clock: SampleClock::new(params.tracker.rate_hz),
+            vivo_clock: SampleClock::new(params.vivo_state_rate_hz),
+            seq: 0,
+            latest: SimSamples::default(),
+            knee,
+            p: params,
+        })
+    }
+
+    /// Rig time (µs).
+    pub fn time_us(&self) -> u64 {
+        self.t_us
+    }
+
+    /// The parameters it was built with.
+    pub fn params(&self) -> &RigParams {
+        &self.p
+    }
+
+    /// The VIVO program it runs.
+    pub fn program(&self) -> &VivoProgram {
+        self.vivo.program()
+    }
+
+    /// Whether the VIVO has announced the end of its program.
+    pub fn vivo_finished(&self) -> bool {
+        self.vivo.finished()
+    }
+
+    /// Send an actuator command now; the drive acts on it after the command
+    /// latency.
+    pub fn command(&mut self, cmd: &ActuatorCommand) {
+        self.commands.push(self.t_us, cmd.velocity_mm_s);
+    }
+
+    /// Enable or disable the drive's power stage (after the command latency).
+    pub fn set_enabled(&mut self, enabled: bool) {
+        self.enables.push(self.t_us, enabled);
+    }
+
+    /// Stall the VIVO for `dt_us` (it stops stepping and moving).
+    pub fn stall_vivo(&mut self, dt_us: u64) {
+        self.vivo.stall(dt_us);
+    }
+
+    /// Latest sample of each device.
+    pub fn latest(&self) -> &SimSamples {
+        &self.latest
+    }
+
+    /// Model-only truths.
+    pub fn truth(&self) -> SimTruth {
+        SimTruth {
+            quad_tension_n: self.tension_n,
+            chain_stretch_mm: self.stretch_mm,
+            drive: self.drive,
+            knee: *self.knee.outputs(),
+        }
+    }
+
+    /// Run the physics up to `t_us`, handing every message the devices
+    /// produce on the way to `out`, then the drive's feedback for this SYNC.
+    pub fn advance_to(&mut self, t_us: u64, out: &mut dyn FnMut(SimMessage)) {
+        let dt_us = self.p.physics_dt_us;
+        while self.t_us + dt_us <= t_us {
+            self.substep(dt_us, out);
+        }
+        let fb = DriveFeedback {
+            t_us: self.t_us,
+            position_mm: self.drive.position_mm(&self.p.drive) as f32,
+            velocity_mm_s: self.drive.velocity_mm_s(&self.p.drive) as f32,
+            torque_nm: self.drive.torque_nm as f32,
+            statusword: self.drive.statusword(),
+        };
+        self.latest.drive = fb;
+        out(SimMessage::Drive(fb));
+    }
+
+    fn substep(&mut self, dt_us: u64, out: &mut dyn FnMut(SimMessage)) {
+        let dt = dt_us as f64 * 1e-6;
+        let now = self.t_us;
+        if let Some(on) = self.enables.pop_due(now) {
+            self.drive.enabled = on;
+        }
+        if let Some(v) = self.commands.pop_due(now) {
+            self.velocity_cmd_mm_s = v as f64;
+        }
+        if now >= self.knee_due_us {
+            let kdt = self.p.knee_dt_us as f64 * 1e-6;
+            let targets = self.vivo.program().targets(self.vivo.phase(now));
+            let o = self.knee.step(&targets, self.tension_n, kdt);
+            self.path_rate_mm_s = (o.quad_path_mm - self.path_mm) / kdt;
+            self.path_mm = o.quad_path_mm;
+            self.knee_due_us = now + self.p.knee_dt_us;
+        }
+        let chain: &ChainParams = &self.p.chain;
+        let x = self.drive.position_mm(&self.p.drive);
+        self.stretch_mm = x + self.path_mm - self.taut_path_mm;
+        let rate = self.drive.velocity_mm_s(&self.p.drive) + self.path_rate_mm_s;
+        self.tension_n = chain.tension_n(self.stretch_mm, rate);
+        drive::step(
+            &self.p.drive,
+            &mut self.drive,
+            self.velocity_cmd_mm_s,
+            self.tension_n,
+            dt,
+        );
+
+        let k = *self.knee.outputs();
+        self.quad_cell.update(self.tension_n, dt);
+        for (c, v) in self.pf_cells.iter_mut().zip(k.pf_force_n) {
+            c.update(v, dt);
+        }
+        for (c, v) in self.tibial_cells.iter_mut().zip(k.tibial_load) {
+            c.update(v, dt);
+        }
+        self.t_us += dt_us;
+        self.emit(out);
+    }
+
+    fn emit(&mut self, out: &mut dyn FnMut(SimMessage)) {
+        let t = self.t_us;
+        if let Some(step) = self.vivo.poll_step(t) {
+            self.latest.step = Some(step);
+            out(SimMessage::Step(step));
+        }
+        while self.daq_clock.due(t) {
+            self.seq = self.seq.wrapping_add(1);
+            let quad = QuadLoadSample {
+                seq: self.seq,
+                t_us: t,
+                force_n: self.quad_cell.sample() as f32,
+            };
+            let [ml, ap, si] = self.pf_cells.each_mut().map(|c| c.sample() as f32);
+            let pf = PfLoadSample {
+                seq: self.seq,
+                t_us: t,
+                ml_n: ml,
+                ap_n: ap,
+                si_n: si,
+            };
+            self.latest.quad = quad;
+            self.latest.pf = pf;
+            out(SimMessage::Quad(quad));
+            out(SimMessage::Pf(pf));
+        }
+        while self.vivo_clock.due(t) {
+            let [fx, fy, fz, mx, my, mz] = self.tibial_cells.each_mut().map(|c| c.sample() as f32);
+            let k = self.knee.outputs().tf_kinematics.map(|v| v as f32);
+            let state = VivoState {
+                seq: self.vivo_clock.k as u32,
+                t_us: t,
+                tibial_load: Wrench {
+                    fx_n: fx,
+                    fy_n: fy,
+                    fz_n: fz,
+                    mx_nm: mx,
+                    my_nm: my,
+                    mz_nm: mz,
+                },
+                kinematics: JointCoords {
+                    flexion_deg: k[0],
+                    varus_deg: k[1],
+                    internal_deg: k[2],
+                    ml_mm: k[3],
+                    ap_mm: k[4],
+                    si_mm: k[5],
+                },
+            };
+            self.latest.vivo = state;
+            out(SimMessage::Vivo(state));
+        }
+        while self.tracker_clock.due(t) {
+            let frame = self.tracker_clock.k as u32;
+            let poses = self.knee.outputs().poses;
+            for body in RigidBody::ALL {
+                let i = body.index();
+                let (m, rms) = self.tracker[i].measure(&poses[i]);
+                let f = TrackerFrame {
+                    frame,
+                    t_us: t,
+                    body,
+                    visible: true,
+                    pose: pose_of(&m),
+                    rms_mm: rms as f32,
+                };
+                self.latest.tracker[i] = f;
+                out(SimMessage::Tracker(f));
+            }
+        }
+    }
+}
+
+fn pose_of(m: &Isometry3<f64>) -> Pose {
+    let q = m.rotation.quaternion();
+    let t = m.translation.vector;
+    Pose {
+        q_wxyz: [q.w as f32, q.i as f32, q.j as f32, q.k as f32],
+        t_mm: [t.x as f32, t.y as f32, t.z as f32],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rig() -> SimRig {
+        SimRig::new(RigParams::default(), VivoProgram::hold(30.0, 0.1, 1), 42).unwrap()
+    }
+
+    #[test]
+    fn emits_samples_at_their_rates() {
+        let mut r = rig();
+        let mut counts = [0usize; 6];
+        for k in 1..=1000u64 {
+            r.advance_to(k * 1000, &mut |m| {
+                let i = match m {
+                    SimMessage::Quad(_) => 0,
+                    SimMessage::Pf(_) => 1,
+                    SimMessage::Step(_) => 2,
+                    SimMessage::Vivo(_) => 3,
+                    SimMessage::Tracker(_) => 4,
+                    SimMessage::Drive(_) => 5,
+                };
+                counts[i] += 1;
+            });
+        }
+        assert_eq!(counts[0], 1000);
+        assert_eq!(counts[1], 1000);
+        assert_eq!(counts[3], 100);
+        assert_eq!(counts[4], 300);
+        assert_eq!(counts[5], 1000);
+    }
+
+    #[test]
+    fn pulling_takes_up_slack_then_builds_force() {
+        let mut r = rig();
+        r.set_enabled(true);
+        let mut t = 0;
+        let mut first_force_at = None;
+        for k in 1..=3000u64 {
+            t = k * 1000;
+            let cmd = ActuatorCommand {
+                seq: k as u32,
+                t_us: t,
+                velocity_mm_s: 2.0,
+            };
+            r.command(&cmd);
+            r.advance_to(t, &mut |_| {});
+            if first_force_at.is_none() && r.truth().quad_tension_n > 0.0 {
+                first_force_at = Some(t);
+            }
+        }
+        // 2 mm of slack at 2 mm/s plus the latency and the loop's rise.
+        let at = first_force_at.expect("strap never went taut");
+        assert!((900_000..1_300_000).contains(&at), "taut at {at} µs");
+        let f = r.truth().quad_tension_n;
+        let expected = 250.0 * 2.0 * (t - at) as f64 * 1e-6;
+        assert!((f - expected).abs() < 0.1 * expected, "{f} vs {expected}");
+    }
+
+    #[test]
+    fn same_seed_same_samples() {
+        let run = || {
+            let mut r = rig();
+            r.set_enabled(true);
+            let mut v = Vec::new();
+            for k in 1..=500u64 {
+                r.command(&ActuatorCommand {
+                    seq: 0,
+                    t_us: 0,
+                    velocity_mm_s: 5.0,
+                });
+                r.advance_to(k * 1000, &mut |m| {
+                    if let SimMessage::Quad(q) = m {
+                        v.push(q.force_n.to_bits());
+                    }
+                });
+            }
+            v
+        };
+        assert_eq!(run(), run());
+    }
+}

@@ -1,0 +1,118 @@
+//! The rig backend interface: the one trait the control loop talks to,
+//! whatever is behind it (the physical rig or the in-process simulation),
+//! in the manner of probe-rs's `DebugProbe`: core methods required, optional
+//! capabilities as default methods.
+//!
+//! The backend owns the rig's clock: [`RigBackend::sync`] brings the rig to
+//! a given rig time and hands over what the devices said since the last
+//! call. A simulated backend runs its physics up to that time (so in
+//! lockstep the loop's tick is what advances simulated time); a hardware
+//! backend drains what its I/O threads received.
+
+pub mod sim;
+
+use firmware_protocol::{
+    ActuatorCommand, DeviceFault, DriveFeedback, PfLoadSample, QuadLoadSample, TrackerFrame, VivoState, VivoStep,
+};
+use serde::Serialize;
+
+/// One message from the rig's devices.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RigEvent {
+    /// Uniaxial (quadriceps) load cell sample.
+    Quad(QuadLoadSample),
+    /// Triaxial P-F cell sample.
+    Pf(PfLoadSample),
+    /// VIVO stepping command.
+    Step(VivoStep),
+    /// VIVO state: tibial 6-axis load and stage kinematics.
+    Vivo(VivoState),
+    /// One rigid body of a tracker frame.
+    Tracker(TrackerFrame),
+    /// Drive feedback.
+    Drive(DriveFeedback),
+    /// A device fault.
+    Fault(DeviceFault),
+}
+
+/// What kind of backend it is and what it can do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct BackendInfo {
+    /// Name in status and recordings.
+    pub name: &'static str,
+    /// Whether the backend can run on a lockstep clock (simulation only).
+    pub lockstep: bool,
+}
+
+/// Model-only truths a simulated backend can report for recording.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct Truth {
+    /// Rig time of the truth (µs).
+    pub t_us: u64,
+    /// True quadriceps strap tension (N).
+    pub quad_tension_n: f64,
+    /// Strap chain stretch (mm).
+    pub chain_stretch_mm: f64,
+    /// True P-F force, patella frame [ml, ap, si] (N).
+    pub pf_force_n: [f64; 3],
+    /// Patellar tendon tension (N).
+    pub patellar_tendon_n: f64,
+    /// Quadriceps path length (mm).
+    pub quad_path_mm: f64,
+    /// Strap wrap contact force (N).
+    pub wrap_force_n: f64,
+    /// T-F contact force, [medial, lateral] (N).
+    pub tf_contact_n: [f64; 2],
+    /// True flexion (deg).
+    pub flexion_deg: f64,
+    /// Carriage position (mm).
+    pub carriage_mm: f64,
+}
+
+/// A backend failure.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BackendError {
+    /// The backend cannot do what was asked.
+    #[error("the {backend} backend does not support {what}")]
+    Unsupported {
+        /// Backend name.
+        backend: &'static str,
+        /// The capability.
+        what: &'static str,
+    },
+    /// A device link failed.
+    #[error("link to {device} failed: {reason}")]
+    Link {
+        /// The device.
+        device: &'static str,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// The rig as the control loop sees it.
+pub trait RigBackend: Send {
+    /// What it is.
+    fn info(&self) -> BackendInfo;
+
+    /// Bring the rig to rig time `t_us` (µs since the loop started) and hand
+    /// every message the devices produced since the last call to `sink`, in
+    /// order. Must not block beyond the I/O it owns, nor allocate per call.
+    fn sync(&mut self, t_us: u64, sink: &mut dyn FnMut(RigEvent)) -> Result<(), BackendError>;
+
+    /// Send the actuator command for this tick.
+    fn command(&mut self, cmd: &ActuatorCommand) -> Result<(), BackendError>;
+
+    /// Enable or disable the actuator's power stage.
+    fn set_enabled(&mut self, enabled: bool) -> Result<(), BackendError>;
+
+    /// Model-only truths, for a simulated backend.
+    fn truth(&self) -> Option<Truth> {
+        None
+    }
+
+    /// Stop the rig's devices (drive disabled, streams stopped).
+    fn shutdown(&mut self) -> Result<(), BackendError> {
+        self.set_enabled(false)
+    }
+}

@@ -1,0 +1,82 @@
+//! The simulated rig as a backend: `sim-backend`'s [`SimRig`] behind the
+//! [`RigBackend`] trait, selected at run time by the config. Its physics
+//! advance to whatever rig time the loop asks for, so it runs on both clocks.
+
+use super::{BackendError, BackendInfo, RigBackend, RigEvent, Truth};
+use firmware_protocol::ActuatorCommand;
+use sim_backend::rig::SimMessage;
+use sim_backend::{ParamError, RigParams, SimRig, VivoProgram};
+
+/// The simulated backend.
+#[derive(Debug)]
+pub struct SimBackend {
+    rig: SimRig,
+}
+
+impl SimBackend {
+    /// A simulated rig running `program` with noise seed `seed`.
+    pub fn new(params: RigParams, program: VivoProgram, seed: u64) -> Result<Self, ParamError> {
+        Ok(SimBackend {
+            rig: SimRig::new(params, program, seed)?,
+        })
+    }
+
+    /// The rig inside.
+    pub fn rig(&self) -> &SimRig {
+        &self.rig
+    }
+}
+
+impl From<SimMessage> for RigEvent {
+    fn from(m: SimMessage) -> Self {
+        match m {
+            SimMessage::Quad(s) => RigEvent::Quad(s),
+            SimMessage::Pf(s) => RigEvent::Pf(s),
+            SimMessage::Step(s) => RigEvent::Step(s),
+            SimMessage::Vivo(s) => RigEvent::Vivo(s),
+            SimMessage::Tracker(s) => RigEvent::Tracker(s),
+            SimMessage::Drive(s) => RigEvent::Drive(s),
+        }
+    }
+}
+
+impl RigBackend for SimBackend {
+    fn info(&self) -> BackendInfo {
+        BackendInfo {
+            name: "sim",
+            lockstep: true,
+        }
+    }
+
+    fn sync(&mut self, t_us: u64, sink: &mut dyn FnMut(RigEvent)) -> Result<(), BackendError> {
+        self.rig.advance_to(t_us, &mut |m| sink(m.into()));
+        Ok(())
+    }
+
+    fn command(&mut self, cmd: &ActuatorCommand) -> Result<(), BackendError> {
+        self.rig.command(cmd);
+        Ok(())
+    }
+
+    fn set_enabled(&mut self, enabled: bool) -> Result<(), BackendError> {
+        self.rig.set_enabled(enabled);
+        Ok(())
+    }
+
+    fn truth(&self) -> Option<Truth> {
+        let t = self.rig.truth();
+        let k = t.knee;
+        Some(Truth {
+            t_us: self.rig.time_us(),
+            quad_tension_n: t.quad_tension_n,
+            chain_stretch_mm: t.chain_stretch_mm,
+            pf_force_n: k.pf_force_n,
+            patellar_tendon_n: k.patellar_tendon_n,
+            quad_path_mm: k.quad_path_mm,
+            wrap_force_n: k.wrap_force_n,
+            tf_contact_n: k.tf_contact_n,
+            flexion_deg: k.tf_kinematics[0],
+            carriage_mm: t.drive.position_mm(&self.rig.params().drive),
+        })
+    }
+}

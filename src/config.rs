@@ -1,0 +1,423 @@
+//! The daemon's configuration: one TOML file naming the backend, the loop's
+//! timing, the control mode and profile, the PID gains, the limits, the HTTP
+//! address, the recording folder and the simulated rig's parameters. Every
+//! error names the file, the key and the bad value.
+
+use crate::control::pid::PidParams;
+use serde::{Deserialize, Serialize};
+use sim_backend::RigParams;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+
+/// A configuration that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config {file}: {source}")]
+    Read {
+        /// The file.
+        file: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML for this schema.
+    #[error("{file}: key `{key}`: {message}")]
+    Parse {
+        /// The file.
+        file: PathBuf,
+        /// Dotted path of the offending key.
+        key: String,
+        /// The parser's message (with line, column and the offending text).
+        message: String,
+    },
+    /// A value is outside what the daemon accepts.
+    #[error("{file}: key `{key}` = {value}: {reason}")]
+    Invalid {
+        /// The file.
+        file: PathBuf,
+        /// Dotted path of the offending key.
+        key: String,
+        /// The offending value, as written.
+        value: String,
+        /// What a valid value looks like.
+        reason: String,
+    },
+}
+
+/// Parse `text` (read from `file`) as `T`, naming the key of any error.
+pub fn parse_toml<T: serde::de::DeserializeOwned>(file: &Path, text: &str) -> Result<T, ConfigError> {
+    let de = toml::Deserializer::new(text);
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let key = e.path().to_string();
+        ConfigError::Parse {
+            file: file.to_path_buf(),
+            key,
+            message: e.into_inner().to_string().trim().to_string(),
+        }
+    })
+}
+
+/// Which rig the daemon drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum BackendKind {
+    /// The in-process simulated rig of `sim-backend`.
+    #[default]
+    Sim,
+}
+
+impl BackendKind {
+    /// Name used in status and recordings.
+    pub fn name(self) -> &'static str {
+        match self {
+            BackendKind::Sim => "sim",
+        }
+    }
+}
+
+/// How the loop's ticks are timed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum ClockMode {
+    /// Wall clock: absolute-deadline sleeps on CLOCK_MONOTONIC.
+    #[default]
+    Paced,
+    /// Simulated rig only: each tick advances rig time by one period, as
+    /// fast as the machine allows; the run ends with the profile.
+    Lockstep,
+}
+
+impl ClockMode {
+    /// Name used in status and recordings.
+    pub fn name(self) -> &'static str {
+        match self {
+            ClockMode::Paced => "paced",
+            ClockMode::Lockstep => "lockstep",
+        }
+    }
+}
+
+/// Where the setpoint comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ControlMode {
+    /// The profile, phase-locked to the VIVO's steps.
+    #[default]
+    Profile,
+    /// The HTTP API's `PUT /api/v1/setpoint`.
+    Manual,
+}
+
+impl ControlMode {
+    /// Name used in status and recordings.
+    pub fn name(self) -> &'static str {
+        match self {
+            ControlMode::Profile => "profile",
+            ControlMode::Manual => "manual",
+        }
+    }
+}
+
+/// `[rig]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RigSection {
+    /// Backend.
+    pub backend: BackendKind,
+    /// Seed of the simulated rig's noise.
+    pub seed: u64,
+}
+
+impl Default for RigSection {
+    fn default() -> Self {
+        RigSection {
+            backend: BackendKind::Sim,
+            seed: 1,
+        }
+    }
+}
+
+/// `[loop]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LoopSection {
+    /// Loop period (µs); 1000 = 1 kHz.
+    pub period_us: u32,
+    /// Clock.
+    pub clock: ClockMode,
+    /// SCHED_FIFO priority of the loop thread (1–99); 0 keeps normal
+    /// scheduling.
+    pub priority: i32,
+    /// CPU to pin the loop thread to; none by default.
+    pub cpu: Option<usize>,
+    /// Lock all memory (`mlockall`) before the loop starts.
+    pub lock_memory: bool,
+    /// Publish status to the API every this many ticks.
+    pub status_every_ticks: u32,
+    /// A VIVO step later than this many expected step intervals is reported
+    /// late.
+    pub late_step_factor: f64,
+}
+
+impl Default for LoopSection {
+    fn default() -> Self {
+        LoopSection {
+            period_us: 1000,
+            clock: ClockMode::Paced,
+            priority: 0,
+            cpu: None,
+            lock_memory: true,
+            status_every_ticks: 10,
+            late_step_factor: 2.0,
+        }
+    }
+}
+
+/// `[control]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ControlSection {
+    /// Setpoint source.
+    pub mode: ControlMode,
+    /// Profile file, relative to the config file's folder.
+    pub profile: PathBuf,
+    /// Rate of the setpoint ramps at the start and end of a run and between
+    /// manual setpoints (N/s).
+    pub ramp_n_per_s: f64,
+    /// Force the run ramps down to before the actuator is disabled (N).
+    pub unload_to_n: f64,
+    /// PID gains and limits.
+    pub pid: PidParams,
+}
+
+impl Default for ControlSection {
+    fn default() -> Self {
+        ControlSection {
+            mode: ControlMode::Profile,
+            profile: PathBuf::from("profiles/dkb-500.toml"),
+            ramp_n_per_s: 250.0,
+            unload_to_n: 20.0,
+            pid: PidParams::default(),
+        }
+    }
+}
+
+/// `[limits]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LimitsSection {
+    /// Highest quadriceps setpoint accepted (N).
+    pub quad_max_n: f64,
+    /// Lowest quadriceps setpoint accepted (N).
+    pub quad_min_n: f64,
+}
+
+impl Default for LimitsSection {
+    fn default() -> Self {
+        LimitsSection {
+            quad_max_n: 1100.0,
+            quad_min_n: 0.0,
+        }
+    }
+}
+
+/// `[http]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HttpSection {
+    /// Address the API listens on.
+    pub addr: SocketAddr,
+}
+
+impl Default for HttpSection {
+    fn default() -> Self {
+        HttpSection {
+            addr: SocketAddr::from(([127, 0, 0, 1], 8080)),
+        }
+    }
+}
+
+/// `[recording]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RecordingSection {
+    /// Folder recordings are written to (relative to the working directory).
+    pub data_dir: PathBuf,
+    /// Capacity of the queue between loop and recorder (records).
+    pub queue_capacity: usize,
+    /// zstd level of the MCAP chunks.
+    pub zstd_level: u32,
+}
+
+impl Default for RecordingSection {
+    fn default() -> Self {
+        RecordingSection {
+            data_dir: PathBuf::from("data"),
+            queue_capacity: 65_536,
+            zstd_level: 1,
+        }
+    }
+}
+
+/// The whole configuration file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// `[rig]`
+    pub rig: RigSection,
+    /// `[loop]`
+    #[serde(rename = "loop")]
+    pub loop_: LoopSection,
+    /// `[control]`
+    pub control: ControlSection,
+    /// `[limits]`
+    pub limits: LimitsSection,
+    /// `[http]`
+    pub http: HttpSection,
+    /// `[recording]`
+    pub recording: RecordingSection,
+    /// `[sim]`: parameters of the simulated rig.
+    pub sim: RigParams,
+}
+
+/// A configuration with where it came from.
+#[derive(Debug, Clone)]
+pub struct LoadedConfig {
+    /// The file.
+    pub path: PathBuf,
+    /// Its text, as read (stored in recordings).
+    pub text: String,
+    /// Parsed and checked.
+    pub config: Config,
+}
+
+impl LoadedConfig {
+    /// Read, parse and check `path`.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            file: path.to_path_buf(),
+            source,
+        })?;
+        let config: Config = parse_toml(path, &text)?;
+        let loaded = LoadedConfig {
+            path: path.to_path_buf(),
+            text,
+            config,
+        };
+        loaded.validate()?;
+        Ok(loaded)
+    }
+
+    /// The profile file, resolved against the config's folder.
+    pub fn profile_path(&self) -> PathBuf {
+        let p = &self.config.control.profile;
+        if p.is_absolute() {
+            p.clone()
+        } else {
+            self.path.parent().unwrap_or(Path::new(".")).join(p)
+        }
+    }
+
+    fn invalid(&self, key: &str, value: impl std::fmt::Display, reason: impl Into<String>) -> ConfigError {
+        ConfigError::Invalid {
+            file: self.path.clone(),
+            key: key.to_string(),
+            value: value.to_string(),
+            reason: reason.into(),
+        }
+    }
+
+    /// Check every range the types do not.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let c = &self.config;
+        let l = &c.loop_;
+        if !(100..=100_000).contains(&l.period_us) {
+            return Err(self.invalid("loop.period_us", l.period_us, "must be 100–100000 µs"));
+        }
+        if !(0..=99).contains(&l.priority) {
+            return Err(self.invalid(
+                "loop.priority",
+                l.priority,
+                "must be 0 (normal) or a SCHED_FIFO priority 1–99",
+            ));
+        }
+        if l.status_every_ticks == 0 {
+            return Err(self.invalid("loop.status_every_ticks", 0, "must be at least 1"));
+        }
+        if !(l.late_step_factor.is_finite() && l.late_step_factor > 1.0) {
+            return Err(self.invalid("loop.late_step_factor", l.late_step_factor, "must exceed 1"));
+        }
+        let ctl = &c.control;
+        if !(ctl.ramp_n_per_s.is_finite() && ctl.ramp_n_per_s > 0.0) {
+            return Err(self.invalid("control.ramp_n_per_s", ctl.ramp_n_per_s, "must be positive"));
+        }
+        if !(ctl.unload_to_n.is_finite() && ctl.unload_to_n >= 0.0) {
+            return Err(self.invalid("control.unload_to_n", ctl.unload_to_n, "must be ≥ 0"));
+        }
+        if let Err((key, value, reason)) = ctl.pid.validate() {
+            return Err(self.invalid(&format!("control.pid.{key}"), value, reason));
+        }
+        let lim = &c.limits;
+        if !(lim.quad_min_n.is_finite() && lim.quad_min_n >= 0.0) {
+            return Err(self.invalid("limits.quad_min_n", lim.quad_min_n, "must be ≥ 0"));
+        }
+        if !(lim.quad_max_n.is_finite() && lim.quad_max_n > lim.quad_min_n) {
+            return Err(self.invalid("limits.quad_max_n", lim.quad_max_n, "must exceed limits.quad_min_n"));
+        }
+        if c.recording.queue_capacity < 1024 {
+            return Err(self.invalid(
+                "recording.queue_capacity",
+                c.recording.queue_capacity,
+                "must be at least 1024",
+            ));
+        }
+        if !(1..=19).contains(&c.recording.zstd_level) {
+            return Err(self.invalid("recording.zstd_level", c.recording.zstd_level, "must be 1–19"));
+        }
+        if let Err(sim_backend::ParamError::OutOfRange { key, value, reason }) = c.sim.validate() {
+            return Err(self.invalid(key, value, reason));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load_str(text: &str) -> Result<LoadedConfig, ConfigError> {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("c.toml");
+        std::fs::write(&p, text).unwrap();
+        LoadedConfig::load(&p)
+    }
+
+    #[test]
+    fn defaults_run() {
+        let c = load_str("").unwrap();
+        assert_eq!(c.config.loop_.period_us, 1000);
+        assert_eq!(c.config.http.addr.to_string(), "127.0.0.1:8080");
+    }
+
+    #[test]
+    fn type_errors_name_file_and_key() {
+        let e = load_str("[control.pid]\nkp = \"fast\"\n").unwrap_err().to_string();
+        assert!(e.contains("c.toml"), "{e}");
+        assert!(e.contains("control.pid.kp"), "{e}");
+        assert!(e.contains("fast"), "{e}");
+    }
+
+    #[test]
+    fn unknown_keys_are_errors() {
+        let e = load_str("[loop]\nperiod = 5\n").unwrap_err().to_string();
+        assert!(e.contains("period"), "{e}");
+    }
+
+    #[test]
+    fn range_errors_name_key_and_value() {
+        let e = load_str("[loop]\nperiod_us = 5\n").unwrap_err().to_string();
+        assert!(e.contains("loop.period_us") && e.contains("= 5"), "{e}");
+        let e = load_str("[sim.drive]\nscrew_lead_mm = -1.0\n").unwrap_err().to_string();
+        assert!(e.contains("sim.drive.screw_lead_mm") && e.contains("-1"), "{e}");
+    }
+}

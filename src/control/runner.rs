@@ -1,0 +1,392 @@
+//! The real-time control loop: its own OS thread (never a tokio task),
+//! optionally SCHED_FIFO, pinned and memory-locked, ticking on the paced or
+//! the lockstep clock. Each tick it syncs the backend, takes the API's
+//! commands, runs the sequencer and the PID, writes the actuator command,
+//! queues records and publishes status. The body allocates nothing, takes
+//! no lock, and never writes to the log (the recorder does that).
+
+use super::phase::{PhaseTracker, StepEvent};
+use super::pid::{Pid, PidParams};
+use super::sequencer::{RunState, Sequencer};
+use super::stats::TrackingStats;
+use crate::backend::{BackendError, RigBackend, RigEvent};
+use crate::config::ClockMode;
+use crate::record::{ControlRecord, EventKind, EventRecord, Record, TimingRecord};
+use crate::recorder::RecordSink;
+use crate::rt::clock::{TickClock, monotonic_ns};
+use crate::rt::histogram::LatencyHistogram;
+use crate::rt::{self, RtReport, RtRequest};
+use crate::status::LoopStatus;
+use firmware_protocol::{ActuatorCommand, statusword};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, OnceLock};
+use std::thread::JoinHandle;
+use std::time::Instant;
+
+/// Ticks the loop waits at the end of a run for the drive to confirm it is
+/// disabled.
+const END_CONFIRM_TICKS: u32 = 200;
+
+/// A command from the API to the loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LoopCommand {
+    /// New manual setpoint (N), already range-checked.
+    SetSetpoint(f64),
+    /// Stop the run: actuator off now.
+    Stop,
+}
+
+/// Everything that shapes the loop.
+#[derive(Debug, Clone)]
+pub struct LoopSetup {
+    /// Period (µs).
+    pub period_us: u32,
+    /// Clock.
+    pub clock: ClockMode,
+    /// Real-time requests for the thread.
+    pub rt: RtRequest,
+    /// Publish status every this many ticks.
+    pub status_every: u32,
+    /// PID gains.
+    pub pid: PidParams,
+    /// The run sequencer.
+    pub sequencer: Sequencer,
+    /// The phase lock.
+    pub phase: PhaseTracker,
+    /// Stop after this many ticks (benchmarks; a bound on lockstep runs).
+    pub max_ticks: Option<u64>,
+    /// Keep ticking after the profile is done (a paced daemon stays up).
+    pub stay_after_done: bool,
+}
+
+/// The loop's ends of its channels.
+pub struct LoopIo {
+    /// Records to the recorder.
+    pub sink: RecordSink,
+    /// Status to the API.
+    pub status: triple_buffer::Input<LoopStatus>,
+    /// Commands from the API.
+    pub commands: crossbeam_channel::Receiver<LoopCommand>,
+    /// Set by SIGINT/SIGTERM.
+    pub stop: Arc<AtomicBool>,
+    /// Where the loop reports its real-time outcome.
+    pub rt_report: Arc<OnceLock<RtReport>>,
+    /// Wake-up latencies of every tick (ns), for benchmarks; preallocated,
+    /// filled up to its capacity.
+    pub latency_log: Option<Vec<u32>>,
+}
+
+/// How a loop run went.
+#[derive(Debug)]
+pub struct LoopReport {
+    /// Final run state.
+    pub state: RunState,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Rig time at the end (µs).
+    pub rig_time_us: u64,
+    /// Wall time the loop ran (s).
+    pub wall_s: f64,
+    /// Tracking statistics of the phase-locked part.
+    pub tracking: TrackingStats,
+    /// Overruns.
+    pub overruns: u64,
+    /// Latency histogram.
+    pub latency: LatencyHistogram,
+    /// VIVO steps received, missing, late.
+    pub steps: (u64, u64, u64),
+    /// Records queued and dropped.
+    pub records: (u64, u64),
+    /// The backend error that ended the run, if one did.
+    pub error: Option<BackendError>,
+    /// Real-time outcome.
+    pub rt: RtReport,
+    /// Latency log, if one was asked for.
+    pub latency_log: Option<Vec<u32>>,
+}
+
+/// Start the loop on its own thread.
+pub fn spawn(
+    backend: Box<dyn RigBackend>,
+    setup: LoopSetup,
+    io: LoopIo,
+    on_exit: impl FnOnce() + Send + 'static,
+) -> std::io::Result<JoinHandle<LoopReport>> {
+    std::thread::Builder::new().name("control-loop".into()).spawn(move || {
+        let report = run(backend, setup, io);
+        on_exit();
+        report
+    })
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Latest {
+    quad_n: f64,
+    pf: [f64; 3],
+    flexion_deg: f64,
+}
+
+/// Run the loop on the calling thread until the run ends.
+pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -> LoopReport {
+    let rt = rt::apply_to_current_thread(&setup.rt);
+    let _ = io.rt_report.set(rt.clone());
+    let period_us = setup.period_us;
+    let dt = period_us as f64 * 1e-6;
+    let paced = setup.clock == ClockMode::Paced;
+    let mut clock = match setup.clock {
+        ClockMode::Paced => TickClock::paced(period_us),
+        ClockMode::Lockstep => TickClock::lockstep(period_us),
+    };
+    let mut seq = setup.sequencer;
+    let mut phase = setup.phase;
+    let pid_params = setup.pid;
+    let mut pid = Pid::default();
+    let mut tracking = TrackingStats::default();
+    let mut hist = LatencyHistogram::default();
+    let mut latest = Latest::default();
+    let mut status = LoopStatus::default();
+    let mut overruns = 0u64;
+    let mut enabled = false;
+    let mut error = None;
+    let mut stop_seen = false;
+    // Whether the drive reports operation enabled, and ticks spent waiting
+    // for it to confirm a disable at the end of a run.
+    let mut drive_enabled = false;
+    let mut ending_ticks = 0u32;
+    let mut cmd_seq = 0u32;
+    let mut ticks = 0u64;
+    let mut t_us: u64;
+    let (mut win_max, mut win_sum, mut win_n, mut win_busy, mut max_busy) = (0u64, 0u64, 0u64, 0u64, 0u64);
+    let sink = &mut io.sink;
+    let event = |sink: &mut RecordSink, t_us, kind, state, value| {
+        sink.push(Record::Event(EventRecord {
+            t_us,
+            kind,
+            state,
+            value,
+        }))
+    };
+    event(sink, 0, EventKind::LoopStarted, seq.state(), period_us as f64);
+    status.state = seq.state();
+    io.status.write(status);
+    let mut last_state = seq.state();
+    let wall0 = Instant::now();
+
+    loop {
+        let tick = clock.wait_next();
+        let busy0 = if paced { monotonic_ns() } else { 0 };
+        t_us = tick.rig_time_us;
+        ticks += 1;
+        if paced {
+            hist.record(tick.latency_ns);
+            win_max = win_max.max(tick.latency_ns);
+            win_sum += tick.latency_ns;
+            win_n += 1;
+            if let Some(log) = io.latency_log.as_mut()
+                && log.len() < log.capacity()
+            {
+                log.push(tick.latency_ns.min(u32::MAX as u64) as u32);
+            }
+        }
+        if tick.missed > 0 {
+            overruns += tick.missed;
+            event(sink, t_us, EventKind::Overrun, seq.state(), tick.missed as f64);
+        }
+
+        // 1. What the devices said.
+        let state_now = seq.state();
+        let result = backend.sync(t_us, &mut |ev| {
+            match ev {
+                RigEvent::Quad(s) => latest.quad_n = s.force_n as f64,
+                RigEvent::Pf(s) => latest.pf = [s.ml_n as f64, s.ap_n as f64, s.si_n as f64],
+                RigEvent::Vivo(s) => latest.flexion_deg = s.kinematics.flexion_deg as f64,
+                RigEvent::Step(s) => {
+                    let kind = match phase.on_step(&s) {
+                        Some(StepEvent::Started) => Some((EventKind::VivoStarted, s.cycle as f64)),
+                        Some(StepEvent::Missing { count }) => Some((EventKind::StepsMissing, count as f64)),
+                        Some(StepEvent::OutOfOrder) => Some((EventKind::StepOutOfOrder, s.step as f64)),
+                        Some(StepEvent::Finished) => Some((EventKind::VivoFinished, s.cycle as f64)),
+                        Some(StepEvent::Late) | None => None,
+                    };
+                    sink.push(Record::Rig(ev));
+                    if let Some((k, v)) = kind {
+                        event(sink, t_us, k, state_now, v);
+                    }
+                    return;
+                }
+                RigEvent::Fault(f) => event(sink, t_us, EventKind::DeviceFault, state_now, f.code as f64),
+                RigEvent::Drive(d) => drive_enabled = d.statusword & statusword::OPERATION_ENABLED != 0,
+                RigEvent::Tracker(_) => {}
+            }
+            sink.push(Record::Rig(ev));
+        });
+        if let Err(e) = result {
+            seq.stop(true);
+            event(sink, t_us, EventKind::BackendError, seq.state(), 0.0);
+            error = Some(e);
+        }
+        if let Some(StepEvent::Late) = phase.poll_late(t_us) {
+            event(sink, t_us, EventKind::StepLate, seq.state(), 0.0);
+        }
+
+        // 2. What the API and the signals asked.
+        while let Ok(cmd) = io.commands.try_recv() {
+            match cmd {
+                LoopCommand::SetSetpoint(f) => {
+                    if seq.set_manual_target(f) {
+                        event(sink, t_us, EventKind::ManualSetpoint, seq.state(), f);
+                    }
+                }
+                LoopCommand::Stop => {
+                    seq.stop(false);
+                    event(sink, t_us, EventKind::StopRequested, seq.state(), 0.0);
+                }
+            }
+        }
+        if !stop_seen && io.stop.load(Ordering::Relaxed) {
+            stop_seen = true;
+            seq.stop(false);
+            event(sink, t_us, EventKind::StopRequested, seq.state(), 1.0);
+        }
+
+        // 3. Setpoint, PID, actuator.
+        let (sp, _) = seq.tick(&phase, t_us, dt);
+        let state = seq.state();
+        if state != last_state {
+            event(sink, t_us, EventKind::StateChanged, state, 0.0);
+            last_state = state;
+        }
+        let want = state.actuator_enabled();
+        if want != enabled {
+            // Disabling goes first, before anything else can fail.
+            if let Err(e) = backend.set_enabled(want) {
+                error.get_or_insert(e);
+                seq.stop(true);
+            }
+            enabled = want;
+        }
+        let terms = pid.update(&pid_params, sp.force_n, sp.rate_n_per_s, latest.quad_n, dt, enabled);
+        cmd_seq = cmd_seq.wrapping_add(1);
+        let cmd = ActuatorCommand {
+            seq: cmd_seq,
+            t_us,
+            velocity_mm_s: terms.out as f32,
+        };
+        if let Err(e) = backend.command(&cmd) {
+            error.get_or_insert(e);
+            seq.stop(true);
+        }
+        if state == RunState::Running {
+            tracking.add(terms.error_n);
+        }
+
+        // 4. Records and status.
+        sink.push(Record::Control(ControlRecord {
+            t_us,
+            tick: tick.index,
+            state,
+            phase: sp.phase,
+            setpoint_n: sp.force_n,
+            setpoint_rate_n_s: sp.rate_n_per_s,
+            measured_n: latest.quad_n,
+            error_n: terms.error_n,
+            command_mm_s: terms.out,
+            p: terms.p,
+            i: terms.i,
+            d: terms.d,
+            ff: terms.ff,
+            saturated: terms.saturated,
+            enabled,
+        }));
+        if tick.index.is_multiple_of(10)
+            && let Some(truth) = backend.truth()
+        {
+            sink.push(Record::Truth(truth));
+        }
+        if paced {
+            let busy = monotonic_ns().saturating_sub(busy0);
+            win_busy = win_busy.max(busy);
+            max_busy = max_busy.max(busy);
+            if win_n >= 1000 {
+                sink.push(Record::Timing(TimingRecord {
+                    t_us,
+                    period_us,
+                    ticks,
+                    overruns,
+                    max_latency_us: win_max as f64 / 1000.0,
+                    mean_latency_us: win_sum as f64 / win_n as f64 / 1000.0,
+                    max_busy_us: win_busy as f64 / 1000.0,
+                }));
+                (win_max, win_sum, win_n, win_busy) = (0, 0, 0, 0);
+            }
+        }
+        // A run ends once the drive confirms it is disabled (or after a
+        // bounded wait, if it never answers), so the recording shows it.
+        let ending = match state {
+            RunState::Stopped | RunState::Error => true,
+            RunState::Done => !setup.stay_after_done || stop_seen,
+            _ => false,
+        };
+        if ending {
+            ending_ticks += 1;
+        }
+        let finished = (ending && (!drive_enabled || ending_ticks >= END_CONFIRM_TICKS))
+            || setup.max_ticks.is_some_and(|m| ticks >= m);
+        if finished || ticks.is_multiple_of(setup.status_every as u64) {
+            status = LoopStatus {
+                rig_time_us: t_us,
+                ticks,
+                state,
+                setpoint_n: sp.force_n,
+                measured_n: latest.quad_n,
+                command_mm_s: terms.out,
+                enabled,
+                manual_target_n: seq.manual_target(),
+                flexion_deg: latest.flexion_deg,
+                vivo_step: phase.last_step().map(|s| (s.cycle, s.step, s.steps_per_cycle)),
+                phase: sp.phase,
+                steps: phase.steps,
+                missing_steps: phase.missing,
+                late_steps: phase.late,
+                pf_force_n: latest.pf,
+                overruns,
+                latency: hist,
+                max_busy_ns: max_busy,
+                tracking,
+                records_pushed: sink.pushed,
+                records_dropped: sink.dropped,
+            };
+            io.status.write(status);
+        }
+        if finished {
+            break;
+        }
+    }
+
+    if enabled {
+        let _ = backend.set_enabled(false);
+    }
+    if let Err(e) = backend.shutdown() {
+        error.get_or_insert(e);
+    }
+    event(sink, t_us, EventKind::LoopStopped, seq.state(), ticks as f64);
+    status.state = seq.state();
+    status.enabled = false;
+    status.records_pushed = sink.pushed;
+    status.records_dropped = sink.dropped;
+    io.status.write(status);
+    LoopReport {
+        state: seq.state(),
+        ticks,
+        rig_time_us: t_us,
+        wall_s: wall0.elapsed().as_secs_f64(),
+        tracking,
+        overruns,
+        latency: hist,
+        steps: (phase.steps, phase.missing, phase.late),
+        records: (sink.pushed, sink.dropped),
+        error,
+        rt,
+        latency_log: io.latency_log.take(),
+    }
+}

@@ -1,0 +1,249 @@
+//! The run sequencer: which state a run is in and what the setpoint is.
+//!
+//! Profile mode: *preload* ramps the force to the profile's starting value
+//! while waiting for the VIVO's first step; *running* follows the profile at
+//! the VIVO's phase; when the VIVO announces the end of its program,
+//! *unloading* ramps down; then *done* (actuator disabled). Manual mode
+//! follows the API's setpoint through the same ramp. A stop request
+//! disables the actuator at once (*stopped*).
+
+use super::phase::PhaseTracker;
+use crate::config::ControlMode;
+use crate::profile::QuadProfile;
+use serde::Serialize;
+
+/// State of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum RunState {
+    /// Ramping to the profile's first value, waiting for the VIVO.
+    #[default]
+    Preload,
+    /// Following the profile, phase-locked to the VIVO.
+    Running,
+    /// Ramping down after the profile.
+    Unloading,
+    /// Profile complete; actuator disabled.
+    Done,
+    /// Manual mode: following the API's setpoint.
+    Manual,
+    /// Stopped on request (signal or API); actuator disabled.
+    Stopped,
+    /// Stopped by a backend error; actuator disabled.
+    Error,
+}
+
+impl RunState {
+    /// Name as in status.
+    pub fn name(self) -> &'static str {
+        match self {
+            RunState::Preload => "preload",
+            RunState::Running => "running",
+            RunState::Unloading => "unloading",
+            RunState::Done => "done",
+            RunState::Manual => "manual",
+            RunState::Stopped => "stopped",
+            RunState::Error => "error",
+        }
+    }
+
+    /// Whether the actuator is powered in this state.
+    pub fn actuator_enabled(self) -> bool {
+        matches!(
+            self,
+            RunState::Preload | RunState::Running | RunState::Unloading | RunState::Manual
+        )
+    }
+
+    /// Whether the run is over.
+    pub fn is_terminal(self) -> bool {
+        matches!(self, RunState::Done | RunState::Stopped | RunState::Error)
+    }
+}
+
+/// The setpoint of one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Setpoint {
+    /// Force (N).
+    pub force_n: f64,
+    /// Its rate (N/s), for feed-forward.
+    pub rate_n_per_s: f64,
+    /// VIVO phase it was taken at (cycles), if phase-locked.
+    pub phase: Option<f64>,
+}
+
+/// Sequencer state.
+#[derive(Debug, Clone)]
+pub struct Sequencer {
+    quad: Option<QuadProfile>,
+    ramp_n_per_s: f64,
+    unload_to_n: f64,
+    state: RunState,
+    setpoint: f64,
+    manual_target: f64,
+}
+
+impl Sequencer {
+    /// A sequencer in `mode`; profile mode needs `quad`.
+    pub fn new(mode: ControlMode, quad: Option<QuadProfile>, ramp_n_per_s: f64, unload_to_n: f64) -> Self {
+        let state = match mode {
+            ControlMode::Profile => RunState::Preload,
+            ControlMode::Manual => RunState::Manual,
+        };
+        Sequencer {
+            quad,
+            ramp_n_per_s,
+            unload_to_n,
+            state,
+            setpoint: 0.0,
+            manual_target: 0.0,
+        }
+    }
+
+    /// Current state.
+    pub fn state(&self) -> RunState {
+        self.state
+    }
+
+    /// The manual target (N).
+    pub fn manual_target(&self) -> f64 {
+        self.manual_target
+    }
+
+    /// Set the manual target; ignored outside manual mode.
+    pub fn set_manual_target(&mut self, force_n: f64) -> bool {
+        if self.state == RunState::Manual {
+            self.manual_target = force_n;
+            true
+        } else {
+            false
+        }
+    }
+
+    /// Stop now: the actuator goes off at this tick.
+    pub fn stop(&mut self, error: bool) {
+        if !self.state.is_terminal() {
+            self.state = if error { RunState::Error } else { RunState::Stopped };
+        }
+    }
+
+    fn ramp_toward(&mut self, target: f64, dt_s: f64) -> (f64, bool) {
+        let step = self.ramp_n_per_s * dt_s;
+        let d = target - self.setpoint;
+        if d.abs() <= step {
+            self.setpoint = target;
+            (0.0, true)
+        } else {
+            self.setpoint += step.copysign(d);
+            (self.ramp_n_per_s.copysign(d), false)
+        }
+    }
+
+    /// Advance one tick at rig time `t_us`; returns the setpoint and whether
+    /// the state changed. `phase` is the VIVO phase lock, already fed this
+    /// tick's steps.
+    pub fn tick(&mut self, phase: &PhaseTracker, t_us: u64, dt_s: f64) -> (Setpoint, Option<RunState>) {
+        let before = self.state;
+        let mut sp = Setpoint::default();
+        match self.state {
+            RunState::Preload => {
+                let target = self.quad.as_ref().map_or(0.0, |q| q.eval(0.0).0);
+                if phase.started() {
+                    self.state = RunState::Running;
+                } else {
+                    sp.rate_n_per_s = self.ramp_toward(target, dt_s).0;
+                }
+            }
+            RunState::Manual => {
+                sp.rate_n_per_s = self.ramp_toward(self.manual_target, dt_s).0;
+            }
+            RunState::Unloading => {
+                let (rate, reached) = self.ramp_toward(self.unload_to_n.min(self.setpoint), dt_s);
+                sp.rate_n_per_s = rate;
+                if reached {
+                    self.state = RunState::Done;
+                }
+            }
+            RunState::Running | RunState::Done | RunState::Stopped | RunState::Error => {}
+        }
+        if self.state == RunState::Running {
+            if phase.finished() {
+                self.state = RunState::Unloading;
+            } else if let Some((ph, rate)) = phase.phase_at(t_us)
+                && let Some(q) = &self.quad
+            {
+                let (f, df) = q.eval(ph);
+                self.setpoint = f;
+                sp.rate_n_per_s = df * rate;
+                sp.phase = Some(ph);
+            }
+        }
+        sp.force_n = self.setpoint;
+        (sp, (self.state != before).then_some(self.state))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use firmware_protocol::VivoStep;
+
+    #[test]
+    fn profile_run_goes_through_its_states() {
+        let q = QuadProfile::Constant { force_n: 100.0 };
+        let mut s = Sequencer::new(ControlMode::Profile, Some(q), 100.0, 10.0);
+        let mut ph = PhaseTracker::new(1.0, 10, 1, 2.0);
+        // Preload: 1 s to reach 100 N at 100 N/s.
+        let mut t = 0;
+        for _ in 0..1500 {
+            t += 1000;
+            s.tick(&ph, t, 1e-3);
+        }
+        assert_eq!(s.state(), RunState::Preload);
+        assert!((s.setpoint - 100.0).abs() < 1e-9);
+        let mk = |t_us, i: u32| VivoStep {
+            t_us,
+            cycle: i / 10,
+            step: i % 10,
+            steps_per_cycle: 10,
+            flexion_cmd_deg: 0.0,
+        };
+        ph.on_step(&mk(t, 0));
+        let (_, changed) = s.tick(&ph, t, 1e-3);
+        assert_eq!(changed, Some(RunState::Running));
+        ph.on_step(&mk(t + 1_000_000, 10));
+        s.tick(&ph, t + 1_000_000, 1e-3);
+        assert_eq!(s.state(), RunState::Unloading);
+        for k in 0..2000 {
+            s.tick(&ph, t + 1_000_000 + k * 1000, 1e-3);
+        }
+        assert_eq!(s.state(), RunState::Done);
+        assert!((s.setpoint - 10.0).abs() < 1e-9);
+        assert!(!s.state().actuator_enabled());
+    }
+
+    #[test]
+    fn manual_ramps_and_profile_refuses_manual() {
+        let mut s = Sequencer::new(ControlMode::Manual, None, 1000.0, 0.0);
+        let ph = PhaseTracker::new(1.0, 10, 0, 2.0);
+        assert!(s.set_manual_target(50.0));
+        let (sp, _) = s.tick(&ph, 1000, 1e-3);
+        assert!((sp.force_n - 1.0).abs() < 1e-9);
+        assert_eq!(sp.rate_n_per_s, 1000.0);
+        let mut p = Sequencer::new(
+            ControlMode::Profile,
+            Some(QuadProfile::Constant { force_n: 1.0 }),
+            1.0,
+            0.0,
+        );
+        assert!(!p.set_manual_target(50.0));
+    }
+
+    #[test]
+    fn stop_disables_at_once() {
+        let mut s = Sequencer::new(ControlMode::Manual, None, 1000.0, 0.0);
+        s.stop(false);
+        assert_eq!(s.state(), RunState::Stopped);
+        assert!(!s.state().actuator_enabled());
+    }
+}

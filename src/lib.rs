@@ -1,0 +1,26 @@
+//! kneerig: the hardware-in-the-loop controller daemon of a whole-knee test
+//! rig (an AMTI VIVO joint simulator with a quadriceps ball-screw actuator).
+//!
+//! The daemon closes the quadriceps force loop phase-locked to the VIVO's
+//! stepping commands, records everything to MCAP and serves an HTTP API. A
+//! backend trait puts the physical rig or the in-process simulated rig
+//! behind the same control code, chosen by config at run time.
+//!
+//! Layout: [`config`] and [`profile`] (what to run), [`backend`] (the rig),
+//! [`control`] (PID, phase lock, sequencer, the real-time loop), [`rt`]
+//! (scheduling, clocks, latency), [`record`] and [`recorder`] (MCAP),
+//! [`status`] and [`http`] (the API), [`daemon`] (wiring), [`bench`], and
+//! [`cli`].
+
+pub mod backend;
+pub mod bench;
+pub mod cli;
+pub mod config;
+pub mod control;
+pub mod daemon;
+pub mod http;
+pub mod profile;
+pub mod record;
+pub mod recorder;
+pub mod rt;
+pub mod status;

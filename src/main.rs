@@ -1,0 +1,98 @@
+//! The `kneerig` binary: parses the command line and hands over to the
+//! library; errors are reported here, at the edge, with their causes.
+
+use anyhow::Context;
+use clap::Parser;
+use kneerig::cli::{BenchCommand, Cli, Command};
+use kneerig::config::LoadedConfig;
+use kneerig::daemon::{self, RunOverrides};
+use kneerig::profile::LoadedProfile;
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .init();
+    match real_main() {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("kneerig: error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn real_main() -> anyhow::Result<ExitCode> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Run(args) => {
+            let cfg = LoadedConfig::load(&args.config)?;
+            let overrides = RunOverrides {
+                clock: args.clock,
+                http: args.http,
+                data_dir: args.data_dir,
+                seed: args.seed,
+            };
+            let summary = daemon::run(cfg, overrides).context("run failed")?;
+            if args.json {
+                println!("{}", serde_json::to_string(&summary)?);
+            } else {
+                println!("run ended: {}", summary.state);
+                println!(
+                    "quadriceps tracking: RMSE {:.3} N, max |error| {:.3} N over {} samples",
+                    summary.quad_rmse_n, summary.quad_max_abs_error_n, summary.tracking_samples
+                );
+                println!(
+                    "rig time {:.1} s in {:.2} s wall ({:.0}x real time), {} overruns",
+                    summary.rig_time_s, summary.wall_time_s, summary.realtime_factor, summary.overruns
+                );
+                println!(
+                    "VIVO steps {} (missing {}, late {})",
+                    summary.vivo_steps, summary.vivo_missing_steps, summary.vivo_late_steps
+                );
+                if let Some(p) = &summary.recording {
+                    println!(
+                        "recording: {} ({} messages, {} dropped)",
+                        p.display(),
+                        summary.recording_messages,
+                        summary.recording_dropped
+                    );
+                }
+            }
+            Ok(if summary.error.is_some() {
+                ExitCode::from(1)
+            } else {
+                ExitCode::SUCCESS
+            })
+        }
+        Command::Bench(BenchCommand::Loop(args)) => {
+            let r = kneerig::bench::bench_loop(&args)?;
+            if args.json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                println!(
+                    "loop at {} µs: {} ticks, wake-up latency p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs, {} overruns",
+                    r.period_us, r.ticks, r.p50_us, r.p99_us, r.p999_us, r.max_us, r.overruns
+                );
+                println!("real-time: {}", serde_json::to_string(&r.realtime)?);
+                if let (Some(f), Some(w)) = (r.lockstep_dkb_realtime_factor, r.lockstep_dkb_wall_s) {
+                    println!("lockstep DKB: {w:.2} s wall, {f:.0}x real time");
+                }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Check { config } => {
+            let cfg = LoadedConfig::load(&config)?;
+            let profile = LoadedProfile::load(&cfg.profile_path())?;
+            println!(
+                "{}: ok (profile {}: {})",
+                config.display(),
+                profile.path.display(),
+                profile.profile.name
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}

@@ -1,0 +1,373 @@
+//! What the loop hands the recorder: one `Copy` record per sample, control
+//! tick, event or timing report, with the topic and JSON schema of each.
+//! Records carry no heap data, so pushing one never allocates.
+
+use crate::backend::{RigEvent, Truth};
+use crate::control::sequencer::RunState;
+use serde::Serialize;
+
+/// One control tick.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct ControlRecord {
+    /// Rig time (µs).
+    pub t_us: u64,
+    /// Tick number.
+    pub tick: u64,
+    /// Run state.
+    pub state: RunState,
+    /// VIVO phase the setpoint was taken at (cycles), when phase-locked.
+    pub phase: Option<f64>,
+    /// Setpoint (N).
+    pub setpoint_n: f64,
+    /// Setpoint rate (N/s).
+    pub setpoint_rate_n_s: f64,
+    /// Measured quadriceps force (N).
+    pub measured_n: f64,
+    /// Setpoint minus measured (N).
+    pub error_n: f64,
+    /// Actuator velocity command (mm/s).
+    pub command_mm_s: f64,
+    /// PID proportional term (mm/s).
+    pub p: f64,
+    /// PID integral term (mm/s).
+    pub i: f64,
+    /// PID derivative term (mm/s).
+    pub d: f64,
+    /// Feed-forward terms (mm/s).
+    pub ff: f64,
+    /// Output limited, integrator held.
+    pub saturated: bool,
+    /// Actuator enabled.
+    pub enabled: bool,
+}
+
+/// Kinds of loop event.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EventKind {
+    /// The loop started.
+    LoopStarted,
+    /// The run state changed (to `state`).
+    StateChanged,
+    /// The VIVO's first step arrived.
+    VivoStarted,
+    /// VIVO steps went missing (`value` = how many).
+    StepsMissing,
+    /// No VIVO step for longer than the late limit.
+    StepLate,
+    /// A VIVO step out of time order.
+    StepOutOfOrder,
+    /// The VIVO announced the end of its program.
+    VivoFinished,
+    /// A stop was requested (signal or API).
+    StopRequested,
+    /// A manual setpoint was accepted (`value` = N).
+    ManualSetpoint,
+    /// The backend failed; the run stopped.
+    BackendError,
+    /// A device reported a fault (`value` = code).
+    DeviceFault,
+    /// The loop missed deadlines (`value` = periods missed).
+    Overrun,
+    /// The loop stopped.
+    LoopStopped,
+}
+
+impl EventKind {
+    /// Whether this event deserves a warning in the log.
+    pub fn is_warning(self) -> bool {
+        matches!(
+            self,
+            EventKind::StepsMissing
+                | EventKind::StepLate
+                | EventKind::StepOutOfOrder
+                | EventKind::BackendError
+                | EventKind::DeviceFault
+                | EventKind::Overrun
+        )
+    }
+}
+
+/// A loop event.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EventRecord {
+    /// Rig time (µs).
+    pub t_us: u64,
+    /// What happened.
+    pub kind: EventKind,
+    /// The run state after it.
+    pub state: RunState,
+    /// A number qualifying it (see [`EventKind`]).
+    pub value: f64,
+}
+
+/// Loop timing over a window of ticks (paced clock only: wall-clock figures
+/// would break lockstep determinism).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct TimingRecord {
+    /// Rig time (µs).
+    pub t_us: u64,
+    /// Loop period (µs).
+    pub period_us: u32,
+    /// Ticks so far.
+    pub ticks: u64,
+    /// Overruns so far.
+    pub overruns: u64,
+    /// Largest wake-up latency in the window (µs).
+    pub max_latency_us: f64,
+    /// Mean wake-up latency in the window (µs).
+    pub mean_latency_us: f64,
+    /// Longest loop body in the window (µs).
+    pub max_busy_us: f64,
+}
+
+/// One record for the recorder.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Record {
+    /// A device message.
+    Rig(RigEvent),
+    /// A control tick.
+    Control(ControlRecord),
+    /// A loop event.
+    Event(EventRecord),
+    /// Loop timing.
+    Timing(TimingRecord),
+    /// Model-only truths (simulated backend).
+    Truth(Truth),
+}
+
+/// Every channel of a recording: topic and JSON schema name.
+pub const CHANNELS: &[(&str, &str)] = &[
+    ("/quad/load", "kneerig.QuadLoadSample"),
+    ("/pf/load", "kneerig.PfLoadSample"),
+    ("/vivo/step", "kneerig.VivoStep"),
+    ("/vivo/state", "kneerig.VivoState"),
+    ("/tracker/femur", "kneerig.TrackerFrame"),
+    ("/tracker/tibia", "kneerig.TrackerFrame"),
+    ("/tracker/patella", "kneerig.TrackerFrame"),
+    ("/drive/feedback", "kneerig.DriveFeedback"),
+    ("/drive/fault", "kneerig.DeviceFault"),
+    ("/control", "kneerig.Control"),
+    ("/events", "kneerig.Event"),
+    ("/loop/timing", "kneerig.LoopTiming"),
+    ("/sim/truth", "kneerig.SimTruth"),
+];
+
+impl Record {
+    /// Index into [`CHANNELS`] and the record's rig time (µs).
+    pub fn channel(&self) -> (usize, u64) {
+        match self {
+            Record::Rig(e) => match e {
+                RigEvent::Quad(s) => (0, s.t_us),
+                RigEvent::Pf(s) => (1, s.t_us),
+                RigEvent::Step(s) => (2, s.t_us),
+                RigEvent::Vivo(s) => (3, s.t_us),
+                RigEvent::Tracker(f) => (4 + f.body.index(), f.t_us),
+                RigEvent::Drive(s) => (7, s.t_us),
+                RigEvent::Fault(f) => (8, f.t_us),
+            },
+            Record::Control(c) => (9, c.t_us),
+            Record::Event(e) => (10, e.t_us),
+            Record::Timing(t) => (11, t.t_us),
+            Record::Truth(t) => (12, t.t_us),
+        }
+    }
+
+    /// Serialise the payload as JSON into `buf` (cleared first).
+    pub fn write_json(&self, buf: &mut Vec<u8>) -> serde_json::Result<()> {
+        buf.clear();
+        match self {
+            Record::Rig(e) => match e {
+                RigEvent::Quad(s) => serde_json::to_writer(buf, s),
+                RigEvent::Pf(s) => serde_json::to_writer(buf, s),
+                RigEvent::Step(s) => serde_json::to_writer(buf, s),
+                RigEvent::Vivo(s) => serde_json::to_writer(buf, s),
+                RigEvent::Tracker(f) => serde_json::to_writer(buf, f),
+                RigEvent::Drive(s) => serde_json::to_writer(buf, s),
+                RigEvent::Fault(f) => serde_json::to_writer(buf, f),
+            },
+            Record::Control(c) => serde_json::to_writer(buf, c),
+            Record::Event(e) => serde_json::to_writer(buf, e),
+            Record::Timing(t) => serde_json::to_writer(buf, t),
+            Record::Truth(t) => serde_json::to_writer(buf, t),
+        }
+    }
+}
+
+/// JSON Schema of a channel's messages, by schema name.
+pub fn json_schema(name: &str) -> serde_json::Value {
+    use serde_json::json;
+    let num = json!({"type": "number"});
+    let int = json!({"type": "integer"});
+    let obj = |props: &[(&str, serde_json::Value)]| {
+        let mut m = serde_json::Map::new();
+        for (k, v) in props {
+            m.insert(k.to_string(), v.clone());
+        }
+        json!({"type": "object", "properties": m, "required": props.iter().map(|p| p.0).collect::<Vec<_>>()})
+    };
+    let wrench = obj(&[
+        ("fx_n", num.clone()),
+        ("fy_n", num.clone()),
+        ("fz_n", num.clone()),
+        ("mx_nm", num.clone()),
+        ("my_nm", num.clone()),
+        ("mz_nm", num.clone()),
+    ]);
+    let coords = obj(&[
+        ("flexion_deg", num.clone()),
+        ("varus_deg", num.clone()),
+        ("internal_deg", num.clone()),
+        ("ml_mm", num.clone()),
+        ("ap_mm", num.clone()),
+        ("si_mm", num.clone()),
+    ]);
+    let body = json!({"type": "string", "enum": ["femur", "tibia", "patella"]});
+    let state =
+        json!({"type": "string", "enum": ["preload", "running", "unloading", "done", "manual", "stopped", "error"]});
+    let mut schema = match name {
+        "kneerig.QuadLoadSample" => obj(&[("seq", int.clone()), ("t_us", int.clone()), ("force_n", num.clone())]),
+        "kneerig.PfLoadSample" => obj(&[
+            ("seq", int.clone()),
+            ("t_us", int.clone()),
+            ("ml_n", num.clone()),
+            ("ap_n", num.clone()),
+            ("si_n", num.clone()),
+        ]),
+        "kneerig.VivoStep" => obj(&[
+            ("t_us", int.clone()),
+            ("cycle", int.clone()),
+            ("step", int.clone()),
+            ("steps_per_cycle", int.clone()),
+            ("flexion_cmd_deg", num.clone()),
+        ]),
+        "kneerig.VivoState" => obj(&[
+            ("seq", int.clone()),
+            ("t_us", int.clone()),
+            ("tibial_load", wrench),
+            ("kinematics", coords),
+        ]),
+        "kneerig.TrackerFrame" => obj(&[
+            ("frame", int.clone()),
+            ("t_us", int.clone()),
+            ("body", body),
+            ("visible", json!({"type": "boolean"})),
+            (
+                "pose",
+                obj(&[
+                    (
+                        "q_wxyz",
+                        json!({"type": "array", "items": num, "minItems": 4, "maxItems": 4}),
+                    ),
+                    (
+                        "t_mm",
+                        json!({"type": "array", "items": num, "minItems": 3, "maxItems": 3}),
+                    ),
+                ]),
+            ),
+            ("rms_mm", num.clone()),
+        ]),
+        "kneerig.DriveFeedback" => obj(&[
+            ("t_us", int.clone()),
+            ("position_mm", num.clone()),
+            ("velocity_mm_s", num.clone()),
+            ("torque_nm", num.clone()),
+            ("statusword", int.clone()),
+        ]),
+        "kneerig.DeviceFault" => obj(&[
+            ("t_us", int.clone()),
+            ("source", json!({"type": "string"})),
+            ("code", int.clone()),
+            ("register", int.clone()),
+        ]),
+        "kneerig.Control" => obj(&[
+            ("t_us", int.clone()),
+            ("tick", int.clone()),
+            ("state", state),
+            ("phase", json!({"type": ["number", "null"]})),
+            ("setpoint_n", num.clone()),
+            ("setpoint_rate_n_s", num.clone()),
+            ("measured_n", num.clone()),
+            ("error_n", num.clone()),
+            ("command_mm_s", num.clone()),
+            ("p", num.clone()),
+            ("i", num.clone()),
+            ("d", num.clone()),
+            ("ff", num.clone()),
+            ("saturated", json!({"type": "boolean"})),
+            ("enabled", json!({"type": "boolean"})),
+        ]),
+        "kneerig.Event" => obj(&[
+            ("t_us", int.clone()),
+            ("kind", json!({"type": "string"})),
+            ("state", state),
+            ("value", num.clone()),
+        ]),
+        "kneerig.LoopTiming" => obj(&[
+            ("t_us", int.clone()),
+            ("period_us", int.clone()),
+            ("ticks", int.clone()),
+            ("overruns", int.clone()),
+            ("max_latency_us", num.clone()),
+            ("mean_latency_us", num.clone()),
+            ("max_busy_us", num.clone()),
+        ]),
+        "kneerig.SimTruth" => obj(&[
+            ("t_us", int.clone()),
+            ("quad_tension_n", num.clone()),
+            ("chain_stretch_mm", num.clone()),
+            ("pf_force_n", json!({"type": "array", "items": num})),
+            ("patellar_tendon_n", num.clone()),
+            ("quad_path_mm", num.clone()),
+            ("wrap_force_n", num.clone()),
+            ("tf_contact_n", json!({"type": "array", "items": num})),
+            ("flexion_deg", num.clone()),
+            ("carriage_mm", num.clone()),
+        ]),
+        _ => json!({"type": "object"}),
+    };
+    schema["title"] = json!(name);
+    schema["$schema"] = json!("https://json-schema.org/draft/2020-12/schema");
+    schema
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use firmware_protocol::{QuadLoadSample, RigidBody, TrackerFrame};
+
+    #[test]
+    fn every_channel_has_a_specific_schema_listing_its_fields() {
+        for (_, schema) in CHANNELS {
+            let s = json_schema(schema);
+            assert!(s["properties"].is_object(), "{schema} has no properties");
+        }
+    }
+
+    #[test]
+    fn payloads_carry_the_schema_fields() {
+        let recs = [
+            Record::Rig(RigEvent::Quad(QuadLoadSample {
+                seq: 1,
+                t_us: 5,
+                force_n: 2.5,
+            })),
+            Record::Rig(RigEvent::Tracker(TrackerFrame {
+                body: RigidBody::Patella,
+                ..Default::default()
+            })),
+            Record::Control(ControlRecord::default()),
+        ];
+        let mut buf = Vec::new();
+        for r in recs {
+            let (ch, _) = r.channel();
+            r.write_json(&mut buf).unwrap();
+            let v: serde_json::Value = serde_json::from_slice(&buf).unwrap();
+            let schema = json_schema(CHANNELS[ch].1);
+            for req in schema["required"].as_array().unwrap() {
+                assert!(v.get(req.as_str().unwrap()).is_some(), "{} lacks {req}", CHANNELS[ch].0);
+            }
+        }
+        assert_eq!(recs[1].channel().0, 6);
+    }
+}

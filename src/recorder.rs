@@ -1,0 +1,308 @@
+//! The recorder: a thread that drains the loop's records from a wait-free
+//! bounded queue and writes them to an MCAP file (zstd chunks, JSON messages
+//! with JSON Schemas), with the run's metadata and the config and profile
+//! as attachments, so a recording alone says how it was made.
+//!
+//! The loop never waits for the recorder on the paced clock: a full queue
+//! drops the record and counts it. On the lockstep clock rig time is the
+//! loop's to set, so the loop waits for room instead and nothing is lost.
+//! The file is finished when the loop's end of the queue goes away,
+//! whichever way the loop ended.
+
+use crate::record::{CHANNELS, Record, json_schema};
+use mcap::records::MessageHeader;
+use mcap::{Compression, WriteOptions};
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+/// A recorder failure.
+#[derive(Debug, thiserror::Error)]
+pub enum RecorderError {
+    /// The file could not be created.
+    #[error("cannot create recording {path}: {source}")]
+    Create {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The MCAP writer failed.
+    #[error("writing recording {path}: {source}")]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: mcap::McapError,
+    },
+    /// The recorder thread panicked.
+    #[error("the recorder thread of {0} panicked")]
+    Panicked(PathBuf),
+}
+
+/// What a recording says about its run.
+#[derive(Debug, Clone, Default)]
+pub struct RunMetadata {
+    /// Key-value metadata, stored as the MCAP metadata record `kneerig.run`.
+    pub fields: BTreeMap<String, String>,
+    /// Attachments: name, media type, bytes.
+    pub attachments: Vec<(String, String, Vec<u8>)>,
+}
+
+/// Counters shared with the status API.
+#[derive(Debug, Default)]
+pub struct RecorderCounters {
+    /// Messages written to the file.
+    pub written: AtomicU64,
+    /// Write errors.
+    pub errors: AtomicU64,
+}
+
+/// The loop's end of the queue.
+pub struct RecordSink {
+    producer: Option<rtrb::Producer<Record>>,
+    blocking: bool,
+    /// Records handed to the queue.
+    pub pushed: u64,
+    /// Records dropped because the queue was full.
+    pub dropped: u64,
+}
+
+impl std::fmt::Debug for RecordSink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RecordSink")
+            .field("pushed", &self.pushed)
+            .field("dropped", &self.dropped)
+            .finish()
+    }
+}
+
+impl RecordSink {
+    /// A sink that records nothing (benchmarks without a recording).
+    pub fn disabled() -> Self {
+        RecordSink {
+            producer: None,
+            blocking: false,
+            pushed: 0,
+            dropped: 0,
+        }
+    }
+
+    /// Queue one record; never allocates. On a full queue, waits if the sink
+    /// is blocking (lockstep), else drops and counts.
+    pub fn push(&mut self, record: Record) {
+        let Some(p) = self.producer.as_mut() else { return };
+        let mut r = record;
+        loop {
+            match p.push(r) {
+                Ok(()) => {
+                    self.pushed += 1;
+                    return;
+                }
+                Err(rtrb::PushError::Full(back)) => {
+                    if !self.blocking || p.is_abandoned() {
+                        self.dropped += 1;
+                        return;
+                    }
+                    r = back;
+                    std::thread::yield_now();
+                }
+            }
+        }
+    }
+}
+
+/// Per-channel message counts of a finished recording.
+#[derive(Debug, Clone, Default)]
+pub struct RecordingSummary {
+    /// The file.
+    pub path: PathBuf,
+    /// Messages per topic.
+    pub counts: BTreeMap<String, u64>,
+    /// Total messages.
+    pub messages: u64,
+}
+
+/// The recorder thread.
+#[derive(Debug)]
+pub struct Recorder {
+    path: PathBuf,
+    thread: JoinHandle<Result<RecordingSummary, RecorderError>>,
+    /// Shared counters.
+    pub counters: Arc<RecorderCounters>,
+}
+
+impl Recorder {
+    /// The file being written.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Wait for the recorder to drain and finish the file. The loop's
+    /// [`RecordSink`] must have been dropped, or this waits for it.
+    pub fn finish(self) -> Result<RecordingSummary, RecorderError> {
+        self.thread
+            .join()
+            .map_err(|_| RecorderError::Panicked(self.path.clone()))?
+    }
+}
+
+/// Create the file at `path` and start recording into it.
+pub fn start(
+    path: &Path,
+    meta: RunMetadata,
+    capacity: usize,
+    zstd_level: u32,
+    blocking: bool,
+) -> Result<(RecordSink, Recorder), RecorderError> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(|source| RecorderError::Create {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    }
+    let file = File::create_new(path).map_err(|source| RecorderError::Create {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mcap_err = |source| RecorderError::Mcap {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut w = WriteOptions::new()
+        .compression(Some(Compression::Zstd))
+        .compression_level(zstd_level)
+        .chunk_size(Some(1 << 20))
+        .profile("kneerig")
+        .library(concat!("kneerig ", env!("CARGO_PKG_VERSION")))
+        .create(BufWriter::with_capacity(1 << 20, file))
+        .map_err(mcap_err)?;
+    let mut ids = Vec::with_capacity(CHANNELS.len());
+    for (topic, schema) in CHANNELS {
+        let data = serde_json::to_vec(&json_schema(schema)).expect("schemas serialise");
+        let sid = w.add_schema(schema, "jsonschema", &data).map_err(mcap_err)?;
+        ids.push(w.add_channel(sid, topic, "json", &BTreeMap::new()).map_err(mcap_err)?);
+    }
+    w.write_metadata(&mcap::records::Metadata {
+        name: "kneerig.run".into(),
+        metadata: meta.fields,
+    })
+    .map_err(mcap_err)?;
+    for (name, media_type, data) in meta.attachments {
+        w.attach(&mcap::Attachment {
+            log_time: 0,
+            create_time: 0,
+            name,
+            media_type,
+            data: std::borrow::Cow::Owned(data),
+        })
+        .map_err(mcap_err)?;
+    }
+
+    let (producer, mut consumer) = rtrb::RingBuffer::<Record>::new(capacity);
+    let counters = Arc::new(RecorderCounters::default());
+    let c = counters.clone();
+    let p = path.to_path_buf();
+    let thread = std::thread::Builder::new()
+        .name("recorder".into())
+        .spawn(move || {
+            let mcap_err = |source| RecorderError::Mcap {
+                path: p.clone(),
+                source,
+            };
+            let mut seq = vec![0u32; CHANNELS.len()];
+            let mut buf = Vec::with_capacity(1024);
+            let mut first_error = None;
+            loop {
+                let mut drained = 0;
+                while let Ok(r) = consumer.pop() {
+                    drained += 1;
+                    let (ch, t_us) = r.channel();
+                    if let Record::Event(e) = &r {
+                        log_event(e);
+                    }
+                    seq[ch] = seq[ch].wrapping_add(1);
+                    let header = MessageHeader {
+                        channel_id: ids[ch],
+                        sequence: seq[ch],
+                        log_time: t_us * 1000,
+                        publish_time: t_us * 1000,
+                    };
+                    let result = r
+                        .write_json(&mut buf)
+                        .map_err(|e| mcap::McapError::Io(std::io::Error::other(e)))
+                        .and_then(|()| w.write_to_known_channel(&header, &buf));
+                    match result {
+                        Ok(()) => {
+                            c.written.fetch_add(1, Ordering::Relaxed);
+                        }
+                        Err(e) => {
+                            c.errors.fetch_add(1, Ordering::Relaxed);
+                            if first_error.is_none() {
+                                tracing::error!(error = %e, "recording write failed; later records may be lost");
+                                first_error = Some(e);
+                            }
+                        }
+                    }
+                }
+                if drained == 0 {
+                    if consumer.is_abandoned() && consumer.is_empty() {
+                        break;
+                    }
+                    std::thread::sleep(Duration::from_micros(500));
+                }
+            }
+            let summary = w.finish().map_err(mcap_err)?;
+            if let Some(e) = first_error {
+                return Err(mcap_err(e));
+            }
+            let mut counts = BTreeMap::new();
+            let mut messages = 0;
+            if let Some(stats) = summary.stats {
+                messages = stats.message_count;
+                for (id, n) in stats.channel_message_counts {
+                    if let Some(i) = ids.iter().position(|&x| x == id) {
+                        counts.insert(CHANNELS[i].0.to_string(), n);
+                    }
+                }
+            }
+            Ok(RecordingSummary {
+                path: p,
+                counts,
+                messages,
+            })
+        })
+        .map_err(|source| RecorderError::Create {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    Ok((
+        RecordSink {
+            producer: Some(producer),
+            blocking,
+            pushed: 0,
+            dropped: 0,
+        },
+        Recorder {
+            path: path.to_path_buf(),
+            thread,
+            counters,
+        },
+    ))
+}
+
+/// The recorder is where loop events reach the log: the loop itself never
+/// formats or writes text.
+fn log_event(e: &crate::record::EventRecord) {
+    let t_s = e.t_us as f64 * 1e-6;
+    if e.kind.is_warning() {
+        tracing::warn!(rig_time_s = t_s, kind = ?e.kind, state = e.state.name(), value = e.value, "loop event");
+    } else {
+        tracing::info!(rig_time_s = t_s, kind = ?e.kind, state = e.state.name(), value = e.value, "loop event");
+    }
+}

@@ -1,0 +1,115 @@
+//! Real-time plumbing of the loop thread: scheduling class and priority,
+//! CPU pinning and memory locking (each reported as granted, refused with
+//! the reason, or not requested), the tick clocks, and the latency histogram.
+//!
+//! The only `unsafe` of the daemon lives here and in [`clock`], as thin
+//! wrappers around libc calls.
+#![allow(unsafe_code)]
+
+pub mod clock;
+pub mod histogram;
+
+use serde::Serialize;
+
+/// What happened to one real-time request.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(tag = "outcome", content = "detail", rename_all = "snake_case")]
+pub enum RtOutcome {
+    /// Not asked for in the config.
+    NotRequested,
+    /// Granted.
+    Granted,
+    /// Asked for and refused by the system.
+    Refused(String),
+}
+
+impl RtOutcome {
+    fn from_errno(rc: i32) -> Self {
+        if rc == 0 {
+            RtOutcome::Granted
+        } else {
+            RtOutcome::Refused(std::io::Error::from_raw_os_error(rc).to_string())
+        }
+    }
+}
+
+/// What the loop thread asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RtRequest {
+    /// SCHED_FIFO priority; 0 keeps SCHED_OTHER.
+    pub priority: i32,
+    /// CPU to pin to.
+    pub cpu: Option<usize>,
+    /// `mlockall(MCL_CURRENT | MCL_FUTURE)`.
+    pub lock_memory: bool,
+}
+
+/// What the loop thread got.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct RtReport {
+    /// SCHED_FIFO at the requested priority.
+    pub sched_fifo: RtOutcome,
+    /// The requested priority.
+    pub priority: i32,
+    /// CPU pinning.
+    pub cpu_pinning: RtOutcome,
+    /// The requested CPU.
+    pub cpu: Option<usize>,
+    /// Memory locking.
+    pub mlockall: RtOutcome,
+}
+
+impl RtReport {
+    /// Whether anything requested was refused.
+    pub fn any_refused(&self) -> bool {
+        [&self.sched_fifo, &self.cpu_pinning, &self.mlockall]
+            .iter()
+            .any(|o| matches!(o, RtOutcome::Refused(_)))
+    }
+}
+
+/// Apply `req` to the calling thread (and, for memory, the process).
+pub fn apply_to_current_thread(req: &RtRequest) -> RtReport {
+    let mlockall = if req.lock_memory {
+        // SAFETY: mlockall takes flags only and affects no Rust-visible state.
+        let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+        if rc == 0 {
+            RtOutcome::Granted
+        } else {
+            RtOutcome::Refused(std::io::Error::last_os_error().to_string())
+        }
+    } else {
+        RtOutcome::NotRequested
+    };
+    let cpu_pinning = match req.cpu {
+        None => RtOutcome::NotRequested,
+        Some(cpu) if cpu >= libc::CPU_SETSIZE as usize => RtOutcome::Refused(format!("cpu {cpu} out of range")),
+        Some(cpu) => {
+            // SAFETY: cpu_set_t is plain data; CPU_SET is bounds-checked above;
+            // pthread_self is always valid for the calling thread.
+            let rc = unsafe {
+                let mut set: libc::cpu_set_t = std::mem::zeroed();
+                libc::CPU_SET(cpu, &mut set);
+                libc::pthread_setaffinity_np(libc::pthread_self(), std::mem::size_of::<libc::cpu_set_t>(), &set)
+            };
+            RtOutcome::from_errno(rc)
+        }
+    };
+    let sched_fifo = if req.priority > 0 {
+        let param = libc::sched_param {
+            sched_priority: req.priority,
+        };
+        // SAFETY: param is a valid sched_param for the calling thread.
+        let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+        RtOutcome::from_errno(rc)
+    } else {
+        RtOutcome::NotRequested
+    };
+    RtReport {
+        sched_fifo,
+        priority: req.priority,
+        cpu_pinning,
+        cpu: req.cpu,
+        mlockall,
+    }
+}

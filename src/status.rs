@@ -1,0 +1,136 @@
+//! What the loop publishes for the API: a `Copy` snapshot written through a
+//! triple buffer (wait-free for the loop, latest-wins for readers), plus the
+//! facts fixed at start-up, and the JSON the status endpoint serves.
+
+use crate::control::sequencer::RunState;
+use crate::control::stats::TrackingStats;
+use crate::rt::RtReport;
+use crate::rt::histogram::LatencyHistogram;
+use serde_json::{Value, json};
+use std::path::PathBuf;
+use std::sync::{Arc, OnceLock};
+
+/// The loop's snapshot.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LoopStatus {
+    /// Rig time (µs).
+    pub rig_time_us: u64,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Run state.
+    pub state: RunState,
+    /// Setpoint (N).
+    pub setpoint_n: f64,
+    /// Measured quadriceps force (N).
+    pub measured_n: f64,
+    /// Actuator command (mm/s).
+    pub command_mm_s: f64,
+    /// Actuator enabled.
+    pub enabled: bool,
+    /// Manual-mode target (N).
+    pub manual_target_n: f64,
+    /// Flexion from the VIVO's stage kinematics (deg).
+    pub flexion_deg: f64,
+    /// Last VIVO step: cycle, step, steps per cycle.
+    pub vivo_step: Option<(u32, u32, u32)>,
+    /// VIVO phase (cycles).
+    pub phase: Option<f64>,
+    /// VIVO steps received.
+    pub steps: u64,
+    /// VIVO steps missing.
+    pub missing_steps: u64,
+    /// Late-step episodes.
+    pub late_steps: u64,
+    /// Triaxial P-F force [ml, ap, si] (N).
+    pub pf_force_n: [f64; 3],
+    /// Overruns.
+    pub overruns: u64,
+    /// Wake-up latency histogram.
+    pub latency: LatencyHistogram,
+    /// Longest loop body seen (ns).
+    pub max_busy_ns: u64,
+    /// Tracking statistics of the phase-locked part.
+    pub tracking: TrackingStats,
+    /// Records queued for the recorder.
+    pub records_pushed: u64,
+    /// Records dropped (queue full).
+    pub records_dropped: u64,
+}
+
+/// Facts fixed when the daemon starts.
+#[derive(Debug)]
+pub struct StaticStatus {
+    /// Backend name.
+    pub backend: &'static str,
+    /// Control mode name.
+    pub mode: &'static str,
+    /// Clock name.
+    pub clock: &'static str,
+    /// Loop period (µs).
+    pub period_us: u32,
+    /// Recording file.
+    pub recording_path: Option<PathBuf>,
+    /// Profile name.
+    pub profile: String,
+    /// Config file.
+    pub config_path: PathBuf,
+    /// What the loop thread got of its real-time requests (set by the loop).
+    pub rt: Arc<OnceLock<RtReport>>,
+}
+
+/// The JSON of `GET /api/v1/status`.
+pub fn status_json(s: &LoopStatus, info: &StaticStatus, recorder_written: u64, recorder_errors: u64) -> Value {
+    let lat = s.latency.summary();
+    let (cycle, step, steps_per_cycle) = match s.vivo_step {
+        Some((c, st, n)) => (json!(c), json!(st), json!(n)),
+        None => (Value::Null, Value::Null, Value::Null),
+    };
+    let rt = info.rt.get();
+    json!({
+        "state": s.state.name(),
+        "backend": info.backend,
+        "mode": info.mode,
+        "clock": info.clock,
+        "profile": info.profile,
+        "rig_time_s": s.rig_time_us as f64 * 1e-6,
+        "quad": {
+            "setpoint_n": s.setpoint_n,
+            "measured_n": s.measured_n,
+            "command_mm_s": s.command_mm_s,
+            "enabled": s.enabled,
+            "manual_target_n": s.manual_target_n,
+        },
+        "pf": { "ml_n": s.pf_force_n[0], "ap_n": s.pf_force_n[1], "si_n": s.pf_force_n[2] },
+        "vivo": {
+            "flexion_deg": s.flexion_deg,
+            "cycle": cycle,
+            "step": step,
+            "steps_per_cycle": steps_per_cycle,
+            "phase": s.phase,
+            "steps": s.steps,
+            "missing_steps": s.missing_steps,
+            "late_steps": s.late_steps,
+        },
+        "loop": {
+            "period_us": info.period_us,
+            "ticks": s.ticks,
+            "overruns": s.overruns,
+            "latency_us": lat,
+            "max_busy_us": s.max_busy_ns as f64 / 1000.0,
+            "realtime": rt,
+            "realtime_refused": rt.map(|r| r.any_refused()),
+        },
+        "tracking": {
+            "rmse_n": s.tracking.rmse_n(),
+            "max_abs_error_n": s.tracking.max_abs_error_n,
+            "samples": s.tracking.samples,
+        },
+        "recording": {
+            "path": info.recording_path.as_ref().map(|p| p.display().to_string()),
+            "queued": s.records_pushed,
+            "dropped": s.records_dropped,
+            "written": recorder_written,
+            "errors": recorder_errors,
+        },
+    })
+}

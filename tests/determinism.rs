@@ -1,0 +1,48 @@
+//! Lockstep runs are deterministic: the same config and seed record the same
+//! messages on every channel (topic, timestamps, sequence, payload).
+
+mod common;
+
+use common::*;
+use std::path::Path;
+
+fn short_config(dir: &Path) -> std::path::PathBuf {
+    let profile = dir.join("short.toml");
+    std::fs::write(
+        &profile,
+        "name = \"short-dkb\"\n[vivo]\nmotion = { kind = \"cosine\", min_deg = 0.0, max_deg = 80.0 }\n\
+         frequency_hz = 0.2\ncycles = 1\nsteps_per_cycle = 100\nstart_delay_s = 2.0\n\
+         [quad]\nkind = \"constant\"\nforce_n = 300.0\n",
+    )
+    .unwrap();
+    let base = std::fs::read_to_string(root().join("configs/sim-dkb.toml")).unwrap();
+    let text = base.replace("profiles/dkb-500.toml", profile.to_str().unwrap());
+    let cfg = dir.join("short-dkb.toml");
+    std::fs::write(&cfg, text).unwrap();
+    cfg
+}
+
+fn record(cfg: &Path, dir: &Path, seed: &str) -> Vec<Msg> {
+    let s = run_lockstep(cfg, dir, &["--seed", seed]);
+    messages(&read_file(Path::new(s["recording"].as_str().unwrap())), |_| true)
+}
+
+#[test]
+fn same_seed_same_messages_other_seed_other_noise() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = short_config(dir.path());
+    let a = record(&cfg, &dir.path().join("a"), "7");
+    let b = record(&cfg, &dir.path().join("b"), "7");
+    assert!(a.len() > 30_000, "{} messages", a.len());
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x, y, "runs diverge at {} t={}", x.topic, x.log_time);
+    }
+    let c = record(&cfg, &dir.path().join("c"), "8");
+    let differ = a
+        .iter()
+        .zip(&c)
+        .filter(|(x, y)| x.topic == "/quad/load" && x.data != y.data)
+        .count();
+    assert!(differ > 1000, "another seed changed only {differ} load samples");
+}

@@ -1,0 +1,237 @@
+//! The real daemon on the paced clock, driven through its real HTTP API:
+//! status answers while the loop runs, the setpoint endpoint accepts,
+//! refuses and validates as documented, and SIGTERM stops cleanly with the
+//! actuator disabled and the recording finished.
+
+mod common;
+
+use common::*;
+use serde_json::{Value, json};
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+struct Daemon {
+    child: Child,
+    base: String,
+    log: mpsc::Receiver<String>,
+    _dir: tempfile::TempDir,
+    data: std::path::PathBuf,
+}
+
+impl Daemon {
+    fn start(config: &str) -> Daemon {
+        let dir = tempfile::tempdir().unwrap();
+        let data = dir.path().join("data");
+        let mut child = kneerig()
+            .arg("run")
+            .arg("--config")
+            .arg(root().join(config))
+            .args(["--http", "127.0.0.1:0", "--data-dir"])
+            .arg(&data)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let (tx, rx) = mpsc::channel();
+        let stderr = child.stderr.take().unwrap();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        let deadline = Instant::now() + Duration::from_secs(60);
+        let addr = loop {
+            let line = rx
+                .recv_timeout(deadline.saturating_duration_since(Instant::now()))
+                .expect("daemon logs");
+            if let Some(rest) = line.split("http api listening addr=").nth(1) {
+                break rest.split_whitespace().next().unwrap().to_string();
+            }
+        };
+        Daemon {
+            child,
+            base: format!("http://{addr}/api/v1"),
+            log: rx,
+            _dir: dir,
+            data,
+        }
+    }
+
+    fn status(&self) -> Value {
+        ureq::get(&format!("{}/status", self.base))
+            .call()
+            .unwrap()
+            .into_json()
+            .unwrap()
+    }
+
+    fn put_setpoint(&self, body: &str) -> (u16, Value) {
+        let r = ureq::put(&format!("{}/setpoint", self.base))
+            .set("content-type", "application/json")
+            .send_string(body);
+        match r {
+            Ok(resp) => (resp.status(), resp.into_json().unwrap()),
+            Err(ureq::Error::Status(code, resp)) => (code, resp.into_json().unwrap()),
+            Err(e) => panic!("{e}"),
+        }
+    }
+
+    fn wait_for(&self, what: &str, timeout_s: u64, pred: impl Fn(&Value) -> bool) -> Value {
+        let deadline = Instant::now() + Duration::from_secs(timeout_s);
+        loop {
+            let s = self.status();
+            if pred(&s) {
+                return s;
+            }
+            assert!(Instant::now() < deadline, "timed out waiting for {what}; status {s}");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// SIGTERM, then the exit status and the log.
+    fn terminate(mut self) -> (std::process::ExitStatus, Vec<String>, tempfile::TempDir) {
+        let kill = std::process::Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status();
+        assert!(kill.unwrap().success());
+        let deadline = Instant::now() + Duration::from_secs(60);
+        let status = loop {
+            if let Some(s) = self.child.try_wait().unwrap() {
+                break s;
+            }
+            assert!(Instant::now() < deadline, "daemon did not stop on SIGTERM");
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        let log: Vec<String> = self.log.try_iter().collect();
+        (status, log, self._dir)
+    }
+}
+
+#[test]
+fn manual_mode_status_and_setpoint() {
+    let d = Daemon::start("configs/sim-manual.toml");
+    assert_eq!(d.status()["state"], "manual", "the first status already knows the mode");
+    let s = d.wait_for("the loop to tick", 30, |s| s["loop"]["ticks"].as_u64().unwrap() > 0);
+    for (path, want) in [
+        ("/state", "manual"),
+        ("/backend", "sim"),
+        ("/mode", "manual"),
+        ("/clock", "paced"),
+    ] {
+        assert_eq!(s.pointer(path).and_then(Value::as_str), Some(want), "{path} in {s}");
+    }
+    for path in [
+        "/quad/setpoint_n",
+        "/quad/measured_n",
+        "/vivo/flexion_deg",
+        "/loop/period_us",
+        "/loop/overruns",
+        "/loop/latency_us/p99_us",
+    ] {
+        assert!(s.pointer(path).is_some_and(Value::is_number), "{path} missing in {s}");
+    }
+    assert!(
+        s.pointer("/recording/path")
+            .and_then(Value::as_str)
+            .is_some_and(|p| p.ends_with(".mcap"))
+    );
+    assert!(
+        s.pointer("/vivo")
+            .is_some_and(|v| v.get("cycle").is_some() && v.get("step").is_some())
+    );
+    assert!(s.pointer("/loop/realtime/mlockall").is_some(), "{s}");
+
+    // Status answers while the loop runs: rig time advances between calls.
+    let t0 = s["rig_time_s"].as_f64().unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    assert!(d.status()["rig_time_s"].as_f64().unwrap() > t0 + 0.1);
+
+    // The knee is held at 30° by the simulated VIVO.
+    d.wait_for("flexion 30°", 30, |s| {
+        (s["vivo"]["flexion_deg"].as_f64().unwrap() - 30.0).abs() < 0.5
+    });
+
+    let (code, body) = d.put_setpoint(r#"{"quad_force_n": 200}"#);
+    assert_eq!((code, &body["accepted"]), (200, &json!(true)), "{body}");
+    d.wait_for("200 N", 30, |s| {
+        (s["quad"]["measured_n"].as_f64().unwrap() - 200.0).abs() < 5.0
+    });
+
+    // Out of range: 422 naming the limit.
+    let (code, body) = d.put_setpoint(r#"{"quad_force_n": 5000}"#);
+    assert_eq!(code, 422, "{body}");
+    assert_eq!(body["limit"], "limits.quad_max_n");
+    assert_eq!(body["field"], "quad_force_n");
+    let (code, body) = d.put_setpoint(r#"{"quad_force_n": -3}"#);
+    assert_eq!((code, body["limit"].as_str()), (422, Some("limits.quad_min_n")));
+    // Malformed or mistyped bodies: 400 naming the field.
+    for bad in ["{", r#"{"quad_force_n": "lots"}"#, r#"{"force": 3}"#, ""] {
+        let (code, body) = d.put_setpoint(bad);
+        assert_eq!(code, 400, "{bad}: {body}");
+        assert!(body["error"].as_str().unwrap().contains("quad_force_n"), "{body}");
+    }
+    // The rejected values never reached the loop.
+    assert!((d.status()["quad"]["manual_target_n"].as_f64().unwrap() - 200.0).abs() < 1e-9);
+
+    let data = d.data.clone();
+    let (status, log, _dir) = d.terminate();
+    assert!(status.success(), "exit {status}; log:\n{}", log.join("\n"));
+    // The recording is finished and says the run was stopped with the
+    // actuator disabled before the loop ended.
+    let file = std::fs::read_dir(&data).unwrap().next().unwrap().unwrap().path();
+    let bytes = read_file(&file);
+    assert!(
+        mcap::Summary::read(&bytes).unwrap().is_some(),
+        "recording not finalised"
+    );
+    let events = json_of(&bytes, "/events");
+    let kinds: Vec<&str> = events.iter().map(|e| e["kind"].as_str().unwrap()).collect();
+    let stop = kinds
+        .iter()
+        .position(|k| *k == "stop_requested")
+        .expect("stop recorded");
+    assert_eq!(kinds.last(), Some(&"loop_stopped"));
+    assert!(kinds[stop..].contains(&"state_changed"));
+    let last_drive = json_of(&bytes, "/drive/feedback").pop().unwrap();
+    assert_eq!(
+        last_drive["statusword"].as_u64().unwrap() & 0x4,
+        0,
+        "drive still enabled at the end"
+    );
+    let last_ctl = json_of(&bytes, "/control").pop().unwrap();
+    assert_eq!(last_ctl["enabled"], false);
+    assert_eq!(last_ctl["state"], "stopped");
+}
+
+#[test]
+fn profile_mode_refuses_manual_setpoints() {
+    let d = Daemon::start("configs/sim-dkb.toml");
+    let (code, body) = d.put_setpoint(r#"{"quad_force_n": 200}"#);
+    assert_eq!(code, 409, "{body}");
+    assert!(body["error"].as_str().unwrap().contains("profile"));
+    // Still validated first: a bad value is a 422 even in profile mode.
+    assert_eq!(d.put_setpoint(r#"{"quad_force_n": 1e9}"#).0, 422);
+    let s = d.wait_for("the VIVO's first step", 30, |s| s["state"] == "running");
+    assert_eq!(s["mode"], "profile");
+    assert!(s["vivo"]["cycle"].is_number());
+    let (status, _, _) = d.terminate();
+    assert!(status.success());
+}
+
+#[test]
+fn config_errors_name_the_file_key_and_value() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[control.pid]\nkp = -1.0\n").unwrap();
+    let out = kneerig().arg("run").arg("--config").arg(&bad).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad.toml") && err.contains("control.pid.kp") && err.contains("-1"),
+        "{err}"
+    );
+}
