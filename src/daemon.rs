@@ -338,9 +338,6 @@ fn run_with(
     if let Some(e) = &report.error {
         tracing::error!(error = %e, "run ended by a backend error");
     }
-    if report.rt.any_refused() {
-        tracing::warn!(realtime = ?report.rt, "real-time scheduling requests were refused");
-    }
     tracing::info!(path = %summary.path.display(), messages = summary.messages, "recording finished");
     let rig_time_s = report.rig_time_us as f64 * 1e-6;
     Ok(RunSummary {

@@ -129,6 +129,18 @@ struct Latest {
 /// Run the loop on the calling thread until the run ends.
 pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -> LoopReport {
     let rt = rt::apply_to_current_thread(&setup.rt);
+    // Said once, before the loop body starts (which never logs).
+    if rt.any_refused() {
+        tracing::warn!(
+            sched_fifo = ?rt.sched_fifo,
+            priority = rt.priority,
+            cpu_pinning = ?rt.cpu_pinning,
+            mlockall = ?rt.mlockall,
+            "real-time requests of the loop thread were REFUSED; the loop runs with what it got"
+        );
+    } else {
+        tracing::info!(sched_fifo = ?rt.sched_fifo, priority = rt.priority, cpu_pinning = ?rt.cpu_pinning, mlockall = ?rt.mlockall, "loop thread real-time setup");
+    }
     let _ = io.rt_report.set(rt.clone());
     let period_us = setup.period_us;
     let dt = period_us as f64 * 1e-6;
