@@ -25,6 +25,11 @@ impl SimBackend {
     pub fn rig(&self) -> &SimRig {
         &self.rig
     }
+
+    /// The rig inside, for tests and fault injection.
+    pub fn rig_mut(&mut self) -> &mut SimRig {
+        &mut self.rig
+    }
 }
 
 impl From<SimMessage> for RigEvent {
