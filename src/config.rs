@@ -4,6 +4,7 @@
 //! error names the file, the key and the bad value.
 
 use crate::control::pid::PidParams;
+use crate::kinematics::CondyleParams;
 use serde::{Deserialize, Serialize};
 use sim_backend::RigParams;
 use std::net::SocketAddr;
@@ -179,8 +180,11 @@ impl Default for LoopSection {
 pub struct ControlSection {
     /// Setpoint source.
     pub mode: ControlMode,
-    /// Profile file, relative to the config file's folder.
+    /// Profile file, relative to the config file's folder: the one a run
+    /// starts with.
     pub profile: PathBuf,
+    /// Further profiles `POST /api/v1/runs` may start, by their `name`.
+    pub profiles: Vec<PathBuf>,
     /// Rate of the setpoint ramps at the start and end of a run and between
     /// manual setpoints (N/s).
     pub ramp_n_per_s: f64,
@@ -195,6 +199,7 @@ impl Default for ControlSection {
         ControlSection {
             mode: ControlMode::Profile,
             profile: PathBuf::from("profiles/dkb-500.toml"),
+            profiles: Vec::new(),
             ramp_n_per_s: 250.0,
             unload_to_n: 20.0,
             pid: PidParams::default(),
@@ -225,14 +230,19 @@ impl Default for LimitsSection {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HttpSection {
-    /// Address the API listens on.
+    /// Address the API listens on (loopback by default).
     pub addr: SocketAddr,
+    /// Bearer token required by every request that changes the rig's state;
+    /// required when `addr` is beyond loopback. The environment variable
+    /// `KNEERIG_API_TOKEN` overrides it.
+    pub token: Option<String>,
 }
 
 impl Default for HttpSection {
     fn default() -> Self {
         HttpSection {
             addr: SocketAddr::from(([127, 0, 0, 1], 8080)),
+            token: None,
         }
     }
 }
@@ -276,6 +286,8 @@ pub struct Config {
     pub http: HttpSection,
     /// `[recording]`
     pub recording: RecordingSection,
+    /// `[kinematics]`: femoral condyle geometry for the lowest points.
+    pub kinematics: CondyleParams,
     /// `[sim]`: parameters of the simulated rig.
     pub sim: RigParams,
 }
@@ -316,6 +328,17 @@ impl LoadedConfig {
         } else {
             self.path.parent().unwrap_or(Path::new(".")).join(p)
         }
+    }
+
+    /// The further profiles, resolved against the config's folder.
+    pub fn extra_profile_paths(&self) -> Vec<PathBuf> {
+        let dir = self.path.parent().unwrap_or(Path::new("."));
+        self.config
+            .control
+            .profiles
+            .iter()
+            .map(|p| if p.is_absolute() { p.clone() } else { dir.join(p) })
+            .collect()
     }
 
     fn invalid(&self, key: &str, value: impl std::fmt::Display, reason: impl Into<String>) -> ConfigError {

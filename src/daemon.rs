@@ -10,9 +10,8 @@ use crate::config::{BackendKind, ClockMode, ConfigError, ControlMode, LoadedConf
 use crate::control::phase::PhaseTracker;
 use crate::control::runner::{self, LoopIo, LoopReport, LoopSetup};
 use crate::control::sequencer::Sequencer;
-use crate::http::{self, ApiState};
 use crate::profile::LoadedProfile;
-use crate::recorder::{self, RecordSink, Recorder, RecorderError, RecordingSummary, RunMetadata};
+use crate::recorder::{self, RecordSink, Recorder, RecorderError, RecorderOptions, RecordingSummary, RunMetadata};
 use crate::rt::RtRequest;
 use crate::status::{LoopStatus, StaticStatus};
 use serde::Serialize;
@@ -175,12 +174,45 @@ fn recording_path(dir: &Path, run_id: &str) -> PathBuf {
     p
 }
 
-/// Run the daemon per `cfg` until the run ends or a signal stops it.
-pub fn run(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSummary, DaemonError> {
-    let c = cfg.config.clone();
+/// Everything a run needs, built but not started.
+pub struct PreparedRun {
+    /// The rig.
+    pub backend: Box<dyn RigBackend>,
+    /// The loop's setup.
+    pub setup: LoopSetup,
+    /// The loop's end of the recording queue.
+    pub sink: RecordSink,
+    /// The recorder, already writing the file's header and metadata.
+    pub recorder: Recorder,
+    /// Facts for the status API.
+    pub info: Arc<StaticStatus>,
+    /// Run id.
+    pub run_id: String,
+}
+
+/// The loaded profiles a config offers, by name: `control.profile` first,
+/// then `control.profiles`.
+pub fn load_profiles(cfg: &LoadedConfig) -> Result<Vec<LoadedProfile>, DaemonError> {
+    let mut out: Vec<LoadedProfile> = Vec::new();
+    for p in std::iter::once(cfg.profile_path()).chain(cfg.extra_profile_paths()) {
+        let lp = LoadedProfile::load(&p)?;
+        if !out.iter().any(|o| o.profile.name == lp.profile.name) {
+            out.push(lp);
+        }
+    }
+    Ok(out)
+}
+
+/// Build a run of `profile` per `cfg`: check it can run, make the backend,
+/// open the recording.
+pub fn prepare(
+    cfg: &LoadedConfig,
+    profile: &LoadedProfile,
+    overrides: &RunOverrides,
+) -> Result<PreparedRun, DaemonError> {
+    let c = &cfg.config;
     let clock = overrides.clock.unwrap_or(c.loop_.clock);
     let seed = overrides.seed.unwrap_or(c.rig.seed);
-    let profile = LoadedProfile::load(&cfg.profile_path())?;
     let quad = profile.profile.quad.clone();
     if c.control.mode == ControlMode::Profile && quad.is_none() {
         return Err(DaemonError::Unsupported(format!(
@@ -195,7 +227,7 @@ pub fn run(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSummary, Dae
             cfg.path.display()
         )));
     }
-    let backend = make_backend(&cfg, &profile, seed)?;
+    let backend = make_backend(cfg, profile, seed)?;
     let info = backend.info();
     if clock == ClockMode::Lockstep && !info.lockstep {
         return Err(DaemonError::Unsupported(format!(
@@ -203,7 +235,6 @@ pub fn run(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSummary, Dae
             info.name
         )));
     }
-
     let data_dir = overrides.data_dir.clone().unwrap_or(c.recording.data_dir.clone());
     let run_id = format!(
         "{}-{}",
@@ -211,16 +242,15 @@ pub fn run(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSummary, Dae
         chrono::Utc::now().format("%Y%m%dT%H%M%SZ")
     );
     let path = recording_path(&data_dir, &run_id);
-    let meta = metadata(&cfg, &profile, &run_id, clock, seed);
-    let (sink, recorder) = recorder::start(
-        &path,
-        meta,
-        c.recording.queue_capacity,
-        c.recording.zstd_level,
-        clock == ClockMode::Lockstep,
-    )?;
-    tracing::info!(path = %path.display(), "recording");
-
+    let meta = metadata(cfg, profile, &run_id, clock, seed);
+    let opts = RecorderOptions {
+        capacity: c.recording.queue_capacity,
+        zstd_level: c.recording.zstd_level,
+        blocking: clock == ClockMode::Lockstep,
+        condyles: c.kinematics,
+    };
+    let (sink, recorder) = recorder::start(&path, meta, opts)?;
+    tracing::info!(path = %path.display(), run_id = %run_id, "recording");
     let vivo = &profile.profile.vivo;
     let setup = LoopSetup {
         period_us: c.loop_.period_us,
@@ -240,110 +270,44 @@ pub fn run(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSummary, Dae
             c.loop_.late_step_factor,
         ),
         max_ticks: None,
-        stay_after_done: clock == ClockMode::Paced,
+        stay_after_done: false,
     };
-    let static_status = Arc::new(StaticStatus {
+    let info = Arc::new(StaticStatus {
         backend: info.name,
         mode: c.control.mode.name(),
         clock: clock.name(),
         period_us: c.loop_.period_us,
-        recording_path: Some(path.clone()),
+        recording_path: Some(path),
         profile: profile.profile.name.clone(),
         config_path: cfg.path.clone(),
         rt: Arc::new(OnceLock::new()),
     });
-    let http_addr = overrides.http.unwrap_or(c.http.addr);
-    let limits = (c.limits.quad_min_n, c.limits.quad_max_n);
-    run_with(
+    Ok(PreparedRun {
         backend,
         setup,
         sink,
         recorder,
-        static_status,
-        clock,
-        http_addr,
-        c.control.mode,
-        limits,
-    )
+        info,
+        run_id,
+    })
 }
 
-#[allow(clippy::too_many_arguments)]
-fn run_with(
-    backend: Box<dyn RigBackend>,
-    setup: LoopSetup,
-    sink: RecordSink,
-    recorder: Recorder,
-    info: Arc<StaticStatus>,
-    clock: ClockMode,
-    http_addr: SocketAddr,
-    mode: ControlMode,
-    limits: (f64, f64),
+/// The summary of a finished run.
+pub fn summarize(
+    report: &LoopReport,
+    rec: Result<RecordingSummary, RecorderError>,
+    info: &StaticStatus,
 ) -> Result<RunSummary, DaemonError> {
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, stop.clone()).map_err(io_err("installing signal handlers"))?;
-    }
-    let initial = LoopStatus {
-        state: setup.sequencer.state(),
-        ..LoopStatus::default()
-    };
-    let (status_in, status_out) = triple_buffer::triple_buffer(&initial);
-    let (cmd_tx, cmd_rx) = crossbeam_channel::bounded(64);
-    let io = LoopIo {
-        sink,
-        status: status_in,
-        commands: cmd_rx,
-        stop: stop.clone(),
-        rt_report: info.rt.clone(),
-        latency_log: None,
-    };
-    let backend_name = info.backend;
-    let counters = recorder.counters.clone();
-    let joined: Result<LoopReport, DaemonError> = match clock {
-        ClockMode::Lockstep => {
-            let h = runner::spawn(backend, setup, io, || {}).map_err(io_err("starting the loop thread"))?;
-            join_loop(h)
-        }
-        ClockMode::Paced => {
-            let rt = tokio::runtime::Builder::new_multi_thread()
-                .worker_threads(2)
-                .enable_all()
-                .build()
-                .map_err(io_err("starting the async runtime"))?;
-            let (done_tx, done_rx) = tokio::sync::oneshot::channel::<()>();
-            let listener = rt
-                .block_on(tokio::net::TcpListener::bind(http_addr))
-                .map_err(io_err(format!("binding the HTTP API to {http_addr}")))?;
-            let local = listener.local_addr().map_err(io_err("reading the listener address"))?;
-            tracing::info!(addr = %local, "http api listening");
-            let h = runner::spawn(backend, setup, io, move || {
-                let _ = done_tx.send(());
-            })
-            .map_err(io_err("starting the loop thread"))?;
-            let state = ApiState::new(status_out, info.clone(), cmd_tx, mode, limits, Some(counters.clone()));
-            let served = rt.block_on(http::serve(listener, state, async move {
-                let _ = done_rx.await;
-            }));
-            let report = join_loop(h);
-            if let Err(e) = served {
-                tracing::error!(error = %e, "http server failed");
-            }
-            report
-        }
-    };
-    // The recording is finished whatever happened to the loop.
-    let finished = recorder.finish();
-    let report = joined?;
-    let summary: RecordingSummary = finished?;
     if let Some(e) = &report.error {
         tracing::error!(error = %e, "run ended by a backend error");
     }
-    tracing::info!(path = %summary.path.display(), messages = summary.messages, "recording finished");
+    let rec = rec?;
+    tracing::info!(path = %rec.path.display(), messages = rec.messages, "recording finished");
     let rig_time_s = report.rig_time_us as f64 * 1e-6;
     Ok(RunSummary {
         state: report.state.name(),
-        backend: backend_name,
-        clock: clock.name(),
+        backend: info.backend,
+        clock: info.clock,
         quad_rmse_n: report.tracking.rmse_n(),
         quad_max_abs_error_n: report.tracking.max_abs_error_n,
         tracking_samples: report.tracking.samples,
@@ -359,14 +323,58 @@ fn run_with(
         vivo_steps: report.steps.0,
         vivo_missing_steps: report.steps.1,
         vivo_late_steps: report.steps.2,
-        recording_messages: summary.messages,
+        recording_messages: rec.messages,
         recording_dropped: report.records.1,
-        recording: Some(summary.path),
-        error: report.error.map(|e| e.to_string()),
+        recording: Some(rec.path),
+        error: report.error.as_ref().map(|e| e.to_string()),
     })
 }
 
-fn join_loop(h: std::thread::JoinHandle<LoopReport>) -> Result<LoopReport, DaemonError> {
-    h.join()
-        .map_err(|_| DaemonError::Unsupported("the control loop thread panicked".into()))
+/// Install SIGINT/SIGTERM handlers that raise the returned flag.
+pub fn signal_flag() -> Result<Arc<AtomicBool>, DaemonError> {
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone()).map_err(io_err("installing signal handlers"))?;
+    }
+    Ok(stop)
+}
+
+/// Run the daemon per `cfg`: on the lockstep clock, the configured profile
+/// to its end; on the paced clock, the daemon with its HTTP API until a
+/// signal stops it. Returns the summary of the last run.
+pub fn run(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSummary, DaemonError> {
+    let clock = overrides.clock.unwrap_or(cfg.config.loop_.clock);
+    match clock {
+        ClockMode::Lockstep => {
+            let profiles = load_profiles(&cfg)?;
+            let stop = signal_flag()?;
+            let prepared = prepare(&cfg, &profiles[0], &overrides)?;
+            run_to_end(prepared, stop)
+        }
+        ClockMode::Paced => crate::serve::serve_daemon(cfg, overrides),
+    }
+}
+
+/// Run a prepared run on the calling thread's behalf to its end.
+pub fn run_to_end(p: PreparedRun, stop: Arc<AtomicBool>) -> Result<RunSummary, DaemonError> {
+    let initial = LoopStatus {
+        state: p.setup.sequencer.state(),
+        ..LoopStatus::default()
+    };
+    let (status_in, _status_out) = triple_buffer::triple_buffer(&initial);
+    let (_cmd_tx, cmd_rx) = crossbeam_channel::bounded(4);
+    let io = LoopIo {
+        sink: p.sink,
+        status: status_in,
+        commands: cmd_rx,
+        stop,
+        rt_report: p.info.rt.clone(),
+        latency_log: None,
+    };
+    let h = runner::spawn(p.backend, p.setup, io, || {}).map_err(io_err("starting the loop thread"))?;
+    let joined = h.join();
+    // The recording is finished whatever happened to the loop.
+    let rec = p.recorder.finish();
+    let report = joined.map_err(|_| DaemonError::Unsupported("the control loop thread panicked".into()))?;
+    summarize(&report, rec, &p.info)
 }

@@ -1,75 +1,79 @@
 //! The HTTP API (axum), versioned under `/api/v1`. The server is a function
 //! of its listener and a shutdown future, so tests run the real server on an
-//! ephemeral port. Handlers never touch the loop directly: they read the
-//! latest status snapshot and send bounded, range-checked commands.
+//! ephemeral port. Handlers never touch a loop directly: they read the
+//! latest status snapshot and send bounded, range-checked commands, so
+//! nothing a client sends can make the loop miss a deadline.
+//!
+//! Access: requests that change the rig's state (setpoint, runs, e-stop
+//! reset) need `Authorization: Bearer <token>` when a token is configured;
+//! the e-stop itself and every read are open. The OpenAPI document at
+//! `/api/v1/openapi.json` describes exactly these routes.
 
-use crate::config::ControlMode;
 use crate::control::runner::LoopCommand;
-use crate::recorder::RecorderCounters;
-use crate::status::{LoopStatus, StaticStatus, status_json};
+use crate::runs::{RunError, RunManager};
+use crate::status::status_json;
 use axum::Router;
 use axum::body::Bytes;
-use axum::extract::State;
-use axum::http::StatusCode;
+use axum::extract::{Query, Request, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::middleware::{self, Next};
+use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
-use axum::routing::{get, put};
+use axum::routing::{get, post, put};
 use serde::Deserialize;
-use serde_json::json;
+use serde_json::{Value, json};
+use std::collections::HashMap;
+use std::convert::Infallible;
 use std::future::Future;
+use std::sync::Arc;
 use std::sync::atomic::Ordering;
-use std::sync::{Arc, Mutex};
+use std::time::Duration;
 use tokio::net::TcpListener;
+
+/// Interval of the status snapshots the stream decimates (the loop
+/// publishes status every 10 ticks, 10 ms at 1 kHz).
+const STREAM_BASE: Duration = Duration::from_millis(10);
+/// Largest stream decimation accepted.
+pub const MAX_DECIMATION: u32 = 1000;
 
 /// Shared state of the handlers.
 #[derive(Clone)]
 pub struct ApiState {
-    inner: Arc<ApiInner>,
-}
-
-struct ApiInner {
-    status: Mutex<triple_buffer::Output<LoopStatus>>,
-    info: Arc<StaticStatus>,
-    commands: crossbeam_channel::Sender<LoopCommand>,
-    mode: ControlMode,
+    mgr: Arc<RunManager>,
+    token: Option<Arc<str>>,
     quad_min_n: f64,
     quad_max_n: f64,
-    recorder: Option<Arc<RecorderCounters>>,
 }
 
 impl ApiState {
-    /// State over the loop's status output and command channel.
-    pub fn new(
-        status: triple_buffer::Output<LoopStatus>,
-        info: Arc<StaticStatus>,
-        commands: crossbeam_channel::Sender<LoopCommand>,
-        mode: ControlMode,
-        quad_limits_n: (f64, f64),
-        recorder: Option<Arc<RecorderCounters>>,
-    ) -> Self {
+    /// State over the run manager; `token` guards state changes.
+    pub fn new(mgr: Arc<RunManager>, token: Option<String>, quad_limits_n: (f64, f64)) -> Self {
         ApiState {
-            inner: Arc::new(ApiInner {
-                status: Mutex::new(status),
-                info,
-                commands,
-                mode,
-                quad_min_n: quad_limits_n.0,
-                quad_max_n: quad_limits_n.1,
-                recorder,
-            }),
+            mgr,
+            token: token.map(Arc::from),
+            quad_min_n: quad_limits_n.0,
+            quad_max_n: quad_limits_n.1,
         }
-    }
-
-    fn snapshot(&self) -> LoopStatus {
-        let mut out = self.inner.status.lock().unwrap_or_else(|e| e.into_inner());
-        *out.read()
     }
 }
 
 /// The API's routes.
 pub fn router(state: ApiState) -> Router {
+    let guarded = Router::new()
+        .route("/api/v1/setpoint", put(put_setpoint))
+        .route("/api/v1/runs", post(post_runs))
+        .route("/api/v1/runs/current/stop", post(stop_run))
+        .route("/api/v1/estop/reset", post(estop_reset))
+        .route_layer(middleware::from_fn_with_state(state.clone(), require_token));
     Router::new()
         .route("/api/v1/status", get(get_status))
-        .route("/api/v1/setpoint", put(put_setpoint))
+        .route("/api/v1/config", get(get_config))
+        .route("/api/v1/runs", get(get_runs))
+        .route("/api/v1/estop", post(estop))
+        .route("/api/v1/stream", get(stream))
+        .route("/api/v1/metrics", get(metrics))
+        .route("/api/v1/openapi.json", get(openapi_json))
+        .merge(guarded)
         .with_state(state)
 }
 
@@ -84,16 +88,65 @@ pub async fn serve(
         .await
 }
 
-fn error(code: StatusCode, body: serde_json::Value) -> Response {
+fn error(code: StatusCode, body: Value) -> Response {
     (code, axum::Json(body)).into_response()
 }
 
+async fn require_token(State(s): State<ApiState>, headers: HeaderMap, req: Request, next: Next) -> Response {
+    if let Some(token) = &s.token {
+        let given = headers
+            .get(header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "));
+        if given != Some(&**token) {
+            let mut r = error(
+                StatusCode::UNAUTHORIZED,
+                json!({"error": "this request changes the rig's state and needs `Authorization: Bearer <token>`"}),
+            );
+            r.headers_mut()
+                .insert(header::WWW_AUTHENTICATE, header::HeaderValue::from_static("Bearer"));
+            return r;
+        }
+    }
+    next.run(req).await
+}
+
+fn status_value(s: &ApiState) -> Value {
+    let estop = s.mgr.estop_latched();
+    let active = s.mgr.active();
+    let mut v = match s.mgr.view() {
+        Some(view) => {
+            let snap = view.snapshot();
+            status_json(
+                &snap,
+                &view.info,
+                view.counters.written.load(Ordering::Relaxed),
+                view.counters.errors.load(Ordering::Relaxed),
+            )
+        }
+        None => json!({"state": "idle"}),
+    };
+    let run_state = v["state"].clone();
+    if estop {
+        v["state"] = json!("estopped");
+    }
+    v["supervisor"] = json!({"state": v["state"].clone(), "run_state": run_state, "estop_latched": estop});
+    v["daemon"] = json!({"active_run": active, "profiles": s.mgr.profile_names()});
+    v
+}
+
 async fn get_status(State(s): State<ApiState>) -> Response {
-    let snap = s.snapshot();
-    let (written, errors) = s.inner.recorder.as_ref().map_or((0, 0), |c| {
-        (c.written.load(Ordering::Relaxed), c.errors.load(Ordering::Relaxed))
-    });
-    axum::Json(status_json(&snap, &s.inner.info, written, errors)).into_response()
+    axum::Json(status_value(&s)).into_response()
+}
+
+async fn get_config(State(s): State<ApiState>) -> Response {
+    let cfg = s.mgr.config();
+    let mut c = serde_json::to_value(&cfg.config).unwrap_or(Value::Null);
+    if c["http"]["token"].is_string() {
+        c["http"]["token"] = json!("<redacted>");
+    }
+    axum::Json(json!({"path": cfg.path.display().to_string(), "config": c, "profiles": s.mgr.profile_names()}))
+        .into_response()
 }
 
 #[derive(Debug, Deserialize)]
@@ -113,7 +166,7 @@ async fn put_setpoint(State(s): State<ApiState>, body: Bytes) -> Response {
         }
     };
     let f = req.quad_force_n;
-    let (lo, hi) = (s.inner.quad_min_n, s.inner.quad_max_n);
+    let (lo, hi) = (s.quad_min_n, s.quad_max_n);
     if !f.is_finite() || f < lo || f > hi {
         let limit = if f < lo {
             "limits.quad_min_n"
@@ -131,26 +184,278 @@ async fn put_setpoint(State(s): State<ApiState>, body: Bytes) -> Response {
             }),
         );
     }
-    let state = s.snapshot().state;
-    if s.inner.mode != ControlMode::Manual || state.is_terminal() {
+    let Some(view) = s.mgr.view().filter(|_| s.mgr.active()) else {
+        return error(
+            StatusCode::CONFLICT,
+            json!({"error": "no run is active", "state": "idle"}),
+        );
+    };
+    let state = view.snapshot().state;
+    if view.info.mode != "manual" || state.is_terminal() {
         return error(
             StatusCode::CONFLICT,
             json!({
                 "error": format!(
-                    "setpoint is driven by the {} (state {}); PUT /api/v1/setpoint needs manual mode",
-                    if s.inner.mode == ControlMode::Manual { "run's end" } else { "profile" },
+                    "setpoint is driven by the {} (state {}); PUT /api/v1/setpoint needs a manual-mode run",
+                    if view.info.mode == "manual" { "run's end" } else { "profile" },
                     state.name()
                 ),
-                "mode": s.inner.mode.name(),
+                "mode": view.info.mode,
                 "state": state.name(),
             }),
         );
     }
-    match s.inner.commands.try_send(LoopCommand::SetSetpoint(f)) {
+    match view.commands.try_send(LoopCommand::SetSetpoint(f)) {
         Ok(()) => (StatusCode::OK, axum::Json(json!({"accepted": true, "quad_force_n": f}))).into_response(),
         Err(_) => error(
             StatusCode::SERVICE_UNAVAILABLE,
             json!({"error": "loop command queue is full; retry"}),
         ),
     }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RunBody {
+    profile: String,
+}
+
+fn run_error(e: RunError) -> Response {
+    let code = match &e {
+        RunError::Busy(_) | RunError::EStopLatched | RunError::NoRun => StatusCode::CONFLICT,
+        RunError::UnknownProfile { .. } => StatusCode::NOT_FOUND,
+        RunError::Daemon(_) => StatusCode::INTERNAL_SERVER_ERROR,
+    };
+    let mut body = json!({"error": e.to_string()});
+    if let RunError::UnknownProfile { available, .. } = &e {
+        body["field"] = json!("profile");
+        body["available"] = json!(available);
+    }
+    error(code, body)
+}
+
+async fn post_runs(State(s): State<ApiState>, body: Bytes) -> Response {
+    let req: RunBody = match serde_json::from_slice(&body) {
+        Ok(r) => r,
+        Err(e) => {
+            return error(
+                StatusCode::BAD_REQUEST,
+                json!({"error": format!("body must be JSON {{\"profile\": name}}: {e}"), "field": "profile",
+                       "available": s.mgr.profile_names()}),
+            );
+        }
+    };
+    let mgr = s.mgr.clone();
+    match tokio::task::spawn_blocking(move || mgr.start(Some(&req.profile))).await {
+        Ok(Ok(info)) => (StatusCode::CREATED, axum::Json(json!({"run": info}))).into_response(),
+        Ok(Err(e)) => run_error(e),
+        Err(_) => error(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            json!({"error": "starting the run panicked"}),
+        ),
+    }
+}
+
+async fn get_runs(State(s): State<ApiState>) -> Response {
+    let (current, runs) = s.mgr.runs();
+    axum::Json(json!({"current": current, "runs": runs})).into_response()
+}
+
+async fn stop_run(State(s): State<ApiState>) -> Response {
+    match s.mgr.stop_current() {
+        Ok(id) => axum::Json(json!({"stopping": id})).into_response(),
+        Err(e) => run_error(e),
+    }
+}
+
+async fn estop(State(s): State<ApiState>) -> Response {
+    let run = s.mgr.estop();
+    axum::Json(json!({"estop": true, "run": run})).into_response()
+}
+
+async fn estop_reset(State(s): State<ApiState>) -> Response {
+    let mgr = s.mgr.clone();
+    match tokio::task::spawn_blocking(move || mgr.estop_reset()).await {
+        Ok(Ok(())) => axum::Json(json!({"estop": false})).into_response(),
+        Ok(Err(e)) => run_error(e),
+        Err(_) => error(StatusCode::INTERNAL_SERVER_ERROR, json!({"error": "reset panicked"})),
+    }
+}
+
+/// The telemetry of one stream event.
+fn telemetry(s: &ApiState) -> Value {
+    let Some(view) = s.mgr.view() else {
+        return json!({"state": "idle"});
+    };
+    let st = view.snapshot();
+    json!({
+        "rig_time_s": st.rig_time_us as f64 * 1e-6,
+        "state": if s.mgr.estop_latched() { "estopped" } else { st.state.name() },
+        "setpoint_n": st.setpoint_n,
+        "measured_n": st.measured_n,
+        "command_mm_s": st.command_mm_s,
+        "flexion_deg": st.flexion_deg,
+        "pf_force_n": st.pf_force_n,
+        "phase": st.phase,
+        "overruns": st.overruns,
+    })
+}
+
+async fn stream(State(s): State<ApiState>, Query(q): Query<HashMap<String, String>>) -> Response {
+    if let Some(k) = q.keys().find(|k| k.as_str() != "decimation") {
+        return error(
+            StatusCode::BAD_REQUEST,
+            json!({"error": format!("unknown query parameter {k:?}"), "field": k}),
+        );
+    }
+    let decimation = match q.get("decimation").map(|v| v.parse::<u32>()) {
+        None => 10,
+        Some(Ok(d)) if (1..=MAX_DECIMATION).contains(&d) => d,
+        Some(_) => {
+            return error(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                json!({"error": format!("decimation must be an integer 1–{MAX_DECIMATION}"), "field": "decimation",
+                       "min": 1, "max": MAX_DECIMATION}),
+            );
+        }
+    };
+    let period = STREAM_BASE * decimation;
+    let events = futures_util::stream::unfold((s, tokio::time::interval(period)), |(s, mut tick)| async move {
+        tick.tick().await;
+        let ev = Event::default()
+            .event("telemetry")
+            .json_data(telemetry(&s))
+            .unwrap_or_default();
+        Some((Ok::<_, Infallible>(ev), (s, tick)))
+    });
+    Sse::new(events).keep_alive(KeepAlive::default()).into_response()
+}
+
+async fn metrics(State(s): State<ApiState>) -> Response {
+    let mut out = String::new();
+    let mut metric = |name: &str, kind: &str, help: &str, value: f64| {
+        out.push_str(&format!("# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {value}\n"));
+    };
+    let view = s.mgr.view();
+    let snap = view.as_ref().map(|v| v.snapshot()).unwrap_or_default();
+    let (written, errors) = view.as_ref().map_or((0, 0), |v| {
+        (
+            v.counters.written.load(Ordering::Relaxed),
+            v.counters.errors.load(Ordering::Relaxed),
+        )
+    });
+    metric(
+        "kneerig_loop_ticks_total",
+        "counter",
+        "Control loop ticks.",
+        snap.ticks as f64,
+    );
+    metric(
+        "kneerig_loop_overruns_total",
+        "counter",
+        "Loop deadlines missed.",
+        snap.overruns as f64,
+    );
+    metric(
+        "kneerig_loop_busy_max_seconds",
+        "gauge",
+        "Longest loop body.",
+        snap.max_busy_ns as f64 * 1e-9,
+    );
+    metric(
+        "kneerig_quad_setpoint_newtons",
+        "gauge",
+        "Quadriceps setpoint.",
+        snap.setpoint_n,
+    );
+    metric(
+        "kneerig_quad_measured_newtons",
+        "gauge",
+        "Measured quadriceps force.",
+        snap.measured_n,
+    );
+    metric(
+        "kneerig_quad_error_newtons",
+        "gauge",
+        "Setpoint minus measured.",
+        snap.setpoint_n - snap.measured_n,
+    );
+    metric(
+        "kneerig_quad_tracking_rmse_newtons",
+        "gauge",
+        "Tracking RMSE of the run so far.",
+        snap.tracking.rmse_n(),
+    );
+    metric(
+        "kneerig_vivo_missing_steps_total",
+        "counter",
+        "VIVO steps that never arrived.",
+        snap.missing_steps as f64,
+    );
+    metric(
+        "kneerig_vivo_late_steps_total",
+        "counter",
+        "Late VIVO step episodes.",
+        snap.late_steps as f64,
+    );
+    metric("kneerig_link_errors_total", "counter", "Device link errors.", 0.0);
+    metric(
+        "kneerig_recorder_queue_depth",
+        "gauge",
+        "Records queued, not yet written.",
+        snap.records_pushed.saturating_sub(written) as f64,
+    );
+    metric(
+        "kneerig_recorder_dropped_total",
+        "counter",
+        "Records dropped (queue full).",
+        snap.records_dropped as f64,
+    );
+    metric(
+        "kneerig_recorder_written_total",
+        "counter",
+        "Messages written to the recording.",
+        written as f64,
+    );
+    metric(
+        "kneerig_recorder_errors_total",
+        "counter",
+        "Recording write errors.",
+        errors as f64,
+    );
+    metric(
+        "kneerig_estop_latched",
+        "gauge",
+        "1 while the e-stop is latched.",
+        s.mgr.estop_latched() as u8 as f64,
+    );
+    out.push_str("# HELP kneerig_loop_latency_seconds Wake-up latency of the loop thread.\n");
+    out.push_str("# TYPE kneerig_loop_latency_seconds histogram\n");
+    let mut cum = 0u64;
+    let mut last_edge = 0.0;
+    for (edge_us, count) in snap.latency.buckets() {
+        cum += count as u64;
+        if edge_us.is_finite()
+            && (count > 0 || (edge_us as u64).is_multiple_of(100) || edge_us < 10.0)
+            && edge_us > last_edge
+        {
+            out.push_str(&format!(
+                "kneerig_loop_latency_seconds_bucket{{le=\"{}\"}} {cum}\n",
+                edge_us * 1e-6
+            ));
+            last_edge = edge_us;
+        }
+    }
+    let s_sum = snap.latency.summary();
+    out.push_str(&format!(
+        "kneerig_loop_latency_seconds_bucket{{le=\"+Inf\"}} {}\n",
+        s_sum.count
+    ));
+    out.push_str(&format!("kneerig_loop_latency_seconds_sum {}\n", snap.latency.sum_s()));
+    out.push_str(&format!("kneerig_loop_latency_seconds_count {}\n", s_sum.count));
+    ([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], out).into_response()
+}
+
+async fn openapi_json() -> Response {
+    axum::Json(crate::openapi::document()).into_response()
 }

@@ -61,6 +61,8 @@ pub enum EventKind {
     VivoFinished,
     /// A stop was requested (signal or API).
     StopRequested,
+    /// The e-stop was pressed (API).
+    EStop,
     /// A manual setpoint was accepted (`value` = N).
     ManualSetpoint,
     /// The backend failed; the run stopped.
@@ -84,6 +86,7 @@ impl EventKind {
                 | EventKind::BackendError
                 | EventKind::DeviceFault
                 | EventKind::Overrun
+                | EventKind::EStop
         )
     }
 }
@@ -151,7 +154,24 @@ pub const CHANNELS: &[(&str, &str)] = &[
     ("/events", "kneerig.Event"),
     ("/loop/timing", "kneerig.LoopTiming"),
     ("/sim/truth", "kneerig.SimTruth"),
+    // Derived by the recorder from the records above.
+    ("/tf", "foxglove.FrameTransform"),
+    ("/log", "foxglove.Log"),
+    ("/kinematics/tibiofemoral", "kneerig.JointKinematics"),
+    ("/kinematics/patellofemoral", "kneerig.JointKinematics"),
+    ("/kinematics/lowest_points", "kneerig.LowestPoints"),
 ];
+
+/// Index of `/tf` in [`CHANNELS`].
+pub const CH_TF: usize = 13;
+/// Index of `/log`.
+pub const CH_LOG: usize = 14;
+/// Index of `/kinematics/tibiofemoral`.
+pub const CH_TF_KIN: usize = 15;
+/// Index of `/kinematics/patellofemoral`.
+pub const CH_PF_KIN: usize = 16;
+/// Index of `/kinematics/lowest_points`.
+pub const CH_LOWEST: usize = 17;
 
 impl Record {
     /// Index into [`CHANNELS`] and the record's rig time (µs).
@@ -223,8 +243,7 @@ pub fn json_schema(name: &str) -> serde_json::Value {
         ("si_mm", num.clone()),
     ]);
     let body = json!({"type": "string", "enum": ["femur", "tibia", "patella"]});
-    let state =
-        json!({"type": "string", "enum": ["preload", "running", "unloading", "done", "manual", "stopped", "error"]});
+    let state = json!({"type": "string", "enum": ["preload", "running", "unloading", "done", "manual", "stopped", "error", "estopped"]});
     let mut schema = match name {
         "kneerig.QuadLoadSample" => obj(&[("seq", int.clone()), ("t_us", int.clone()), ("force_n", num.clone())]),
         "kneerig.PfLoadSample" => obj(&[
@@ -323,6 +342,57 @@ pub fn json_schema(name: &str) -> serde_json::Value {
             ("tf_contact_n", json!({"type": "array", "items": num})),
             ("flexion_deg", num.clone()),
             ("carriage_mm", num.clone()),
+        ]),
+        "foxglove.FrameTransform" => {
+            let time = obj(&[("sec", int.clone()), ("nsec", int.clone())]);
+            obj(&[
+                ("timestamp", time),
+                ("parent_frame_id", json!({"type": "string"})),
+                ("child_frame_id", json!({"type": "string"})),
+                (
+                    "translation",
+                    obj(&[("x", num.clone()), ("y", num.clone()), ("z", num.clone())]),
+                ),
+                (
+                    "rotation",
+                    obj(&[
+                        ("x", num.clone()),
+                        ("y", num.clone()),
+                        ("z", num.clone()),
+                        ("w", num.clone()),
+                    ]),
+                ),
+            ])
+        }
+        "foxglove.Log" => {
+            let time = obj(&[("sec", int.clone()), ("nsec", int.clone())]);
+            obj(&[
+                ("timestamp", time),
+                ("level", json!({"type": "integer", "enum": [0, 1, 2, 3, 4, 5]})),
+                ("message", json!({"type": "string"})),
+                ("name", json!({"type": "string"})),
+                ("file", json!({"type": "string"})),
+                ("line", int.clone()),
+            ])
+        }
+        "kneerig.JointKinematics" => obj(&[
+            ("t_us", int.clone()),
+            ("frame", int.clone()),
+            ("body", json!({"type": "string"})),
+            ("relative_to", json!({"type": "string"})),
+            ("coords", coords),
+        ]),
+        "kneerig.LowestPoints" => obj(&[
+            ("t_us", int.clone()),
+            ("frame", int.clone()),
+            (
+                "medial_mm",
+                json!({"type": "array", "items": num, "minItems": 3, "maxItems": 3}),
+            ),
+            (
+                "lateral_mm",
+                json!({"type": "array", "items": num, "minItems": 3, "maxItems": 3}),
+            ),
         ]),
         _ => json!({"type": "object"}),
     };

@@ -9,6 +9,8 @@
 //! The file is finished when the loop's end of the queue goes away,
 //! whichever way the loop ended.
 
+use crate::derived::Deriver;
+use crate::kinematics::CondyleParams;
 use crate::record::{CHANNELS, Record, json_schema};
 use mcap::records::MessageHeader;
 use mcap::{Compression, WriteOptions};
@@ -19,7 +21,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::thread::JoinHandle;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// A recorder failure.
 #[derive(Debug, thiserror::Error)]
@@ -152,14 +154,42 @@ impl Recorder {
     }
 }
 
+/// How a recording is written.
+#[derive(Debug, Clone, Copy)]
+pub struct RecorderOptions {
+    /// Queue capacity (records).
+    pub capacity: usize,
+    /// zstd level of the chunks.
+    pub zstd_level: u32,
+    /// Whether the loop waits for room (lockstep) instead of dropping.
+    pub blocking: bool,
+    /// Condyle geometry for the derived lowest points.
+    pub condyles: CondyleParams,
+}
+
+impl Default for RecorderOptions {
+    fn default() -> Self {
+        RecorderOptions {
+            capacity: 1 << 16,
+            zstd_level: 1,
+            blocking: true,
+            condyles: CondyleParams::default(),
+        }
+    }
+}
+
+/// Flush a chunk to disk at least this often, so a crash loses at most this
+/// much of the run.
+const FLUSH_EVERY: Duration = Duration::from_secs(1);
+
 /// Create the file at `path` and start recording into it.
-pub fn start(
-    path: &Path,
-    meta: RunMetadata,
-    capacity: usize,
-    zstd_level: u32,
-    blocking: bool,
-) -> Result<(RecordSink, Recorder), RecorderError> {
+pub fn start(path: &Path, meta: RunMetadata, opts: RecorderOptions) -> Result<(RecordSink, Recorder), RecorderError> {
+    let RecorderOptions {
+        capacity,
+        zstd_level,
+        blocking,
+        condyles,
+    } = opts;
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(|source| RecorderError::Create {
             path: path.to_path_buf(),
@@ -180,7 +210,7 @@ pub fn start(
         .chunk_size(Some(1 << 20))
         .profile("kneerig")
         .library(concat!("kneerig ", env!("CARGO_PKG_VERSION")))
-        .create(BufWriter::with_capacity(1 << 20, file))
+        .create(BufWriter::with_capacity(1 << 16, file))
         .map_err(mcap_err)?;
     let mut ids = Vec::with_capacity(CHANNELS.len());
     for (topic, schema) in CHANNELS {
@@ -215,40 +245,47 @@ pub fn start(
                 path: p.clone(),
                 source,
             };
-            let mut seq = vec![0u32; CHANNELS.len()];
             let mut buf = Vec::with_capacity(1024);
-            let mut first_error = None;
+            let mut out = Out {
+                seq: vec![0u32; CHANNELS.len()],
+                ids,
+                counters: c,
+                first_error: None,
+            };
+            let mut deriver = Deriver::new(condyles);
+            let mut derived = Vec::new();
+            let mut last_flush = Instant::now();
             loop {
-                let mut drained = 0;
+                let mut drained = 0u64;
                 while let Ok(r) = consumer.pop() {
                     drained += 1;
                     let (ch, t_us) = r.channel();
                     if let Record::Event(e) = &r {
                         log_event(e);
                     }
-                    seq[ch] = seq[ch].wrapping_add(1);
-                    let header = MessageHeader {
-                        channel_id: ids[ch],
-                        sequence: seq[ch],
-                        log_time: t_us * 1000,
-                        publish_time: t_us * 1000,
-                    };
-                    let result = r
-                        .write_json(&mut buf)
-                        .map_err(|e| mcap::McapError::Io(std::io::Error::other(e)))
-                        .and_then(|()| w.write_to_known_channel(&header, &buf));
-                    match result {
-                        Ok(()) => {
-                            c.written.fetch_add(1, Ordering::Relaxed);
-                        }
-                        Err(e) => {
-                            c.errors.fetch_add(1, Ordering::Relaxed);
-                            if first_error.is_none() {
-                                tracing::error!(error = %e, "recording write failed; later records may be lost");
-                                first_error = Some(e);
-                            }
+                    match r.write_json(&mut buf) {
+                        Ok(()) => out.write(&mut w, ch, t_us, &buf),
+                        Err(e) => out.fail(mcap::McapError::Io(std::io::Error::other(e))),
+                    }
+                    deriver.derive(&r, &mut |ch, t, v| derived.push((ch, t, v)));
+                    for (ch, t, v) in derived.drain(..) {
+                        buf.clear();
+                        match serde_json::to_writer(&mut buf, &v) {
+                            Ok(()) => out.write(&mut w, ch, t, &buf),
+                            Err(e) => out.fail(mcap::McapError::Io(std::io::Error::other(e))),
                         }
                     }
+                    if drained.is_multiple_of(4096) && last_flush.elapsed() >= FLUSH_EVERY {
+                        break;
+                    }
+                }
+                if last_flush.elapsed() >= FLUSH_EVERY {
+                    // Close the chunk and put it on disk: a crash after this
+                    // loses at most the next second of the run.
+                    if let Err(e) = w.flush() {
+                        out.fail(e);
+                    }
+                    last_flush = Instant::now();
                 }
                 if drained == 0 {
                     if consumer.is_abandoned() && consumer.is_empty() {
@@ -257,6 +294,8 @@ pub fn start(
                     std::thread::sleep(Duration::from_micros(500));
                 }
             }
+            let ids = out.ids;
+            let first_error = out.first_error;
             let summary = w.finish().map_err(mcap_err)?;
             if let Some(e) = first_error {
                 return Err(mcap_err(e));
@@ -294,6 +333,40 @@ pub fn start(
             counters,
         },
     ))
+}
+
+/// Writes messages to known channels, counting and remembering failures.
+struct Out {
+    seq: Vec<u32>,
+    ids: Vec<u16>,
+    counters: Arc<RecorderCounters>,
+    first_error: Option<mcap::McapError>,
+}
+
+impl Out {
+    fn write<W: std::io::Write + std::io::Seek>(&mut self, w: &mut mcap::Writer<W>, ch: usize, t_us: u64, data: &[u8]) {
+        self.seq[ch] = self.seq[ch].wrapping_add(1);
+        let header = MessageHeader {
+            channel_id: self.ids[ch],
+            sequence: self.seq[ch],
+            log_time: t_us * 1000,
+            publish_time: t_us * 1000,
+        };
+        match w.write_to_known_channel(&header, data) {
+            Ok(()) => {
+                self.counters.written.fetch_add(1, Ordering::Relaxed);
+            }
+            Err(e) => self.fail(e),
+        }
+    }
+
+    fn fail(&mut self, e: mcap::McapError) {
+        self.counters.errors.fetch_add(1, Ordering::Relaxed);
+        if self.first_error.is_none() {
+            tracing::error!(error = %e, "recording write failed; later records may be lost");
+            self.first_error = Some(e);
+        }
+    }
 }
 
 /// The recorder is where loop events reach the log: the loop itself never

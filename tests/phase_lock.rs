@@ -64,7 +64,7 @@ fn missing_and_late_steps_are_detected_and_recorded() {
     };
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("flaky.mcap");
-    let (sink, rec) = recorder::start(&path, RunMetadata::default(), 1 << 16, 1, true).unwrap();
+    let (sink, rec) = recorder::start(&path, RunMetadata::default(), Default::default()).unwrap();
     let (status_in, mut status_out) = triple_buffer::triple_buffer(&LoopStatus::default());
     let (_tx, rx) = crossbeam_channel::bounded(4);
     let setup = LoopSetup {

@@ -34,6 +34,8 @@ pub enum LoopCommand {
     SetSetpoint(f64),
     /// Stop the run: actuator off now.
     Stop,
+    /// E-stop: actuator off now, the run ends e-stopped.
+    EStop,
 }
 
 /// Everything that shapes the loop.
@@ -253,6 +255,10 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
                     seq.stop(false);
                     event(sink, t_us, EventKind::StopRequested, seq.state(), 0.0);
                 }
+                LoopCommand::EStop => {
+                    seq.estop();
+                    event(sink, t_us, EventKind::EStop, seq.state(), 0.0);
+                }
             }
         }
         if !stop_seen && io.stop.load(Ordering::Relaxed) {
@@ -335,7 +341,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
         // A run ends once the drive confirms it is disabled (or after a
         // bounded wait, if it never answers), so the recording shows it.
         let ending = match state {
-            RunState::Stopped | RunState::Error => true,
+            RunState::Stopped | RunState::Error | RunState::Estopped => true,
             RunState::Done => !setup.stay_after_done || stop_seen,
             _ => false,
         };

@@ -31,6 +31,8 @@ pub enum RunState {
     Stopped,
     /// Stopped by a backend error; actuator disabled.
     Error,
+    /// Stopped by the e-stop; actuator disabled.
+    Estopped,
 }
 
 impl RunState {
@@ -44,6 +46,7 @@ impl RunState {
             RunState::Manual => "manual",
             RunState::Stopped => "stopped",
             RunState::Error => "error",
+            RunState::Estopped => "estopped",
         }
     }
 
@@ -57,7 +60,10 @@ impl RunState {
 
     /// Whether the run is over.
     pub fn is_terminal(self) -> bool {
-        matches!(self, RunState::Done | RunState::Stopped | RunState::Error)
+        matches!(
+            self,
+            RunState::Done | RunState::Stopped | RunState::Error | RunState::Estopped
+        )
     }
 }
 
@@ -127,6 +133,11 @@ impl Sequencer {
         }
     }
 
+    /// E-stop: the actuator goes off at this tick, whatever the state.
+    pub fn estop(&mut self) {
+        self.state = RunState::Estopped;
+    }
+
     fn ramp_toward(&mut self, target: f64, dt_s: f64) -> (f64, bool) {
         let step = self.ramp_n_per_s * dt_s;
         let d = target - self.setpoint;
@@ -164,7 +175,7 @@ impl Sequencer {
                     self.state = RunState::Done;
                 }
             }
-            RunState::Running | RunState::Done | RunState::Stopped | RunState::Error => {}
+            RunState::Running | RunState::Done | RunState::Stopped | RunState::Error | RunState::Estopped => {}
         }
         if self.state == RunState::Running {
             if phase.finished() {

@@ -15,6 +15,7 @@ pub const BUCKETS: usize = FINE + MID + COARSE + 1;
 pub struct LatencyHistogram {
     counts: [u32; BUCKETS],
     total: u64,
+    sum_ns: u64,
     max_ns: u64,
 }
 
@@ -23,6 +24,7 @@ impl Default for LatencyHistogram {
         LatencyHistogram {
             counts: [0; BUCKETS],
             total: 0,
+            sum_ns: 0,
             max_ns: 0,
         }
     }
@@ -74,7 +76,13 @@ impl LatencyHistogram {
         let b = bucket(latency_ns / 1000);
         self.counts[b] = self.counts[b].saturating_add(1);
         self.total += 1;
+        self.sum_ns = self.sum_ns.saturating_add(latency_ns);
         self.max_ns = self.max_ns.max(latency_ns);
+    }
+
+    /// Sum of all latencies (s).
+    pub fn sum_s(&self) -> f64 {
+        self.sum_ns as f64 * 1e-9
     }
 
     /// Bucket counts with their upper edges (µs), for Prometheus-style export.

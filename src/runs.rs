@@ -1,0 +1,290 @@
+//! The run manager of a paced daemon: at most one run at a time (backend,
+//! loop thread, recorder), started from the configured set of profiles,
+//! stopped on request, e-stopped, and reaped into a history of recent runs
+//! with their files once its loop has ended.
+
+use crate::config::LoadedConfig;
+use crate::control::runner::{self, LoopCommand, LoopIo, LoopReport};
+use crate::daemon::{self, DaemonError, RunOverrides, RunSummary};
+use crate::profile::LoadedProfile;
+use crate::recorder::{Recorder, RecorderCounters};
+use crate::status::{LoopStatus, StaticStatus};
+use serde::Serialize;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+
+/// Recent runs kept in the history.
+const HISTORY: usize = 50;
+
+/// What is known of a run.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunInfo {
+    /// Run id.
+    pub id: String,
+    /// Profile name.
+    pub profile: String,
+    /// Recording file.
+    pub recording: Option<String>,
+    /// Wall-clock start (RFC 3339).
+    pub started_at: String,
+    /// Run state when last looked at.
+    pub state: String,
+    /// The summary, once the run has ended.
+    pub summary: Option<RunSummary>,
+}
+
+/// Why a run cannot start or stop.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// A run is already active.
+    #[error("run {0} is active; stop it first")]
+    Busy(String),
+    /// The e-stop is latched.
+    #[error("the e-stop is latched; POST /api/v1/estop/reset first")]
+    EStopLatched,
+    /// No such profile in the configured set.
+    #[error("no profile named {name:?}; configured: {available:?}")]
+    UnknownProfile {
+        /// The name asked for.
+        name: String,
+        /// The names on offer.
+        available: Vec<String>,
+    },
+    /// No run is active.
+    #[error("no run is active")]
+    NoRun,
+    /// The run could not be built.
+    #[error(transparent)]
+    Daemon(#[from] DaemonError),
+}
+
+/// The view of a run the API reads: its status snapshot and facts.
+pub struct RunView {
+    /// Latest status.
+    pub status: Mutex<triple_buffer::Output<LoopStatus>>,
+    /// Facts fixed at start.
+    pub info: Arc<StaticStatus>,
+    /// Recorder counters.
+    pub counters: Arc<RecorderCounters>,
+    /// Command channel to the loop.
+    pub commands: crossbeam_channel::Sender<LoopCommand>,
+}
+
+impl RunView {
+    /// The latest snapshot.
+    pub fn snapshot(&self) -> LoopStatus {
+        *self.status.lock().unwrap_or_else(|e| e.into_inner()).read()
+    }
+}
+
+struct Active {
+    info: RunInfo,
+    view: Arc<RunView>,
+    handle: JoinHandle<LoopReport>,
+    recorder: Recorder,
+    ended: Arc<AtomicBool>,
+}
+
+#[derive(Default)]
+struct Inner {
+    active: Option<Active>,
+    last: Option<Arc<RunView>>,
+    history: Vec<RunInfo>,
+}
+
+/// The run manager.
+pub struct RunManager {
+    cfg: LoadedConfig,
+    overrides: RunOverrides,
+    profiles: Vec<LoadedProfile>,
+    stop: Arc<AtomicBool>,
+    estop: AtomicBool,
+    inner: Mutex<Inner>,
+}
+
+impl RunManager {
+    /// A manager over the profiles `cfg` offers; `stop` is the signal flag
+    /// every run's loop watches.
+    pub fn new(cfg: LoadedConfig, overrides: RunOverrides, stop: Arc<AtomicBool>) -> Result<Self, DaemonError> {
+        let profiles = daemon::load_profiles(&cfg)?;
+        Ok(RunManager {
+            cfg,
+            overrides,
+            profiles,
+            stop,
+            estop: AtomicBool::new(false),
+            inner: Mutex::default(),
+        })
+    }
+
+    fn lock(&self) -> MutexGuard<'_, Inner> {
+        self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// The config the daemon runs.
+    pub fn config(&self) -> &LoadedConfig {
+        &self.cfg
+    }
+
+    /// Names of the profiles on offer.
+    pub fn profile_names(&self) -> Vec<String> {
+        self.profiles.iter().map(|p| p.profile.name.clone()).collect()
+    }
+
+    /// Whether the e-stop is latched.
+    pub fn estop_latched(&self) -> bool {
+        self.estop.load(Ordering::SeqCst)
+    }
+
+    /// Start a run of `profile` (the configured default when `None`).
+    pub fn start(&self, profile: Option<&str>) -> Result<RunInfo, RunError> {
+        self.reap();
+        let mut inner = self.lock();
+        if let Some(a) = &inner.active {
+            return Err(RunError::Busy(a.info.id.clone()));
+        }
+        if self.estop_latched() {
+            return Err(RunError::EStopLatched);
+        }
+        let lp = match profile {
+            None => &self.profiles[0],
+            Some(name) => {
+                self.profiles
+                    .iter()
+                    .find(|p| p.profile.name == name)
+                    .ok_or_else(|| RunError::UnknownProfile {
+                        name: name.to_string(),
+                        available: self.profile_names(),
+                    })?
+            }
+        };
+        let p = daemon::prepare(&self.cfg, lp, &self.overrides)?;
+        let initial = LoopStatus {
+            state: p.setup.sequencer.state(),
+            ..LoopStatus::default()
+        };
+        let (status_in, status_out) = triple_buffer::triple_buffer(&initial);
+        let (cmd_tx, cmd_rx) = crossbeam_channel::bounded(64);
+        let io = LoopIo {
+            sink: p.sink,
+            status: status_in,
+            commands: cmd_rx,
+            stop: self.stop.clone(),
+            rt_report: p.info.rt.clone(),
+            latency_log: None,
+        };
+        let ended = Arc::new(AtomicBool::new(false));
+        let e = ended.clone();
+        let handle =
+            runner::spawn(p.backend, p.setup, io, move || e.store(true, Ordering::SeqCst)).map_err(|source| {
+                DaemonError::Io {
+                    what: "starting the loop thread".into(),
+                    source,
+                }
+            })?;
+        let view = Arc::new(RunView {
+            status: Mutex::new(status_out),
+            info: p.info.clone(),
+            counters: p.recorder.counters.clone(),
+            commands: cmd_tx,
+        });
+        let info = RunInfo {
+            id: p.run_id,
+            profile: lp.profile.name.clone(),
+            recording: p.info.recording_path.as_ref().map(|x| x.display().to_string()),
+            started_at: chrono::Utc::now().to_rfc3339(),
+            state: initial.state.name().to_string(),
+            summary: None,
+        };
+        tracing::info!(run = %info.id, profile = %info.profile, "run started");
+        inner.last = Some(view.clone());
+        inner.active = Some(Active {
+            info: info.clone(),
+            view,
+            handle,
+            recorder: p.recorder,
+            ended,
+        });
+        Ok(info)
+    }
+
+    /// Ask the active run to stop (actuator off at the next tick).
+    pub fn stop_current(&self) -> Result<String, RunError> {
+        let inner = self.lock();
+        let a = inner.active.as_ref().ok_or(RunError::NoRun)?;
+        let _ = a.view.commands.try_send(LoopCommand::Stop);
+        Ok(a.info.id.clone())
+    }
+
+    /// Latch the e-stop and stop the active run at once.
+    pub fn estop(&self) -> Option<String> {
+        self.estop.store(true, Ordering::SeqCst);
+        let inner = self.lock();
+        let a = inner.active.as_ref()?;
+        // The command queue is bounded; an e-stop must get through, so also
+        // raise the flag every loop watches if the queue is full.
+        if a.view.commands.try_send(LoopCommand::EStop).is_err() {
+            self.stop.store(true, Ordering::SeqCst);
+        }
+        tracing::warn!(run = %a.info.id, "E-STOP");
+        Some(a.info.id.clone())
+    }
+
+    /// Clear the e-stop latch; refused while a run is still active.
+    pub fn estop_reset(&self) -> Result<(), RunError> {
+        self.reap();
+        let inner = self.lock();
+        if let Some(a) = &inner.active {
+            return Err(RunError::Busy(a.info.id.clone()));
+        }
+        self.estop.store(false, Ordering::SeqCst);
+        tracing::info!("e-stop reset");
+        Ok(())
+    }
+
+    /// If the active run's loop has ended, finish its recording and move it
+    /// to the history; returns its summary.
+    pub fn reap(&self) -> Option<Result<RunSummary, DaemonError>> {
+        let mut inner = self.lock();
+        if !inner.active.as_ref().is_some_and(|a| a.ended.load(Ordering::SeqCst)) {
+            return None;
+        }
+        let a = inner.active.take()?;
+        let joined = a.handle.join();
+        let rec = a.recorder.finish();
+        let result = match joined {
+            Ok(report) => daemon::summarize(&report, rec, &a.view.info),
+            Err(_) => Err(DaemonError::Unsupported("the control loop thread panicked".into())),
+        };
+        let mut info = a.info;
+        if let Ok(s) = &result {
+            info.state = s.state.to_string();
+            info.summary = Some(s.clone());
+        }
+        inner.history.insert(0, info);
+        inner.history.truncate(HISTORY);
+        Some(result)
+    }
+
+    /// Whether a run is active.
+    pub fn active(&self) -> bool {
+        self.lock().active.is_some()
+    }
+
+    /// The view of the active run, or of the last one.
+    pub fn view(&self) -> Option<Arc<RunView>> {
+        self.lock().last.clone()
+    }
+
+    /// The active run (with its current state) and the recent ones.
+    pub fn runs(&self) -> (Option<RunInfo>, Vec<RunInfo>) {
+        let inner = self.lock();
+        let current = inner.active.as_ref().map(|a| {
+            let mut i = a.info.clone();
+            i.state = a.view.snapshot().state.name().to_string();
+            i
+        });
+        (current, inner.history.clone())
+    }
+}
