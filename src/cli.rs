@@ -28,6 +28,31 @@ pub enum Command {
         #[arg(long)]
         config: PathBuf,
     },
+    /// Print a recording's channels, message counts, time range and metadata.
+    Inspect {
+        /// The MCAP file.
+        file: PathBuf,
+        /// As one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write one CSV file per channel of a recording.
+    Export {
+        /// The MCAP file.
+        file: PathBuf,
+        /// Folder for the CSV files.
+        #[arg(long, value_name = "DIR")]
+        csv: PathBuf,
+    },
+    /// Rebuild a recording cut short by a crash or power loss, up to its last
+    /// complete chunk.
+    Recover {
+        /// The damaged MCAP file.
+        file: PathBuf,
+        /// Where to write the rebuilt file (default: FILE with `.recovered.mcap`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 /// `kneerig run`

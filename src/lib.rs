@@ -21,6 +21,7 @@ pub mod daemon;
 pub mod derived;
 pub mod http;
 pub mod kinematics;
+pub mod mcaptools;
 pub mod openapi;
 pub mod profile;
 pub mod record;

@@ -83,6 +83,68 @@ fn real_main() -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Inspect { file, json } => {
+            let i = kneerig::mcaptools::inspect(&file)?;
+            if json {
+                println!("{}", serde_json::to_string(&i)?);
+                return Ok(ExitCode::SUCCESS);
+            }
+            println!(
+                "{} ({} bytes){}",
+                i.path.display(),
+                i.bytes,
+                if i.finalised {
+                    ""
+                } else {
+                    "  NOT FINALISED: try `kneerig recover`"
+                }
+            );
+            if let Some((a, b)) = i.time_range_s {
+                println!("time range: {a:.3} s – {b:.3} s ({:.3} s)", b - a);
+            }
+            println!("{} messages on {} channels:", i.messages, i.channels.len());
+            for c in &i.channels {
+                println!(
+                    "  {:<28} {:>9}  {:<26} {:.3}–{:.3} s",
+                    c.topic,
+                    c.messages,
+                    c.schema,
+                    c.first_s.unwrap_or(0.0),
+                    c.last_s.unwrap_or(0.0)
+                );
+            }
+            for (name, kv) in &i.metadata {
+                println!("metadata {name}:");
+                for (k, v) in kv {
+                    println!("  {k} = {v}");
+                }
+            }
+            if !i.attachments.is_empty() {
+                println!("attachments: {}", i.attachments.join(", "));
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Export { file, csv } => {
+            let files = kneerig::mcaptools::export_csv(&file, &csv)?;
+            for (p, rows) in files {
+                println!("{} ({rows} rows)", p.display());
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Recover { file, out } => {
+            let out = out.unwrap_or_else(|| file.with_extension("recovered.mcap"));
+            let r = kneerig::mcaptools::recover(&file, &out)?;
+            println!(
+                "recovered {} messages up to {:.3} s into {}{}",
+                r.messages,
+                r.last_time_s.unwrap_or(0.0),
+                r.out.display(),
+                r.stopped_at
+                    .map(|s| format!(" (the file ends damaged: {s})"))
+                    .unwrap_or_default()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Check { config } => {
             let cfg = LoadedConfig::load(&config)?;
             let profile = LoadedProfile::load(&cfg.profile_path())?;

@@ -2,6 +2,8 @@
 //! read back the real MCAP recordings.
 #![allow(dead_code)]
 
+pub mod daemon;
+
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
