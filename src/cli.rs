@@ -85,6 +85,32 @@ pub enum BenchCommand {
     /// Wake-up latency of the real loop thread against the simulated rig at
     /// a fixed period, and the lockstep real-time factor of the DKB.
     Loop(BenchLoopArgs),
+    /// Load test of the API on loopback (bounded in count and time): GET
+    /// /status and GET /stream while a paced simulated run goes on.
+    Http(BenchHttpArgs),
+}
+
+/// `kneerig bench http`
+#[derive(Debug, Args)]
+pub struct BenchHttpArgs {
+    /// Config of the paced run the daemon serves during the test.
+    #[arg(long, default_value = "configs/sim-dkb.toml")]
+    pub config: PathBuf,
+    /// How long to load the API (s).
+    #[arg(long, default_value_t = 10.0)]
+    pub seconds: f64,
+    /// Concurrent GET /status clients.
+    #[arg(long, default_value_t = 4)]
+    pub clients: usize,
+    /// Concurrent GET /stream clients (decimation 1: 100 events/s each).
+    #[arg(long, default_value_t = 2)]
+    pub streams: usize,
+    /// Stop after this many status requests in all.
+    #[arg(long, default_value_t = 200_000)]
+    pub max_requests: u64,
+    /// Print the results as one JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `kneerig bench loop`

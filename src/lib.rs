@@ -14,6 +14,7 @@
 
 pub mod backend;
 pub mod bench;
+pub mod bench_http;
 pub mod cli;
 pub mod config;
 pub mod control;

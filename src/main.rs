@@ -83,6 +83,28 @@ fn real_main() -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Bench(BenchCommand::Http(args)) => {
+            let r = kneerig::bench_http::bench_http(&args)?;
+            if args.json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                println!(
+                    "GET /status: {} requests in {:.1} s ({:.0}/s), p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms, {} errors",
+                    r.status_requests,
+                    r.seconds,
+                    r.status_rate_per_s,
+                    r.status_p50_ms,
+                    r.status_p99_ms,
+                    r.status_max_ms,
+                    r.status_errors
+                );
+                println!(
+                    "GET /stream: {} events; loop overruns {}, recorder drops {}",
+                    r.stream_events, r.loop_overruns, r.recorder_dropped
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Inspect { file, json } => {
             let i = kneerig::mcaptools::inspect(&file)?;
             if json {
