@@ -64,6 +64,9 @@ pub enum BackendKind {
     /// The in-process simulated rig of `sim-backend`.
     #[default]
     Sim,
+    /// The physical rig (or the rig emulator) over CAN and serial links,
+    /// configured in `[hardware]`.
+    Hardware,
 }
 
 impl BackendKind {
@@ -71,6 +74,7 @@ impl BackendKind {
     pub fn name(self) -> &'static str {
         match self {
             BackendKind::Sim => "sim",
+            BackendKind::Hardware => "hardware",
         }
     }
 }
@@ -278,6 +282,8 @@ pub struct Config {
     pub recording: RecordingSection,
     /// `[sim]`: parameters of the simulated rig.
     pub sim: RigParams,
+    /// `[hardware]`: the physical rig's links (hardware backend, emulator).
+    pub hardware: crate::hardware::config::HardwareSection,
 }
 
 /// A configuration with where it came from.
@@ -376,6 +382,9 @@ impl LoadedConfig {
         }
         if let Err(sim_backend::ParamError::OutOfRange { key, value, reason }) = c.sim.validate() {
             return Err(self.invalid(key, value, reason));
+        }
+        if let Err((key, value, reason)) = c.hardware.validate() {
+            return Err(self.invalid(&key, value, reason));
         }
         Ok(())
     }

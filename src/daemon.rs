@@ -41,6 +41,14 @@ pub enum DaemonError {
     /// The run cannot be done as asked.
     #[error("{0}")]
     Unsupported(String),
+    /// The hardware could not be brought up.
+    #[error("{file}: hardware bring-up failed: {source}")]
+    Hardware {
+        /// The config file.
+        file: PathBuf,
+        /// What failed.
+        source: crate::hardware::HardwareError,
+    },
     /// An I/O failure (listener, signals, threads).
     #[error("{what}: {source}")]
     Io {
@@ -124,6 +132,14 @@ pub fn make_backend(
                     source,
                 }
             })?;
+            Ok(Box::new(b))
+        }
+        BackendKind::Hardware => {
+            let b = crate::hardware::backend::HardwareBackend::connect(&cfg.config.hardware, cfg.config.loop_.period_us)
+                .map_err(|source| DaemonError::Hardware {
+                    file: cfg.path.clone(),
+                    source,
+                })?;
             Ok(Box::new(b))
         }
     }

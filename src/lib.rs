@@ -8,7 +8,8 @@
 //!
 //! Layout: [`config`] and [`profile`] (what to run), [`backend`] (the rig),
 //! [`control`] (PID, phase lock, sequencer, the real-time loop), [`rt`]
-//! (scheduling, clocks, latency), [`record`] and [`recorder`] (MCAP),
+//! (scheduling, clocks, latency), [`hardware`] (the physical rig's links
+//! and the rig emulator), [`record`] and [`recorder`] (MCAP),
 //! [`status`] and [`http`] (the API), [`daemon`] (wiring), [`bench`], and
 //! [`cli`].
 
@@ -18,6 +19,7 @@ pub mod cli;
 pub mod config;
 pub mod control;
 pub mod daemon;
+pub mod hardware;
 pub mod http;
 pub mod profile;
 pub mod record;

@@ -9,7 +9,10 @@
 //! lockstep the loop's tick is what advances simulated time); a hardware
 //! backend drains what its I/O threads received.
 
+pub mod link;
 pub mod sim;
+
+pub use link::LinkStats;
 
 use firmware_protocol::{
     ActuatorCommand, DeviceFault, DriveFeedback, PfLoadSample, QuadLoadSample, TrackerFrame, VivoState, VivoStep,
@@ -108,6 +111,11 @@ pub trait RigBackend: Send {
 
     /// Model-only truths, for a simulated backend.
     fn truth(&self) -> Option<Truth> {
+        None
+    }
+
+    /// Link statistics, for a backend with device links.
+    fn link_stats(&self) -> Option<LinkStats> {
         None
     }
 

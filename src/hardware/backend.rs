@@ -1,0 +1,417 @@
+//! The hardware backend: the rig's devices behind the `RigBackend` trait.
+//!
+//! [`HardwareBackend::connect`] does the whole bring-up before the loop
+//! starts (CAN transport, NMT, PDO mapping by SDO, CiA 402 to *switched
+//! on*, serial handshakes). During the run every link has its own I/O
+//! threads; [`RigBackend::sync`] only drains bounded queues, and
+//! [`RigBackend::command`] only queues RPDO1 and the SYNC. Reactions (see
+//! `docs/hardware.md`): a drive EMCY or a fault in the statusword, a lost
+//! heartbeat, the drive leaving NMT operational, or a link going down each
+//! surface as a `RigEvent::Fault` and end the run with one backend error
+//! (the loop then disables the actuator); CRC and framing errors on the
+//! serial links are counted, reported as link faults, and the run goes on.
+
+use super::HardwareError;
+use super::can::cannelloni::CannelloniTcp;
+use super::can::socketcan::SocketCan;
+use super::can::{CanBus, CanTransport};
+use super::canopen::{BringUpStep, BusState, Master, MasterTimeouts, Seen, run_controlword};
+use super::config::{CanTransportKind, HardwareSection};
+use super::serial::{LinkKind, SerialItem, SerialLink};
+use super::{HEARTBEAT_LOST_CODE, STATUSWORD_FAULT_CODE, link_fault};
+use crate::backend::link::{CanLinkStats, LinkStats, SerialLinkStats};
+use crate::backend::{BackendError, BackendInfo, RigBackend, RigEvent};
+use crate::rt::clock::monotonic_ns;
+use firmware_protocol::can::{self, NmtCommand, NmtState, error_register};
+use firmware_protocol::cia402::{Command, State};
+use firmware_protocol::pdo::{DriveScaling, DriveTpdo1};
+use firmware_protocol::{ActuatorCommand, DeviceFault, FaultSource};
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Lat {
+    max_ns: u64,
+    sum_ns: u64,
+    n: u64,
+}
+
+impl Lat {
+    fn add(&mut self, ns: u64) {
+        self.max_ns = self.max_ns.max(ns);
+        self.sum_ns += ns;
+        self.n += 1;
+    }
+    fn max_us(&self) -> u64 {
+        self.max_ns / 1000
+    }
+    fn mean_us(&self) -> u64 {
+        self.sum_ns.checked_div(self.n).unwrap_or(0) / 1000
+    }
+}
+
+/// The physical rig (or the rig emulator) behind the backend trait.
+pub struct HardwareBackend {
+    bus: CanBus,
+    bus_state: BusState,
+    scaling: DriveScaling,
+    daq: Option<SerialLink>,
+    tracker: Option<SerialLink>,
+    period_us: u64,
+    heartbeat_timeout_ns: u64,
+    sync_catch_up: bool,
+    syncs_sent: u64,
+    want_enabled: bool,
+    last_cw: u16,
+    quick_stop: bool,
+    pending_error: Option<BackendError>,
+    failed: bool,
+    fault_reported: bool,
+    heartbeat_lost: bool,
+    last_emcy_code: u16,
+    pending_tpdo1: Option<DriveTpdo1>,
+    daq_lat: Lat,
+    tracker_lat: Lat,
+    rtt: Lat,
+    bringup: Vec<BringUpStep>,
+}
+
+impl std::fmt::Debug for HardwareBackend {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HardwareBackend").field("bus", &self.bus).finish_non_exhaustive()
+    }
+}
+
+/// Open the configured CAN transport.
+pub fn open_transport(cfg: &HardwareSection) -> Result<Box<dyn CanTransport>, HardwareError> {
+    let c = &cfg.can;
+    match c.transport {
+        CanTransportKind::Cannelloni => {
+            let t = CannelloniTcp::connect(c.gateway, Duration::from_millis(c.connect_timeout_ms))
+                .map_err(|e| HardwareError::Can(format!("cannelloni gateway {}: {e}", c.gateway)))?;
+            Ok(Box::new(t))
+        }
+        CanTransportKind::Socketcan => {
+            let t = SocketCan::open(&c.interface).map_err(|e| {
+                if super::can::socketcan::is_unavailable(&e) {
+                    HardwareError::Can(format!(
+                        "SocketCAN interface {}: {e} (no AF_CAN in this kernel, or no such interface)",
+                        c.interface
+                    ))
+                } else {
+                    HardwareError::Can(format!("SocketCAN interface {}: {e}", c.interface))
+                }
+            })?;
+            Ok(Box::new(t))
+        }
+    }
+}
+
+impl HardwareBackend {
+    /// Bring the rig up: CAN, drive (to *switched on*), serial links.
+    pub fn connect(cfg: &HardwareSection, period_us: u32) -> Result<Self, HardwareError> {
+        let transport = open_transport(cfg)?;
+        tracing::info!(link = %transport.describe(), bitrate = cfg.can.bitrate, "CAN transport open");
+        let bus = CanBus::start(transport, cfg.can.queue_capacity).map_err(|e| HardwareError::Can(e.to_string()))?;
+        let d = &cfg.drive;
+        let mut master = Master::new(
+            &bus,
+            d.node,
+            MasterTimeouts {
+                sdo: Duration::from_millis(d.sdo_timeout_ms),
+                step: Duration::from_millis(d.step_timeout_ms),
+            },
+        );
+        master.bring_up(d.mode, d.heartbeat_ms, d.reset_on_start)?;
+        let bus_state = master.state;
+        let bringup = std::mem::take(&mut master.log);
+        let daq = if cfg.daq.enabled {
+            Some(SerialLink::open(LinkKind::Daq, &cfg.daq, cfg.calibration)?)
+        } else {
+            None
+        };
+        let tracker = if cfg.tracker.enabled {
+            Some(SerialLink::open(LinkKind::Tracker, &cfg.tracker, cfg.calibration)?)
+        } else {
+            None
+        };
+        Ok(HardwareBackend {
+            bus,
+            bus_state,
+            scaling: d.scaling.into(),
+            daq,
+            tracker,
+            period_us: period_us.max(1) as u64,
+            heartbeat_timeout_ns: d.heartbeat_timeout_ms * 1_000_000,
+            sync_catch_up: d.sync_catch_up,
+            syncs_sent: 0,
+            want_enabled: false,
+            last_cw: Command::SwitchOn.controlword(),
+            quick_stop: false,
+            pending_error: None,
+            failed: false,
+            fault_reported: false,
+            heartbeat_lost: false,
+            last_emcy_code: 0,
+            pending_tpdo1: None,
+            daq_lat: Lat::default(),
+            tracker_lat: Lat::default(),
+            rtt: Lat::default(),
+            bringup,
+        })
+    }
+
+    /// What the bring-up did, in order.
+    pub fn bringup_log(&self) -> &[BringUpStep] {
+        &self.bringup
+    }
+
+    fn fail(&mut self, e: BackendError) {
+        if !self.failed {
+            self.failed = true;
+            self.pending_error = Some(e);
+        }
+    }
+
+    fn drain_serial(link: &Option<SerialLink>, lat: &mut Lat, t_us: u64, now: u64, sink: &mut dyn FnMut(RigEvent)) {
+        let Some(l) = link else { return };
+        while let Ok(SerialItem { mut event, at_ns }) = l.rx.try_recv() {
+            lat.add(now.saturating_sub(at_ns));
+            if let RigEvent::Fault(f) = &mut event
+                && f.t_us == 0
+            {
+                f.t_us = t_us;
+            }
+            sink(event);
+        }
+    }
+}
+
+impl RigBackend for HardwareBackend {
+    fn info(&self) -> BackendInfo {
+        BackendInfo {
+            name: "hardware",
+            lockstep: false,
+        }
+    }
+
+    fn sync(&mut self, t_us: u64, sink: &mut dyn FnMut(RigEvent)) -> Result<(), BackendError> {
+        let now = monotonic_ns();
+        Self::drain_serial(&self.daq, &mut self.daq_lat, t_us, now, sink);
+        Self::drain_serial(&self.tracker, &mut self.tracker_lat, t_us, now, sink);
+        let last_sync_ns = self.bus.counters.last_sync_ns.load(Ordering::Relaxed);
+        while let Some(rx) = self.bus.try_recv() {
+            match self.bus_state.observe(&rx) {
+                Seen::Tpdo1(p) => {
+                    if last_sync_ns != 0 {
+                        self.rtt.add(rx.at_ns.saturating_sub(last_sync_ns));
+                    }
+                    self.pending_tpdo1 = Some(p);
+                }
+                Seen::Tpdo2(p2) => {
+                    if let Some(p1) = self.pending_tpdo1.take() {
+                        sink(RigEvent::Drive(self.scaling.feedback(t_us, &p1, &p2)));
+                        if State::from_statusword(p1.statusword).is_some_and(|s| s.is_fault()) && !self.fault_reported {
+                            self.fault_reported = true;
+                            if self.last_emcy_code == 0 {
+                                sink(RigEvent::Fault(DeviceFault {
+                                    t_us,
+                                    source: FaultSource::Drive,
+                                    code: STATUSWORD_FAULT_CODE,
+                                    register: error_register::GENERIC,
+                                }));
+                            }
+                            self.fail(BackendError::Link {
+                                device: "drive",
+                                reason: format!("drive in fault (statusword 0x{:04X})", p1.statusword),
+                            });
+                        }
+                    }
+                }
+                Seen::Emcy(e) => {
+                    sink(RigEvent::Fault(e.to_fault(FaultSource::Drive, t_us)));
+                    if !e.is_reset() {
+                        self.last_emcy_code = e.error_code;
+                        self.fault_reported = true;
+                        self.fail(BackendError::Link {
+                            device: "drive",
+                            reason: format!("EMCY 0x{:04X} ({})", e.error_code, e.class()),
+                        });
+                    }
+                }
+                Seen::Heartbeat(s) => {
+                    if s != NmtState::Operational {
+                        self.fail(BackendError::Link {
+                            device: "drive",
+                            reason: format!("drive left NMT operational (heartbeat: {})", s.name()),
+                        });
+                    }
+                }
+                Seen::Sdo(_) | Seen::Other => {}
+            }
+        }
+        let hb_age = now.saturating_sub(self.bus_state.last_heartbeat_ns);
+        if !self.heartbeat_lost && hb_age > self.heartbeat_timeout_ns {
+            self.heartbeat_lost = true;
+            self.quick_stop = true;
+            sink(RigEvent::Fault(DeviceFault {
+                t_us,
+                source: FaultSource::Drive,
+                code: HEARTBEAT_LOST_CODE,
+                register: error_register::COMMUNICATION,
+            }));
+            self.fail(BackendError::Link {
+                device: "drive",
+                reason: format!(
+                    "heartbeat lost: none for {} ms (timeout {} ms)",
+                    hb_age / 1_000_000,
+                    self.heartbeat_timeout_ns / 1_000_000
+                ),
+            });
+        }
+        if !self.failed {
+            if let Some(reason) = self.bus.failure() {
+                sink(RigEvent::Fault(DeviceFault {
+                    t_us,
+                    source: FaultSource::Link,
+                    code: link_fault::CAN | link_fault::DOWN,
+                    register: error_register::COMMUNICATION,
+                }));
+                self.fail(BackendError::Link { device: "CAN", reason });
+            }
+            for l in [&self.daq, &self.tracker].into_iter().flatten() {
+                if l.is_down() && !self.failed {
+                    let base = match l.kind() {
+                        LinkKind::Daq => link_fault::DAQ,
+                        LinkKind::Tracker => link_fault::TRACKER,
+                    };
+                    sink(RigEvent::Fault(DeviceFault {
+                        t_us,
+                        source: FaultSource::Link,
+                        code: base | link_fault::DOWN,
+                        register: error_register::COMMUNICATION,
+                    }));
+                    self.failed = true;
+                    self.pending_error = Some(BackendError::Link {
+                        device: l.kind().name(),
+                        reason: "serial link closed".into(),
+                    });
+                }
+            }
+        }
+        match self.pending_error.take() {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+
+    fn command(&mut self, cmd: &ActuatorCommand) -> Result<(), BackendError> {
+        let state = self.bus_state.cia402();
+        let cw = if self.quick_stop {
+            self.quick_stop = false;
+            Command::QuickStop.controlword()
+        } else {
+            run_controlword(state, self.want_enabled, self.last_cw)
+        };
+        self.last_cw = cw;
+        let moving = self.want_enabled && state == Some(State::OperationEnabled);
+        let mut c = *cmd;
+        if !moving {
+            c.velocity_mm_s = 0.0;
+        }
+        let node = self.bus_state.node;
+        if let Ok(f) = self.scaling.rpdo1(&c, cw).encode(node) {
+            self.bus.send(f);
+        }
+        let tick = cmd.t_us / self.period_us;
+        let due = tick + 1;
+        let n = if self.sync_catch_up {
+            due.saturating_sub(self.syncs_sent).clamp(1, 200)
+        } else {
+            1
+        };
+        for _ in 0..n {
+            self.bus.send(can::sync(None));
+        }
+        self.syncs_sent += n;
+        Ok(())
+    }
+
+    fn set_enabled(&mut self, enabled: bool) -> Result<(), BackendError> {
+        self.want_enabled = enabled;
+        Ok(())
+    }
+
+    fn link_stats(&self) -> Option<LinkStats> {
+        let c = &self.bus.counters;
+        let serial = |l: &Option<SerialLink>, lat: &Lat| match l {
+            Some(l) => SerialLinkStats {
+                latency_max_us: lat.max_us(),
+                latency_mean_us: lat.mean_us(),
+                ..l.counters.snapshot()
+            },
+            None => SerialLinkStats::default(),
+        };
+        let b = &self.bus_state;
+        Some(LinkStats {
+            can: CanLinkStats {
+                frames_rx: c.rx.load(Ordering::Relaxed),
+                frames_tx: c.tx.load(Ordering::Relaxed),
+                queue_dropped: c.dropped.load(Ordering::Relaxed),
+                rx_errors: b.rx_errors,
+                syncs: self.syncs_sent,
+                tpdo1: b.tpdo1_count,
+                tpdo2: b.tpdo2_count,
+                heartbeats: b.heartbeats,
+                heartbeat_age_ms: monotonic_ns().saturating_sub(b.last_heartbeat_ns) / 1_000_000,
+                heartbeat_lost: self.heartbeat_lost,
+                emcy: b.emcy_count,
+                last_emcy_code: self.last_emcy_code,
+                statusword: b.tpdo1.map_or(0, |p| p.statusword),
+                sync_rtt_max_us: self.rtt.max_us(),
+                sync_rtt_mean_us: self.rtt.mean_us(),
+            },
+            daq: serial(&self.daq, &self.daq_lat),
+            tracker: serial(&self.tracker, &self.tracker_lat),
+        })
+    }
+
+    fn shutdown(&mut self) -> Result<(), BackendError> {
+        // Disable the drive and wait (bounded) for the statusword to say so.
+        self.want_enabled = false;
+        let node = self.bus_state.node;
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_millis(500) {
+            let cw = run_controlword(self.bus_state.cia402(), false, self.last_cw);
+            self.last_cw = cw;
+            let cmd = ActuatorCommand::default();
+            if let Ok(f) = self.scaling.rpdo1(&cmd, cw).encode(node) {
+                self.bus.send(f);
+            }
+            self.bus.send(can::sync(None));
+            self.syncs_sent += 1;
+            std::thread::sleep(Duration::from_millis(self.period_us.div_ceil(1000).max(1)));
+            while let Some(rx) = self.bus.try_recv() {
+                self.bus_state.observe(&rx);
+            }
+            let enabled = self.bus_state.cia402().is_some_and(|s| {
+                matches!(s, State::OperationEnabled | State::QuickStopActive)
+            });
+            if !enabled || self.bus.failure().is_some() {
+                break;
+            }
+        }
+        tracing::info!(statusword = format!("0x{:04X}", self.bus_state.tpdo1.map_or(0, |p| p.statusword)), "drive disabled; NMT pre-operational");
+        if let Ok(f) = can::nmt(NmtCommand::PreOperational, node) {
+            self.bus.send(f);
+        }
+        if let Some(l) = self.daq.as_mut() {
+            l.close();
+        }
+        if let Some(l) = self.tracker.as_mut() {
+            l.close();
+        }
+        self.bus.close();
+        Ok(())
+    }
+}

@@ -1,0 +1,340 @@
+//! The CANopen master for the quadriceps drive: NMT, SDO expedited
+//! read/write (aborts as readable errors), PDO mapping by SDO, the CiA 402
+//! bring-up driven from the statusword (blocking, before the loop starts),
+//! and [`BusState`], the per-frame bookkeeping (heartbeat consumer, EMCY,
+//! TPDOs) the loop runs without blocking.
+
+use super::HardwareError;
+use super::can::{CanBus, RxFrame};
+use firmware_protocol::can::{self, CanFrame, CobKind, Emcy, NmtCommand, NmtState, classify};
+use firmware_protocol::cia402::{self, BringUp, State};
+use firmware_protocol::pdo::{DriveTpdo1, DriveTpdo2, drive_pdo_config};
+use firmware_protocol::sdo::{ObjectAddr, SdoData, SdoRequest, SdoResponse};
+use firmware_protocol::{DriveMode, od};
+use std::time::{Duration, Instant};
+
+/// What the master knows of the drive from the frames it received.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct BusState {
+    /// Drive node id.
+    pub node: u8,
+    /// Last heartbeat reception (ns, monotonic); 0 = none yet.
+    pub last_heartbeat_ns: u64,
+    /// NMT state from the last heartbeat.
+    pub nmt: Option<NmtState>,
+    /// Heartbeats received.
+    pub heartbeats: u64,
+    /// Last TPDO1.
+    pub tpdo1: Option<DriveTpdo1>,
+    /// Last TPDO2.
+    pub tpdo2: Option<DriveTpdo2>,
+    /// TPDO1 received.
+    pub tpdo1_count: u64,
+    /// TPDO2 received.
+    pub tpdo2_count: u64,
+    /// EMCYs received.
+    pub emcy_count: u64,
+    /// Frames that were not expected or did not decode.
+    pub rx_errors: u64,
+}
+
+/// What one received frame was.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Seen {
+    /// Drive TPDO1 (statusword, position).
+    Tpdo1(DriveTpdo1),
+    /// Drive TPDO2 (velocity, torque).
+    Tpdo2(DriveTpdo2),
+    /// Drive EMCY.
+    Emcy(Emcy),
+    /// Drive heartbeat.
+    Heartbeat(NmtState),
+    /// An SDO response from the drive.
+    Sdo(SdoResponse),
+    /// Anything else.
+    Other,
+}
+
+impl BusState {
+    /// Bookkeeping for a drive at `node`.
+    pub fn new(node: u8) -> Self {
+        BusState {
+            node,
+            ..Default::default()
+        }
+    }
+
+    /// Take one received frame.
+    pub fn observe(&mut self, rx: &RxFrame) -> Seen {
+        let f = &rx.frame;
+        let seen = match classify(f.id) {
+            CobKind::Tpdo(1, n) if n == self.node => DriveTpdo1::decode(f).ok().map(|(_, p)| {
+                self.tpdo1 = Some(p);
+                self.tpdo1_count += 1;
+                Seen::Tpdo1(p)
+            }),
+            CobKind::Tpdo(2, n) if n == self.node => DriveTpdo2::decode(f).ok().map(|(_, p)| {
+                self.tpdo2 = Some(p);
+                self.tpdo2_count += 1;
+                Seen::Tpdo2(p)
+            }),
+            CobKind::Emcy(n) if n == self.node => Emcy::decode(f).ok().map(|e| {
+                self.emcy_count += 1;
+                Seen::Emcy(e)
+            }),
+            CobKind::Heartbeat(n) if n == self.node => can::decode_heartbeat(f).ok().map(|(_, s)| {
+                self.last_heartbeat_ns = rx.at_ns;
+                self.nmt = Some(s);
+                self.heartbeats += 1;
+                Seen::Heartbeat(s)
+            }),
+            CobKind::SdoTx(n) if n == self.node => SdoResponse::decode(f).ok().map(|(_, r)| Seen::Sdo(r)),
+            _ => Some(Seen::Other),
+        };
+        match seen {
+            Some(s) => s,
+            None => {
+                self.rx_errors += 1;
+                Seen::Other
+            }
+        }
+    }
+
+    /// The drive's CiA 402 state from the last TPDO1.
+    pub fn cia402(&self) -> Option<State> {
+        self.tpdo1.and_then(|p| State::from_statusword(p.statusword))
+    }
+}
+
+/// One step of the bring-up, for the log and the tests.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BringUpStep {
+    /// What was done.
+    pub what: String,
+}
+
+/// Timeouts of the master.
+#[derive(Debug, Clone, Copy)]
+pub struct MasterTimeouts {
+    /// SDO response.
+    pub sdo: Duration,
+    /// NMT confirmations and each CiA 402 step.
+    pub step: Duration,
+}
+
+/// The blocking master used before the loop starts.
+pub struct Master<'a> {
+    bus: &'a CanBus,
+    /// Bookkeeping, carried over into the run.
+    pub state: BusState,
+    t: MasterTimeouts,
+    /// What the bring-up did, in order.
+    pub log: Vec<BringUpStep>,
+    /// EMCYs seen during bring-up.
+    pub emcys: Vec<Emcy>,
+}
+
+impl<'a> Master<'a> {
+    /// A master for the drive at `node` on `bus`.
+    pub fn new(bus: &'a CanBus, node: u8, t: MasterTimeouts) -> Self {
+        Master {
+            bus,
+            state: BusState::new(node),
+            t,
+            log: Vec::new(),
+            emcys: Vec::new(),
+        }
+    }
+
+    fn node(&self) -> u8 {
+        self.state.node
+    }
+
+    fn note(&mut self, what: String) {
+        tracing::info!(node = self.node(), "canopen: {what}");
+        self.log.push(BringUpStep { what });
+    }
+
+    fn send(&self, f: CanFrame) -> Result<(), HardwareError> {
+        if let Some(e) = self.bus.failure() {
+            return Err(HardwareError::Can(e));
+        }
+        if self.bus.send(f) {
+            Ok(())
+        } else {
+            Err(HardwareError::Can("send queue full".into()))
+        }
+    }
+
+    /// Wait until `pred` accepts a received frame, or time out.
+    fn wait_for<T>(&mut self, timeout: Duration, what: &str, mut pred: impl FnMut(&Seen) -> Option<T>) -> Result<T, HardwareError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Err(HardwareError::Timeout {
+                    node: self.node(),
+                    what: what.to_string(),
+                    ms: timeout.as_millis() as u64,
+                });
+            }
+            if let Some(e) = self.bus.failure() {
+                return Err(HardwareError::Can(e));
+            }
+            let Some(rx) = self.bus.recv_timeout(left.min(Duration::from_millis(50))) else {
+                continue;
+            };
+            let seen = self.state.observe(&rx);
+            if let Seen::Emcy(e) = seen {
+                tracing::warn!(node = e.node, code = format!("0x{:04X}", e.error_code), class = e.class(), "EMCY during bring-up");
+                self.emcys.push(e);
+            }
+            if let Some(v) = pred(&seen) {
+                return Ok(v);
+            }
+        }
+    }
+
+    /// NMT command to the drive.
+    pub fn nmt(&mut self, cmd: NmtCommand) -> Result<(), HardwareError> {
+        let f = can::nmt(cmd, self.node()).map_err(|e| HardwareError::Can(e.to_string()))?;
+        self.note(format!("NMT {cmd:?}"));
+        self.send(f)
+    }
+
+    /// Wait for a heartbeat in one of `states`.
+    pub fn wait_nmt(&mut self, states: &[NmtState]) -> Result<NmtState, HardwareError> {
+        let what = format!("a heartbeat in {states:?}");
+        let s = self.wait_for(self.t.step, &what, |s| match s {
+            Seen::Heartbeat(st) if states.contains(st) => Some(*st),
+            _ => None,
+        })?;
+        self.note(format!("heartbeat: {}", s.name()));
+        Ok(s)
+    }
+
+    fn sdo(&mut self, req: SdoRequest) -> Result<SdoData, HardwareError> {
+        let f = req.encode(self.node()).map_err(|e| HardwareError::Can(e.to_string()))?;
+        let addr = req.addr();
+        self.send(f)?;
+        let what = format!("SDO response for {addr}");
+        let node = self.node();
+        let resp = self.wait_for(self.t.sdo, &what, |s| match s {
+            Seen::Sdo(r) if r.addr() == addr => Some(*r),
+            _ => None,
+        })?;
+        match resp {
+            SdoResponse::Abort { code, .. } => Err(HardwareError::SdoAbort { node, addr, code }),
+            SdoResponse::Upload { data, .. } => Ok(data),
+            SdoResponse::DownloadAck { .. } => Ok(SdoData::u8(0)),
+        }
+    }
+
+    /// SDO expedited write.
+    pub fn sdo_write(&mut self, index: u16, sub: u8, data: SdoData) -> Result<(), HardwareError> {
+        self.sdo(SdoRequest::write(index, sub, data)).map(|_| ())
+    }
+
+    /// SDO expedited read.
+    pub fn sdo_read(&mut self, index: u16, sub: u8) -> Result<SdoData, HardwareError> {
+        self.sdo(SdoRequest::read(index, sub))
+    }
+
+    /// The drive's statusword and state by SDO.
+    pub fn read_state(&mut self) -> Result<(u16, Option<State>), HardwareError> {
+        let sw = self.sdo_read(od::STATUSWORD, 0)?.to_u32() as u16;
+        Ok((sw, State::from_statusword(sw)))
+    }
+
+    /// The whole start-up: (reset and boot-up,) pre-operational, heartbeat
+    /// producer time, PDO mapping and mode, NMT start, then CiA 402 fault
+    /// reset → shutdown → switch on by SDO. Enable operation is left to the
+    /// loop (RPDO1, when it enables the actuator).
+    pub fn bring_up(&mut self, mode: DriveMode, heartbeat_ms: u16, reset: bool) -> Result<(), HardwareError> {
+        if reset {
+            self.nmt(NmtCommand::ResetNode)?;
+            self.wait_nmt(&[NmtState::BootUp])?;
+        } else {
+            self.nmt(NmtCommand::PreOperational)?;
+        }
+        self.sdo_write(od::PRODUCER_HEARTBEAT_TIME, 0, SdoData::u16(heartbeat_ms))?;
+        self.note(format!("SDO 0x1017 producer heartbeat = {heartbeat_ms} ms"));
+        self.wait_nmt(&[NmtState::PreOperational])?;
+        let cfg = drive_pdo_config(self.node(), mode).map_err(|e| HardwareError::Can(e.to_string()))?;
+        for req in cfg {
+            self.sdo(req)?;
+        }
+        self.note(format!("PDO mapping and mode {mode:?} written ({} SDO writes)", cfg.len()));
+        let shown = self.sdo_read(od::MODES_OF_OPERATION_DISPLAY, 0)?.to_i32();
+        if shown != mode.code() as i32 {
+            return Err(HardwareError::Drive(format!(
+                "drive shows mode of operation {shown} after {} was written",
+                mode.code()
+            )));
+        }
+        self.nmt(NmtCommand::Start)?;
+        self.wait_nmt(&[NmtState::Operational])?;
+        // CiA 402 by SDO, driven from the statusword.
+        let mut last_cw = 0u16;
+        let deadline_per_step = self.t.step;
+        let mut step_started = Instant::now();
+        let mut last_state = None;
+        loop {
+            let (sw, state) = self.read_state()?;
+            let Some(state) = state else {
+                return Err(HardwareError::Drive(format!("statusword 0x{sw:04X} is no CiA 402 state")));
+            };
+            if last_state != Some(state) {
+                self.note(format!("cia402: {state} (statusword 0x{sw:04X})"));
+                last_state = Some(state);
+                step_started = Instant::now();
+            } else if step_started.elapsed() > deadline_per_step {
+                return Err(HardwareError::Timeout {
+                    node: self.node(),
+                    what: format!("the drive to leave {state}"),
+                    ms: deadline_per_step.as_millis() as u64,
+                });
+            }
+            if state == State::SwitchedOn {
+                return Ok(());
+            }
+            let cw = match state {
+                State::OperationEnabled => cia402::Command::DisableOperation.controlword(),
+                s => match cia402::next_controlword(s, last_cw) {
+                    BringUp::Send(cw) => cw,
+                    BringUp::Wait => {
+                        std::thread::sleep(Duration::from_millis(5));
+                        continue;
+                    }
+                    BringUp::Done => return Ok(()),
+                },
+            };
+            self.note(format!("cia402: controlword 0x{cw:04X}"));
+            self.sdo_write(od::CONTROLWORD, 0, SdoData::u16(cw))?;
+            last_cw = cw;
+        }
+    }
+}
+
+/// The controlword that moves the drive towards `enabled` from `state`
+/// (during the run, sent in RPDO1 at each SYNC).
+pub fn run_controlword(state: Option<State>, enabled: bool, last_cw: u16) -> u16 {
+    use cia402::Command as C;
+    match (enabled, state) {
+        (true, Some(State::Fault | State::FaultReactionActive)) => C::DisableVoltage.controlword(),
+        (true, Some(s)) => match cia402::next_controlword(s, last_cw) {
+            BringUp::Send(cw) => cw,
+            BringUp::Wait => last_cw,
+            BringUp::Done => C::EnableOperation.controlword(),
+        },
+        (true, None) => last_cw,
+        (false, Some(State::QuickStopActive)) => C::DisableVoltage.controlword(),
+        (false, Some(State::Fault | State::FaultReactionActive)) => C::DisableVoltage.controlword(),
+        (false, _) => C::Shutdown.controlword(),
+    }
+}
+
+/// An `ObjectAddr` for logs.
+pub fn addr(index: u16, sub: u8) -> ObjectAddr {
+    ObjectAddr::new(index, sub)
+}

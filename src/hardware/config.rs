@@ -1,0 +1,298 @@
+//! `[hardware]`: how the daemon reaches the physical rig (or the rig
+//! emulator): the CAN transport, the drive's node id, mode, scaling and
+//! timeouts, the DAQ board's and tracker bridge's serial ports, and the
+//! load cells' calibration. Every key has a default; unknown keys are
+//! errors.
+
+use firmware_protocol::DriveMode;
+use firmware_protocol::pdo::DriveScaling;
+use serde::{Deserialize, Serialize};
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+/// Which CAN transport.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum CanTransportKind {
+    /// Linux SocketCAN (`interface`), for a CAN adapter on the lab PC.
+    Socketcan,
+    /// cannelloni over TCP: a client to `gateway` (an Ethernet-CAN gateway
+    /// or the rig emulator).
+    #[default]
+    Cannelloni,
+}
+
+/// `[hardware.can]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CanSection {
+    /// Transport.
+    pub transport: CanTransportKind,
+    /// SocketCAN interface name.
+    pub interface: String,
+    /// cannelloni gateway address (TCP).
+    pub gateway: SocketAddr,
+    /// Bus bit rate (bit/s). SocketCAN: the interface must be configured
+    /// with it (`ip link set can0 up type can bitrate …`); the daemon
+    /// reports it. Gateways: configured on the gateway.
+    pub bitrate: u32,
+    /// Connect / handshake timeout (ms).
+    pub connect_timeout_ms: u64,
+    /// Capacity of the receive and send queues (frames).
+    pub queue_capacity: usize,
+}
+
+impl Default for CanSection {
+    fn default() -> Self {
+        CanSection {
+            transport: CanTransportKind::Cannelloni,
+            interface: "can0".into(),
+            gateway: SocketAddr::from(([127, 0, 0, 1], 20000)),
+            bitrate: 1_000_000,
+            connect_timeout_ms: 3000,
+            queue_capacity: 4096,
+        }
+    }
+}
+
+/// `[hardware.drive.scaling]`: the drive's units (see `SPEC.md` §4.7).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScalingSection {
+    /// Position units per mm of carriage travel.
+    pub position_units_per_mm: f64,
+    /// Velocity units per mm/s.
+    pub velocity_units_per_mm_s: f64,
+    /// Motor rated torque (N·m), 0x6076.
+    pub rated_torque_nm: f64,
+    /// The drive's positive direction is the carriage's negative.
+    pub invert: bool,
+}
+
+impl Default for ScalingSection {
+    fn default() -> Self {
+        let d = DriveScaling::default();
+        ScalingSection {
+            position_units_per_mm: d.position_units_per_mm,
+            velocity_units_per_mm_s: d.velocity_units_per_mm_s,
+            rated_torque_nm: d.rated_torque_nm,
+            invert: d.invert,
+        }
+    }
+}
+
+impl From<ScalingSection> for DriveScaling {
+    fn from(s: ScalingSection) -> Self {
+        DriveScaling {
+            position_units_per_mm: s.position_units_per_mm,
+            velocity_units_per_mm_s: s.velocity_units_per_mm_s,
+            rated_torque_nm: s.rated_torque_nm,
+            invert: s.invert,
+        }
+    }
+}
+
+/// `[hardware.drive]`: the quadriceps servo drive (CiA 402 node).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DriveSection {
+    /// CANopen node id (1–127).
+    pub node: u8,
+    /// Mode of operation.
+    pub mode: DriveMode,
+    /// Producer heartbeat time written to the drive (0x1017, ms).
+    pub heartbeat_ms: u16,
+    /// Heartbeat consumer timeout (ms): no heartbeat for longer stops the run.
+    pub heartbeat_timeout_ms: u64,
+    /// SDO response timeout (ms).
+    pub sdo_timeout_ms: u64,
+    /// Timeout of each CiA 402 bring-up step and of NMT confirmations (ms).
+    pub step_timeout_ms: u64,
+    /// Send NMT reset node at start-up and wait for the boot-up message.
+    pub reset_on_start: bool,
+    /// After overruns, send the missed SYNCs so that a SYNC-driven device
+    /// (the rig emulator) stays on the loop's rig time. Off for a real drive.
+    pub sync_catch_up: bool,
+    /// Units.
+    pub scaling: ScalingSection,
+}
+
+impl Default for DriveSection {
+    fn default() -> Self {
+        DriveSection {
+            node: 1,
+            mode: DriveMode::CyclicSyncVelocity,
+            heartbeat_ms: 50,
+            heartbeat_timeout_ms: 250,
+            sdo_timeout_ms: 500,
+            step_timeout_ms: 1000,
+            reset_on_start: true,
+            sync_catch_up: false,
+            scaling: ScalingSection::default(),
+        }
+    }
+}
+
+/// `[hardware.daq]` / `[hardware.tracker]`: a serial link.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SerialSection {
+    /// Whether the link is used.
+    pub enabled: bool,
+    /// Device path (e.g. /dev/ttyACM0; the emulator links a pty here).
+    pub port: PathBuf,
+    /// Baud rate (ignored by USB-CDC and ptys).
+    pub baud: u32,
+    /// Handshake and command-ack timeout (ms).
+    pub timeout_ms: u64,
+    /// Sample rate to ask for (Hz); 0 leaves the device's rate.
+    pub sample_rate_hz: u32,
+    /// Tare the load cells at start-up (DAQ only).
+    pub tare_on_start: bool,
+    /// Capacity of the queue to the loop (messages).
+    pub queue_capacity: usize,
+}
+
+impl Default for SerialSection {
+    fn default() -> Self {
+        SerialSection::with_port("")
+    }
+}
+
+impl SerialSection {
+    fn with_port(port: &str) -> Self {
+        SerialSection {
+            enabled: true,
+            port: PathBuf::from(port),
+            baud: 921_600,
+            timeout_ms: 2000,
+            sample_rate_hz: 0,
+            tare_on_start: false,
+            queue_capacity: 16_384,
+        }
+    }
+}
+
+/// `[hardware.calibration]`: `value = gain · raw + offset` per channel.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CalibrationSection {
+    /// Uniaxial (quadriceps) cell gain.
+    pub quad_gain: f64,
+    /// Uniaxial cell offset (N).
+    pub quad_offset_n: f64,
+    /// Triaxial P-F cell gains [ml, ap, si].
+    pub pf_gain: [f64; 3],
+    /// Triaxial P-F cell offsets [ml, ap, si] (N).
+    pub pf_offset_n: [f64; 3],
+}
+
+impl Default for CalibrationSection {
+    fn default() -> Self {
+        CalibrationSection {
+            quad_gain: 1.0,
+            quad_offset_n: 0.0,
+            pf_gain: [1.0; 3],
+            pf_offset_n: [0.0; 3],
+        }
+    }
+}
+
+/// `[hardware]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HardwareSection {
+    /// CAN transport.
+    pub can: CanSection,
+    /// The drive.
+    pub drive: DriveSection,
+    /// DAQ board link.
+    pub daq: SerialSection,
+    /// Tracker bridge link.
+    pub tracker: SerialSection,
+    /// Calibration.
+    pub calibration: CalibrationSection,
+}
+
+impl Default for HardwareSection {
+    fn default() -> Self {
+        HardwareSection {
+            can: CanSection::default(),
+            drive: DriveSection::default(),
+            daq: SerialSection::with_port("/dev/ttyACM0"),
+            tracker: SerialSection::with_port("/dev/ttyUSB0"),
+            calibration: CalibrationSection::default(),
+        }
+    }
+}
+
+impl HardwareSection {
+    /// Check the ranges the types do not: `Err((key, value, reason))`.
+    pub fn validate(&self) -> Result<(), (String, String, String)> {
+        let bad = |k: &str, v: &dyn std::fmt::Display, r: &str| Err((format!("hardware.{k}"), v.to_string(), r.to_string()));
+        let c = &self.can;
+        if !(10_000..=1_000_000).contains(&c.bitrate) {
+            return bad("can.bitrate", &c.bitrate, "must be 10000–1000000 bit/s");
+        }
+        if c.transport == CanTransportKind::Socketcan && c.interface.is_empty() {
+            return bad("can.interface", &"\"\"", "must name a SocketCAN interface");
+        }
+        if c.queue_capacity < 64 {
+            return bad("can.queue_capacity", &c.queue_capacity, "must be at least 64");
+        }
+        if c.connect_timeout_ms == 0 {
+            return bad("can.connect_timeout_ms", &0, "must be positive");
+        }
+        let d = &self.drive;
+        if !(1..=127).contains(&d.node) {
+            return bad("drive.node", &d.node, "must be a CANopen node id 1–127");
+        }
+        if matches!(d.mode, DriveMode::ProfileTorque | DriveMode::CyclicSyncTorque) {
+            return bad(
+                "drive.mode",
+                &format!("{:?}", d.mode),
+                "torque modes are not supported yet: the force loop's output is a carriage velocity; use \"cyclic_sync_velocity\" or \"profile_velocity\"",
+            );
+        }
+        if d.heartbeat_ms == 0 {
+            return bad("drive.heartbeat_ms", &0, "must be positive");
+        }
+        if d.heartbeat_timeout_ms <= d.heartbeat_ms as u64 {
+            return bad(
+                "drive.heartbeat_timeout_ms",
+                &d.heartbeat_timeout_ms,
+                "must exceed drive.heartbeat_ms",
+            );
+        }
+        if d.sdo_timeout_ms == 0 || d.step_timeout_ms == 0 {
+            return bad("drive.sdo_timeout_ms", &d.sdo_timeout_ms.min(d.step_timeout_ms), "timeouts must be positive");
+        }
+        let s = &d.scaling;
+        for (k, v) in [
+            ("drive.scaling.position_units_per_mm", s.position_units_per_mm),
+            ("drive.scaling.velocity_units_per_mm_s", s.velocity_units_per_mm_s),
+            ("drive.scaling.rated_torque_nm", s.rated_torque_nm),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(k, &v, "must be positive");
+            }
+        }
+        for (name, l) in [("daq", &self.daq), ("tracker", &self.tracker)] {
+            if l.enabled && l.port.as_os_str().is_empty() {
+                return bad(&format!("{name}.port"), &"\"\"", "must name a serial device");
+            }
+            if l.timeout_ms == 0 {
+                return bad(&format!("{name}.timeout_ms"), &0, "must be positive");
+            }
+            if l.queue_capacity < 64 {
+                return bad(&format!("{name}.queue_capacity"), &l.queue_capacity, "must be at least 64");
+            }
+        }
+        let cal = &self.calibration;
+        let gains = [cal.quad_gain, cal.pf_gain[0], cal.pf_gain[1], cal.pf_gain[2]];
+        if gains.iter().any(|g| !(g.is_finite() && *g != 0.0)) {
+            return bad("calibration", &format!("{gains:?}"), "gains must be finite and non-zero");
+        }
+        Ok(())
+    }
+}
