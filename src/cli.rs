@@ -22,6 +22,9 @@ pub enum Command {
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// The rig emulator: the simulated rig behind the real wire protocols
+    /// (cannelloni drive node, DAQ board and tracker bridge on ptys).
+    Emulate(EmulateArgs),
     /// Check a config and its profile without running anything.
     Check {
         /// Config file.
@@ -52,6 +55,36 @@ pub struct RunArgs {
     /// Noise seed of the simulated rig, overriding `rig.seed`.
     #[arg(long)]
     pub seed: Option<u64>,
+}
+
+/// `kneerig emulate`
+#[derive(Debug, Args)]
+pub struct EmulateArgs {
+    /// Config file (TOML) naming the gateway address, node, ports and the
+    /// profile, e.g. configs/emulated-rig.toml.
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Serve one daemon session, then exit.
+    #[arg(long)]
+    pub once: bool,
+    /// Noise seed, overriding `rig.seed`.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Inject a drive fault (EMCY 0x2310 + statusword fault) at this rig time (s).
+    #[arg(long, value_name = "S")]
+    pub drive_fault_at: Option<f64>,
+    /// Stop the drive's heartbeats from this rig time (s).
+    #[arg(long, value_name = "S")]
+    pub heartbeat_loss_at: Option<f64>,
+    /// Corrupt DAQ frames (CRC mismatch) from this rig time (s).
+    #[arg(long, value_name = "S")]
+    pub corrupt_daq_at: Option<f64>,
+    /// How many DAQ frames to corrupt (one in ten from `--corrupt-daq-at`).
+    #[arg(long, default_value_t = 5)]
+    pub corrupt_daq_frames: u32,
+    /// The drive powers up in fault and needs a fault reset.
+    #[arg(long)]
+    pub start_in_fault: bool,
 }
 
 /// `kneerig bench …`

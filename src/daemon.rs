@@ -116,6 +116,8 @@ pub struct RunSummary {
     pub recording: Option<PathBuf>,
     /// The backend error that ended the run, if any.
     pub error: Option<String>,
+    /// Link statistics at the end (hardware backend).
+    pub link: Option<crate::backend::LinkStats>,
 }
 
 /// A backend per the config.
@@ -379,6 +381,7 @@ fn run_with(
         recording_dropped: report.records.1,
         recording: Some(summary.path),
         error: report.error.map(|e| e.to_string()),
+        link: report.link,
     })
 }
 

@@ -83,6 +83,10 @@ fn real_main() -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Emulate(args) => {
+            kneerig::hardware::emulator::run_cli(&args)?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Check { config } => {
             let cfg = LoadedConfig::load(&config)?;
             let profile = LoadedProfile::load(&cfg.profile_path())?;

@@ -55,6 +55,8 @@ pub struct LoopStatus {
     pub records_pushed: u64,
     /// Records dropped (queue full).
     pub records_dropped: u64,
+    /// Link statistics of a hardware backend.
+    pub link: Option<crate::backend::LinkStats>,
 }
 
 /// Facts fixed when the daemon starts.
@@ -125,6 +127,7 @@ pub fn status_json(s: &LoopStatus, info: &StaticStatus, recorder_written: u64, r
             "max_abs_error_n": s.tracking.max_abs_error_n,
             "samples": s.tracking.samples,
         },
+        "link": s.link,
         "recording": {
             "path": info.recording_path.as_ref().map(|p| p.display().to_string()),
             "queued": s.records_pushed,

@@ -103,6 +103,8 @@ pub struct LoopReport {
     pub rt: RtReport,
     /// Latency log, if one was asked for.
     pub latency_log: Option<Vec<u32>>,
+    /// Link statistics at the end (hardware backend).
+    pub link: Option<crate::backend::LinkStats>,
 }
 
 /// Start the loop on its own thread.
@@ -367,6 +369,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
                 tracking,
                 records_pushed: sink.pushed,
                 records_dropped: sink.dropped,
+                link: backend.link_stats(),
             };
             io.status.write(status);
         }
@@ -381,11 +384,13 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
     if let Err(e) = backend.shutdown() {
         error.get_or_insert(e);
     }
+    let link = backend.link_stats();
     event(sink, t_us, EventKind::LoopStopped, seq.state(), ticks as f64);
     status.state = seq.state();
     status.enabled = false;
     status.records_pushed = sink.pushed;
     status.records_dropped = sink.dropped;
+    status.link = link;
     io.status.write(status);
     LoopReport {
         state: seq.state(),
@@ -400,5 +405,6 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
         error,
         rt,
         latency_log: io.latency_log.take(),
+        link,
     }
 }

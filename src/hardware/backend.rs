@@ -326,7 +326,7 @@ impl RigBackend for HardwareBackend {
         let tick = cmd.t_us / self.period_us;
         let due = tick + 1;
         let n = if self.sync_catch_up {
-            due.saturating_sub(self.syncs_sent).clamp(1, 200)
+            due.saturating_sub(self.syncs_sent).clamp(1, 10)
         } else {
             1
         };

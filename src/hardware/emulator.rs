@@ -1,1 +1,784 @@
-//! The rig emulator.
+//! The rig emulator: `sim-backend`'s [`SimRig`] behind the real wire
+//! protocols, so that the hardware backend runs against it exactly as
+//! against the rig.
+//!
+//! - **Drive**: a cannelloni TCP server (the address of `hardware.can.gateway`)
+//!   answering as the CiA 402 node `hardware.drive.node`: NMT (boot-up on
+//!   connect and on reset), heartbeats at the producer time written to
+//!   0x1017, expedited SDO on a small object dictionary (PDO configuration,
+//!   mode, controlword, statusword; aborts for unknown or read-only
+//!   objects), RPDO1 → actuator command, TPDO1/TPDO2 at each SYNC, EMCY on
+//!   a fault.
+//! - **DAQ board and tracker bridge**: pty pairs whose slaves are linked at
+//!   `hardware.daq.port` and `hardware.tracker.port`; the serial handshake
+//!   and commands, then the samples as COBS + CRC-32C frames.
+//!
+//! **Time.** The emulator's rig time advances only with the daemon's SYNCs:
+//! SYNC number *n* runs the simulated rig to *n* × `loop.period_us` before
+//! the TPDOs answer it. The daemon sends SYNC *k + 1* at the end of its tick
+//! *k*, so the rig is exactly as far as the loop's rig time, the samples of
+//! a tick are those the simulated backend would give (if they arrive within
+//! the period), and the two clocks cannot drift; a slow host only makes
+//! samples late, never shifts the physics (`hardware.drive.sync_catch_up`
+//! sends missed SYNCs after an overrun).
+//!
+//! **Fault injection** (for tests): a drive fault at a rig time (EMCY 0x2310
+//! + statusword fault), heartbeat loss from a rig time, CRC-corrupted DAQ
+//! frames from a rig time, and a drive that starts in fault.
+
+use super::can::CanReader;
+use super::can::cannelloni::{CannelloniTcp, TcpWriter};
+use super::config::HardwareSection;
+use crate::hardware::can::CanWriter;
+use firmware_protocol::can::{self, CanFrame, CobKind, Emcy, NmtCommand, NmtState, classify};
+use firmware_protocol::cia402::{self, State};
+use firmware_protocol::pdo::{DriveRpdo1, DriveScaling, DriveTpdo1, DriveTpdo2};
+use firmware_protocol::sdo::{AbortCode, SdoData, SdoRequest, SdoResponse};
+use firmware_protocol::serial::{
+    CommandAck, CommandStatus, DeviceKind, FirmwareVersion, FrameDecoder, HandshakeStatus, HelloAck, MAX_RAW_FRAME,
+    Message, PROTOCOL_MAJOR, PROTOCOL_MINOR, ProtocolVersion, encode_raw,
+};
+use firmware_protocol::{ActuatorCommand, od, statusword};
+use serde::Serialize;
+use serialport::TTYPort;
+use sim_backend::rig::SimMessage;
+use sim_backend::{RigParams, SimRig, VivoProgram};
+use std::collections::BTreeMap;
+use std::io::{self, Read, Write};
+use std::net::{SocketAddr, TcpListener};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// Faults to inject, at rig times of the emulator.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FaultPlan {
+    /// Drive fault (EMCY 0x2310 over-current + statusword fault) at this rig time (s).
+    pub drive_fault_at_s: Option<f64>,
+    /// Stop sending heartbeats from this rig time (s).
+    pub heartbeat_loss_at_s: Option<f64>,
+    /// Corrupt DAQ frames (one payload bit each, CRC left) from this rig time (s).
+    pub corrupt_daq_at_s: Option<f64>,
+    /// How many DAQ frames to corrupt, one in every ten.
+    pub corrupt_daq_frames: u32,
+    /// The drive powers up in fault (needs a fault reset).
+    pub start_in_fault: bool,
+}
+
+/// What the emulator needs.
+#[derive(Debug, Clone)]
+pub struct EmulatorSetup {
+    /// `[hardware]` of the config (addresses, node, scaling, ports).
+    pub hardware: HardwareSection,
+    /// The simulated rig.
+    pub sim: RigParams,
+    /// The VIVO program.
+    pub program: VivoProgram,
+    /// Noise seed.
+    pub seed: u64,
+    /// Rig time per SYNC (µs): the config's loop period.
+    pub period_us: u32,
+    /// Faults.
+    pub faults: FaultPlan,
+    /// Serve one daemon session, then return.
+    pub once: bool,
+}
+
+/// What a session saw.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct SessionReport {
+    /// SYNCs received.
+    pub syncs: u64,
+    /// Rig time reached (s).
+    pub rig_time_s: f64,
+    /// CiA 402 states the drive went through, in order.
+    pub cia402_states: Vec<String>,
+    /// Controlwords received that changed the state, in order.
+    pub controlwords: Vec<u16>,
+    /// NMT commands received.
+    pub nmt: Vec<String>,
+    /// SDO requests answered, and how many were aborted.
+    pub sdo: (u64, u64),
+    /// DAQ frames sent, and how many were corrupted.
+    pub daq_frames: (u64, u64),
+    /// Tracker frames sent.
+    pub tracker_frames: u64,
+    /// Faults injected.
+    pub injected: Vec<String>,
+}
+
+enum Ev {
+    Can(CanFrame),
+    CanClosed(String),
+    Serial(usize, u16, Message),
+}
+
+struct Pty {
+    master: TTYPort,
+    _slave: TTYPort,
+    link: PathBuf,
+}
+
+/// A bound emulator, ready to serve.
+pub struct Emulator {
+    setup: EmulatorSetup,
+    listener: TcpListener,
+    ptys: [Option<Pty>; 2],
+    events: crossbeam_channel::Receiver<Ev>,
+    events_tx: crossbeam_channel::Sender<Ev>,
+}
+
+impl std::fmt::Debug for Emulator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Emulator").field("gateway", &self.listener.local_addr().ok()).finish_non_exhaustive()
+    }
+}
+
+fn link_pty(slave: &TTYPort, link: &Path) -> io::Result<()> {
+    let target = serialport::SerialPort::name(slave)
+        .ok_or_else(|| io::Error::other("pty slave has no name"))?;
+    match std::fs::symlink_metadata(link) {
+        Ok(m) if m.file_type().is_symlink() => std::fs::remove_file(link)?,
+        Ok(_) => {
+            return Err(io::Error::new(
+                io::ErrorKind::AlreadyExists,
+                format!("{} exists and is not a symlink; not replacing it", link.display()),
+            ));
+        }
+        Err(_) => {}
+    }
+    std::os::unix::fs::symlink(&target, link)
+}
+
+impl Emulator {
+    /// Bind the gateway address and create the ptys (linked at the
+    /// configured paths). Port 0 in the gateway address picks a free port.
+    pub fn bind(setup: EmulatorSetup) -> io::Result<Emulator> {
+        let listener = TcpListener::bind(setup.hardware.can.gateway)?;
+        listener.set_nonblocking(true)?;
+        let (events_tx, events) = crossbeam_channel::unbounded();
+        let mut ptys: [Option<Pty>; 2] = [None, None];
+        for (i, l) in [&setup.hardware.daq, &setup.hardware.tracker].into_iter().enumerate() {
+            if !l.enabled {
+                continue;
+            }
+            let (mut master, slave) = TTYPort::pair().map_err(io::Error::other)?;
+            serialport::SerialPort::set_timeout(&mut master, Duration::from_secs(2)).map_err(io::Error::other)?;
+            link_pty(&slave, &l.port)?;
+            let mut reader = master.try_clone_native().map_err(io::Error::other)?;
+            serialport::SerialPort::set_timeout(&mut reader, Duration::from_millis(100)).map_err(io::Error::other)?;
+            let tx = events_tx.clone();
+            std::thread::Builder::new()
+                .name(format!("emu-pty{i}"))
+                .spawn(move || {
+                    let mut dec = FrameDecoder::new();
+                    let mut buf = [0u8; 1024];
+                    loop {
+                        match reader.read(&mut buf) {
+                            Ok(0) => std::thread::sleep(Duration::from_millis(10)),
+                            Ok(n) => {
+                                for o in dec.decode_all(&buf[..n]) {
+                                    if let firmware_protocol::serial::DecodeOutcome::Frame(f) = o
+                                        && tx.send(Ev::Serial(i, f.seq, f.msg)).is_err()
+                                    {
+                                        return;
+                                    }
+                                }
+                            }
+                            Err(e) if matches!(e.kind(), io::ErrorKind::TimedOut | io::ErrorKind::WouldBlock | io::ErrorKind::Interrupted) => {}
+                            Err(_) => std::thread::sleep(Duration::from_millis(10)),
+                        }
+                    }
+                })?;
+            ptys[i] = Some(Pty {
+                master,
+                _slave: slave,
+                link: l.port.clone(),
+            });
+        }
+        Ok(Emulator {
+            setup,
+            listener,
+            ptys,
+            events,
+            events_tx,
+        })
+    }
+
+    /// The address the drive's gateway listens on.
+    pub fn gateway(&self) -> io::Result<SocketAddr> {
+        self.listener.local_addr()
+    }
+
+    /// The pty links (DAQ, tracker).
+    pub fn links(&self) -> [Option<PathBuf>; 2] {
+        [0, 1].map(|i| self.ptys[i].as_ref().map(|p| p.link.clone()))
+    }
+
+    /// Serve sessions until `stop` is set (or after one, with `once`).
+    pub fn serve(&mut self, stop: &AtomicBool) -> io::Result<Vec<SessionReport>> {
+        let mut reports = Vec::new();
+        while !stop.load(Ordering::Relaxed) {
+            let stream = match self.listener.accept() {
+                Ok((s, _)) => s,
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
+                    std::thread::sleep(Duration::from_millis(20));
+                    continue;
+                }
+                Err(e) => return Err(e),
+            };
+            stream.set_nonblocking(false)?;
+            let conn = match CannelloniTcp::handshake(stream, Duration::from_secs(5)) {
+                Ok(c) => c,
+                Err(e) => {
+                    tracing::warn!(error = %e, "emulator: cannelloni handshake failed");
+                    continue;
+                }
+            };
+            tracing::info!(peer = %conn.peer(), "emulator: daemon connected");
+            let (mut reader, writer) = conn.into_halves()?;
+            let tx = self.events_tx.clone();
+            let done = Arc::new(AtomicBool::new(false));
+            let done2 = done.clone();
+            let rx_thread = std::thread::Builder::new().name("emu-can-rx".into()).spawn(move || {
+                while !done2.load(Ordering::Relaxed) {
+                    let mut frames = Vec::new();
+                    match reader.read(&mut |f| frames.push(f)) {
+                        Ok(_) => {
+                            for f in frames {
+                                if tx.send(Ev::Can(f)).is_err() {
+                                    return;
+                                }
+                            }
+                        }
+                        Err(e) => {
+                            let _ = tx.send(Ev::CanClosed(e.to_string()));
+                            return;
+                        }
+                    }
+                }
+            })?;
+            // Drop what the previous session left.
+            while self.events.try_recv().is_ok() {}
+            let report = Session::new(self, writer)?.run(stop);
+            done.store(true, Ordering::Relaxed);
+            let _ = rx_thread.join();
+            tracing::info!(syncs = report.syncs, rig_time_s = report.rig_time_s, "emulator: session ended");
+            reports.push(report);
+            if self.setup.once {
+                break;
+            }
+        }
+        Ok(reports)
+    }
+}
+
+struct Session<'a> {
+    emu: &'a mut Emulator,
+    can: TcpWriter,
+    node: u8,
+    scaling: DriveScaling,
+    period_us: u64,
+    rig: SimRig,
+    nmt: NmtState,
+    od: BTreeMap<(u16, u8), SdoData>,
+    cia: State,
+    prev_cw: u16,
+    enabled: bool,
+    latched_fault: bool,
+    heartbeat_ms: u16,
+    next_hb: Instant,
+    hb_stopped: bool,
+    rpdo: Option<DriveRpdo1>,
+    syncs: u64,
+    streaming: [bool; 2],
+    tx_seq: [u16; 2],
+    corrupt_left: u32,
+    corrupt_phase: u32,
+    fault_done: bool,
+    msgs: Vec<SimMessage>,
+    report: SessionReport,
+}
+
+fn emu_version() -> FirmwareVersion {
+    FirmwareVersion {
+        major: 0,
+        minor: 1,
+        patch: 0,
+    }
+}
+
+impl<'a> Session<'a> {
+    fn new(emu: &'a mut Emulator, can: TcpWriter) -> io::Result<Self> {
+        let s = &emu.setup;
+        let rig = SimRig::new(s.sim.clone(), s.program, s.seed).map_err(|e| io::Error::other(e.to_string()))?;
+        let mut session = Session {
+            node: s.hardware.drive.node,
+            scaling: s.hardware.drive.scaling.into(),
+            period_us: s.period_us as u64,
+            corrupt_left: s.faults.corrupt_daq_frames,
+            latched_fault: s.faults.start_in_fault,
+            rig,
+            can,
+            nmt: NmtState::BootUp,
+            od: BTreeMap::new(),
+            cia: State::SwitchOnDisabled,
+            prev_cw: 0,
+            enabled: false,
+            heartbeat_ms: 0,
+            next_hb: Instant::now(),
+            hb_stopped: false,
+            rpdo: None,
+            syncs: 0,
+            streaming: [false; 2],
+            tx_seq: [0; 2],
+            corrupt_phase: 0,
+            fault_done: false,
+            msgs: Vec::with_capacity(64),
+            report: SessionReport::default(),
+            emu,
+        };
+        session.boot();
+        Ok(session)
+    }
+
+    fn note_state(&mut self) {
+        self.report.cia402_states.push(self.cia.name().to_string());
+    }
+
+    /// Power-on or NMT reset: object dictionary defaults, boot-up message,
+    /// pre-operational.
+    fn boot(&mut self) {
+        self.od.clear();
+        self.heartbeat_ms = 0;
+        self.cia = if self.latched_fault { State::Fault } else { State::SwitchOnDisabled };
+        self.note_state();
+        self.set_enabled(false);
+        self.prev_cw = 0;
+        self.od.insert((od::MODES_OF_OPERATION, 0), SdoData::i8(0));
+        self.od.insert((od::ERROR_REGISTER, 0), SdoData::u8(if self.latched_fault { 1 } else { 0 }));
+        self.od.insert((od::ERROR_CODE, 0), SdoData::u16(if self.latched_fault { 0x5000 } else { 0 }));
+        if let Ok(f) = can::heartbeat(self.node, NmtState::BootUp) {
+            self.send(&[f]);
+        }
+        self.nmt = NmtState::PreOperational;
+    }
+
+    fn send(&mut self, frames: &[CanFrame]) {
+        if let Err(e) = self.can.write(frames) {
+            tracing::debug!(error = %e, "emulator: CAN write failed");
+        }
+    }
+
+    fn set_enabled(&mut self, on: bool) {
+        if on != self.enabled {
+            self.enabled = on;
+            self.rig.set_enabled(on);
+        }
+    }
+
+    fn apply_cw(&mut self, cw: u16) {
+        if let Some(next) = cia402::transition(self.cia, self.prev_cw, cw) {
+            if self.cia == State::Fault {
+                self.latched_fault = false;
+                self.od.insert((od::ERROR_REGISTER, 0), SdoData::u8(0));
+                self.od.insert((od::ERROR_CODE, 0), SdoData::u16(0));
+                if let Ok(f) = (Emcy {
+                    node: self.node,
+                    ..Default::default()
+                })
+                .encode()
+                {
+                    self.send(&[f]);
+                }
+            }
+            tracing::info!(from = %self.cia, to = %next, controlword = format!("0x{cw:04X}"), "emulator: cia402");
+            self.cia = next;
+            self.report.controlwords.push(cw);
+            self.note_state();
+        }
+        self.prev_cw = cw;
+        self.set_enabled(self.cia == State::OperationEnabled);
+    }
+
+    fn statusword(&self) -> u16 {
+        let limit = self.rig.latest().drive.statusword & statusword::INTERNAL_LIMIT;
+        self.cia.statusword() | statusword::REMOTE | limit
+    }
+
+    fn sdo(&mut self, req: SdoRequest) -> SdoResponse {
+        let addr = req.addr();
+        let key = (addr.index, addr.sub);
+        let abort = |code| SdoResponse::Abort { addr, code };
+        let is_pdo = matches!(addr.index, 0x1400..=0x1403 | 0x1600..=0x1603 | 0x1800..=0x1803 | 0x1A00..=0x1A03);
+        match req {
+            SdoRequest::Upload { .. } => {
+                let data = match addr.index {
+                    od::STATUSWORD => Some(SdoData::u16(self.statusword())),
+                    od::CONTROLWORD => Some(SdoData::u16(self.prev_cw)),
+                    od::MODES_OF_OPERATION_DISPLAY => self.od.get(&(od::MODES_OF_OPERATION, 0)).copied(),
+                    od::PRODUCER_HEARTBEAT_TIME => Some(SdoData::u16(self.heartbeat_ms)),
+                    _ => self.od.get(&key).copied(),
+                };
+                match data {
+                    Some(data) => SdoResponse::Upload { addr, data },
+                    None => abort(AbortCode::NO_OBJECT),
+                }
+            }
+            SdoRequest::Download { data, .. } => match addr.index {
+                od::STATUSWORD | od::MODES_OF_OPERATION_DISPLAY | od::ERROR_REGISTER | od::ERROR_CODE => {
+                    abort(AbortCode::READ_ONLY)
+                }
+                od::CONTROLWORD => {
+                    self.apply_cw(data.to_u32() as u16);
+                    SdoResponse::DownloadAck { addr }
+                }
+                od::MODES_OF_OPERATION => {
+                    if [3, 4, 9, 10].contains(&data.to_i32()) {
+                        self.od.insert(key, data);
+                        SdoResponse::DownloadAck { addr }
+                    } else {
+                        abort(AbortCode(0x0609_0030))
+                    }
+                }
+                od::PRODUCER_HEARTBEAT_TIME => {
+                    self.heartbeat_ms = data.to_u32() as u16;
+                    self.next_hb = Instant::now();
+                    SdoResponse::DownloadAck { addr }
+                }
+                _ if is_pdo => {
+                    if self.nmt == NmtState::Operational {
+                        abort(AbortCode(0x0800_0022))
+                    } else {
+                        self.od.insert(key, data);
+                        SdoResponse::DownloadAck { addr }
+                    }
+                }
+                _ => abort(AbortCode::NO_OBJECT),
+            },
+            SdoRequest::Abort { .. } => SdoResponse::DownloadAck { addr },
+        }
+    }
+
+    fn on_can(&mut self, f: CanFrame) {
+        match classify(f.id) {
+            CobKind::Nmt => {
+                let Ok((cmd, node)) = can::decode_nmt(&f) else { return };
+                if node != 0 && node != self.node {
+                    return;
+                }
+                self.report.nmt.push(format!("{cmd:?}"));
+                match cmd {
+                    NmtCommand::Start => self.nmt = NmtState::Operational,
+                    NmtCommand::Stop => self.nmt = NmtState::Stopped,
+                    NmtCommand::PreOperational => self.nmt = NmtState::PreOperational,
+                    NmtCommand::ResetNode | NmtCommand::ResetCommunication => self.boot(),
+                }
+                if cmd != NmtCommand::Start && self.cia == State::OperationEnabled {
+                    // Leaving operational stops the PDOs: the drive disables.
+                    self.cia = State::SwitchOnDisabled;
+                    self.note_state();
+                    self.set_enabled(false);
+                }
+            }
+            CobKind::Sync => {
+                if self.nmt == NmtState::Operational {
+                    self.on_sync();
+                }
+            }
+            CobKind::Rpdo(1, n) if n == self.node => {
+                if self.nmt == NmtState::Operational
+                    && let Ok((_, r)) = DriveRpdo1::decode(&f)
+                {
+                    self.rpdo = Some(r);
+                }
+            }
+            CobKind::SdoRx(n) if n == self.node => {
+                if self.nmt == NmtState::Stopped {
+                    return;
+                }
+                let resp = match SdoRequest::decode(&f) {
+                    Ok((_, req)) => self.sdo(req),
+                    Err(_) => SdoResponse::Abort {
+                        addr: firmware_protocol::sdo::ObjectAddr::new(
+                            u16::from_le_bytes([f.data[1], f.data[2]]),
+                            f.data[3],
+                        ),
+                        code: AbortCode::BAD_COMMAND,
+                    },
+                };
+                self.report.sdo.0 += 1;
+                if matches!(resp, SdoResponse::Abort { .. }) {
+                    self.report.sdo.1 += 1;
+                }
+                if let Ok(out) = resp.encode(self.node) {
+                    self.send(&[out]);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn inject(&mut self, t_us: u64) {
+        let at = |s: Option<f64>| s.map(|s| (s * 1e6) as u64).is_some_and(|a| t_us >= a);
+        let plan = self.emu.setup.faults;
+        if !self.fault_done && at(plan.drive_fault_at_s) {
+            self.fault_done = true;
+            self.cia = State::Fault;
+            self.note_state();
+            self.set_enabled(false);
+            self.latched_fault = true;
+            self.od.insert((od::ERROR_REGISTER, 0), SdoData::u8(0x03));
+            self.od.insert((od::ERROR_CODE, 0), SdoData::u16(0x2310));
+            let e = Emcy {
+                node: self.node,
+                error_code: 0x2310,
+                error_register: 0x03,
+                manufacturer: [0; 5],
+            };
+            if let Ok(f) = e.encode() {
+                self.send(&[f]);
+            }
+            self.report.injected.push(format!("drive fault (EMCY 0x2310) at {:.3} s", t_us as f64 * 1e-6));
+            tracing::warn!(t_s = t_us as f64 * 1e-6, "emulator: injected drive fault");
+        }
+        if !self.hb_stopped && at(plan.heartbeat_loss_at_s) {
+            self.hb_stopped = true;
+            self.report.injected.push(format!("heartbeat loss at {:.3} s", t_us as f64 * 1e-6));
+            tracing::warn!(t_s = t_us as f64 * 1e-6, "emulator: heartbeats stopped");
+        }
+    }
+
+    fn write_serial(&mut self, i: usize, msg: &Message, corrupt: bool) {
+        let Some(pty) = self.emu.ptys[i].as_mut() else { return };
+        let mut raw = [0u8; MAX_RAW_FRAME];
+        let Ok(n) = encode_raw(self.tx_seq[i], msg, &mut raw) else { return };
+        self.tx_seq[i] = self.tx_seq[i].wrapping_add(1);
+        if corrupt && n > 8 {
+            raw[5] ^= 0x10; // one payload bit; the CRC no longer matches
+        }
+        let mut out = [0u8; MAX_RAW_FRAME + 8];
+        let Ok(k) = cobs::try_encode(&raw[..n], &mut out[..MAX_RAW_FRAME + 7]) else { return };
+        out[k] = 0;
+        if let Err(e) = pty.master.write_all(&out[..=k]) {
+            tracing::debug!(error = %e, "emulator: pty write failed");
+        }
+    }
+
+    fn on_sync(&mut self) {
+        let t0 = self.syncs * self.period_us;
+        if let Some(r) = self.rpdo.take() {
+            self.apply_cw(r.controlword);
+            let v = if self.cia == State::OperationEnabled {
+                self.scaling.velocity_mm_s(r.target_velocity)
+            } else {
+                0.0
+            };
+            self.rig.command(&ActuatorCommand {
+                seq: self.syncs as u32,
+                t_us: t0,
+                velocity_mm_s: v,
+            });
+        }
+        self.syncs += 1;
+        let t = self.syncs * self.period_us;
+        self.inject(t);
+        let mut msgs = std::mem::take(&mut self.msgs);
+        msgs.clear();
+        self.rig.advance_to(t, &mut |m| msgs.push(m));
+        let corrupt_from = self.emu.setup.faults.corrupt_daq_at_s.map(|s| (s * 1e6) as u64);
+        let mut fb = None;
+        for m in &msgs {
+            let (i, msg) = match *m {
+                SimMessage::Quad(s) => (0, Message::QuadLoad(s)),
+                SimMessage::Pf(s) => (0, Message::PfLoad(s)),
+                SimMessage::Step(s) => (0, Message::VivoStep(s)),
+                SimMessage::Vivo(s) => (0, Message::VivoState(s)),
+                SimMessage::Tracker(f) => (1, Message::Tracker(f)),
+                SimMessage::Drive(d) => {
+                    fb = Some(d);
+                    continue;
+                }
+            };
+            if !self.streaming[i] {
+                continue;
+            }
+            let mut corrupt = false;
+            if i == 0 && self.corrupt_left > 0 && corrupt_from.is_some_and(|a| t >= a) {
+                self.corrupt_phase += 1;
+                if self.corrupt_phase % 10 == 1 {
+                    corrupt = true;
+                    self.corrupt_left -= 1;
+                    self.report.daq_frames.1 += 1;
+                }
+            }
+            self.write_serial(i, &msg, corrupt);
+            if i == 0 {
+                self.report.daq_frames.0 += 1;
+            } else {
+                self.report.tracker_frames += 1;
+            }
+        }
+        self.msgs = msgs;
+        let fb = fb.unwrap_or(self.rig.latest().drive);
+        let t1 = DriveTpdo1 {
+            statusword: self.statusword(),
+            position_actual: self.scaling.position_units(fb.position_mm),
+        };
+        let t2 = DriveTpdo2 {
+            velocity_actual: self.scaling.velocity_units(fb.velocity_mm_s),
+            torque_actual: self.scaling.torque_permille(fb.torque_nm),
+        };
+        if let (Ok(a), Ok(b)) = (t1.encode(self.node), t2.encode(self.node)) {
+            self.send(&[a, b]);
+        }
+        self.report.syncs = self.syncs;
+        self.report.rig_time_s = t as f64 * 1e-6;
+    }
+
+    fn on_hello(&mut self, i: usize, msg: Message) {
+        let kind = if i == 0 { DeviceKind::DaqBoard } else { DeviceKind::TrackerBridge };
+        let reply = match msg {
+            Message::Hello(h) => Message::HelloAck(HelloAck {
+                protocol: ProtocolVersion {
+                    major: PROTOCOL_MAJOR,
+                    minor: PROTOCOL_MINOR,
+                },
+                kind,
+                firmware: emu_version(),
+                status: if h.protocol.major == PROTOCOL_MAJOR {
+                    HandshakeStatus::Accepted
+                } else {
+                    HandshakeStatus::IncompatibleVersion
+                },
+            }),
+            _ => return,
+        };
+        self.write_serial(i, &reply, false);
+    }
+
+    fn on_command(&mut self, i: usize, seq: u16, msg: Message) {
+        let status = match msg {
+            Message::StartStreaming => {
+                self.streaming[i] = true;
+                CommandStatus::Ok
+            }
+            Message::StopStreaming => {
+                self.streaming[i] = false;
+                CommandStatus::Ok
+            }
+            Message::SetSampleRate(r) => {
+                let rate = if i == 0 {
+                    self.rig.params().daq_rate_hz
+                } else {
+                    self.rig.params().tracker.rate_hz
+                };
+                if (r.rate_hz as f64 - rate).abs() < 1e-9 {
+                    CommandStatus::Ok
+                } else {
+                    CommandStatus::BadArgument
+                }
+            }
+            Message::Tare(_) => CommandStatus::Ok,
+            _ => return,
+        };
+        let ack = Message::CommandAck(CommandAck {
+            command_seq: seq,
+            command_type: msg.type_id(),
+            status,
+        });
+        self.write_serial(i, &ack, false);
+    }
+
+    fn run(mut self, stop: &AtomicBool) -> SessionReport {
+        while !stop.load(Ordering::Relaxed) {
+            let now = Instant::now();
+            if self.heartbeat_ms > 0 && !self.hb_stopped && now >= self.next_hb {
+                if let Ok(f) = can::heartbeat(self.node, self.nmt) {
+                    self.send(&[f]);
+                }
+                let p = Duration::from_millis(self.heartbeat_ms as u64);
+                self.next_hb += p;
+                if self.next_hb < now {
+                    self.next_hb = now + p;
+                }
+            }
+            let wait = if self.heartbeat_ms > 0 {
+                self.next_hb.saturating_duration_since(Instant::now()).min(Duration::from_millis(20))
+            } else {
+                Duration::from_millis(20)
+            };
+            match self.emu.events.recv_timeout(wait) {
+                Ok(Ev::Can(f)) => self.on_can(f),
+                Ok(Ev::CanClosed(why)) => {
+                    tracing::info!(reason = %why, "emulator: daemon disconnected");
+                    break;
+                }
+                Ok(Ev::Serial(i, seq, msg)) => match msg {
+                    Message::Hello(_) => self.on_hello(i, msg),
+                    _ => self.on_command(i, seq, msg),
+                },
+                Err(crossbeam_channel::RecvTimeoutError::Timeout) => {}
+                Err(_) => break,
+            }
+        }
+        self.streaming = [false; 2];
+        self.can.shutdown();
+        self.report
+    }
+}
+
+/// `kneerig emulate`: bind, print one JSON line `{"ready": …}` on stdout,
+/// serve until SIGINT/SIGTERM (or one session with `--once`), print the
+/// session reports as one JSON line.
+pub fn run_cli(args: &crate::cli::EmulateArgs) -> anyhow::Result<()> {
+    use anyhow::Context;
+    let cfg = crate::config::LoadedConfig::load(&args.config)?;
+    let profile = crate::profile::LoadedProfile::load(&cfg.profile_path())?;
+    let c = &cfg.config;
+    let setup = EmulatorSetup {
+        hardware: c.hardware.clone(),
+        sim: c.sim.clone(),
+        program: profile.profile.vivo,
+        seed: args.seed.unwrap_or(c.rig.seed),
+        period_us: c.loop_.period_us,
+        faults: FaultPlan {
+            drive_fault_at_s: args.drive_fault_at,
+            heartbeat_loss_at_s: args.heartbeat_loss_at,
+            corrupt_daq_at_s: args.corrupt_daq_at,
+            corrupt_daq_frames: if args.corrupt_daq_at.is_some() { args.corrupt_daq_frames } else { 0 },
+            start_in_fault: args.start_in_fault,
+        },
+        once: args.once,
+    };
+    let mut emu = Emulator::bind(setup).with_context(|| {
+        format!(
+            "{}: binding the emulator (gateway {}, ptys {} and {})",
+            cfg.path.display(),
+            c.hardware.can.gateway,
+            c.hardware.daq.port.display(),
+            c.hardware.tracker.port.display()
+        )
+    })?;
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone())?;
+    }
+    let [daq, tracker] = emu.links();
+    let ready = serde_json::json!({
+        "ready": true,
+        "gateway": emu.gateway()?.to_string(),
+        "daq": daq,
+        "tracker": tracker,
+    });
+    println!("{ready}");
+    io::stdout().flush()?;
+    tracing::info!(gateway = %emu.gateway()?, "emulator ready");
+    let reports = emu.serve(&stop)?;
+    println!("{}", serde_json::json!({ "sessions": reports }));
+    for p in emu.links().into_iter().flatten() {
+        let _ = std::fs::remove_file(p);
+    }
+    Ok(())
+}

@@ -1,0 +1,173 @@
+//! Helpers of the hardware tests: an emulated-rig config in a temporary
+//! folder (free ports, ptys there), the emulator and the daemon as real
+//! child processes, status polling, SIGTERM.
+#![allow(dead_code)]
+
+use serde_json::Value;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// The workspace root.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A free loopback TCP port (bound and released).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// An emulated-rig config in `dir`: configs/emulated-rig.toml with free
+/// ports, ptys in `dir`, the short DKB profile, and `backend`.
+pub struct Setup {
+    /// The config file.
+    pub config: PathBuf,
+    /// HTTP port of the daemon.
+    pub http: u16,
+    /// Gateway port of the emulator.
+    pub gateway: u16,
+}
+
+/// Write the config.
+pub fn setup(dir: &Path, backend: &str) -> Setup {
+    let text = std::fs::read_to_string(root().join("configs/emulated-rig.toml")).unwrap();
+    let (http, gateway) = (free_port(), free_port());
+    let profile = root().join("configs/profiles/dkb-500-short.toml");
+    let text = text
+        .replace("backend = \"hardware\"", &format!("backend = \"{backend}\""))
+        .replace("profiles/dkb-500-short.toml", &profile.display().to_string())
+        .replace("127.0.0.1:8080", &format!("127.0.0.1:{http}"))
+        .replace("127.0.0.1:20000", &format!("127.0.0.1:{gateway}"))
+        .replace("/tmp/kneerig-daq", &dir.join("daq").display().to_string())
+        .replace("/tmp/kneerig-tracker", &dir.join("tracker").display().to_string());
+    let config = dir.join("rig.toml");
+    std::fs::write(&config, text).unwrap();
+    Setup { config, http, gateway }
+}
+
+/// A child process that is killed if the test panics.
+pub struct Proc(pub Option<Child>);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Some(c) = self.0.as_mut() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Start `kneerig emulate --config … --once` plus `extra`, wait for its
+/// ready line.
+pub fn start_emulator(s: &Setup, extra: &[&str]) -> Proc {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_kneerig"))
+        .args(["emulate", "--once", "--config"])
+        .arg(&s.config)
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("emulator starts");
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+    let v: Value = serde_json::from_str(line.trim()).unwrap_or_else(|e| panic!("ready line {line:?}: {e}"));
+    assert_eq!(v["ready"], true, "{line}");
+    Proc(Some(child))
+}
+
+/// The outcome of a daemon run.
+pub struct Run {
+    /// The summary JSON.
+    pub summary: Value,
+    /// The last status seen over HTTP.
+    pub status: Value,
+    /// The daemon's log.
+    pub log: String,
+}
+
+/// Run the daemon on `s` until its run is over (done, error or stopped),
+/// then SIGTERM it and collect the summary.
+pub fn run_daemon(s: &Setup, data_dir: &Path) -> Run {
+    let child = Command::new(env!("CARGO_BIN_EXE_kneerig"))
+        .args(["run", "--json", "--config"])
+        .arg(&s.config)
+        .arg("--data-dir")
+        .arg(data_dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("daemon starts");
+    let mut p = Proc(Some(child));
+    let url = format!("http://127.0.0.1:{}/api/v1/status", s.http);
+    let deadline = Instant::now() + Duration::from_secs(240);
+    let mut status = Value::Null;
+    loop {
+        assert!(Instant::now() < deadline, "the run did not end in time; last status {status}");
+        if let Some(c) = p.0.as_mut()
+            && let Ok(Some(st)) = c.try_wait()
+        {
+            panic!("daemon exited early with {st}");
+        }
+        if let Ok(r) = ureq::get(&url).timeout(Duration::from_secs(5)).call()
+            && let Ok(v) = r.into_json::<Value>()
+        {
+            status = v;
+            let st = status["state"].as_str().unwrap_or("");
+            if matches!(st, "done" | "error" | "stopped") && status["quad"]["enabled"] == false {
+                break;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let child = p.0.take().unwrap();
+    let pid = child.id().to_string();
+    assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
+    let out = child.wait_with_output().unwrap();
+    let log = String::from_utf8_lossy(&out.stderr).to_string();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let summary: Value = serde_json::from_str(stdout.trim())
+        .unwrap_or_else(|e| panic!("summary is not JSON ({e}): {stdout}\n{log}"));
+    Run { summary, status, log }
+}
+
+/// Every message of a recording on `topic`, as JSON.
+pub fn json_of(bytes: &[u8], topic: &str) -> Vec<Value> {
+    let mut out = Vec::new();
+    for m in mcap::MessageStream::new(bytes).expect("valid MCAP") {
+        let m = m.expect("readable message");
+        if m.channel.topic == topic {
+            out.push(serde_json::from_slice(&m.data).unwrap());
+        }
+    }
+    out
+}
+
+/// Tracking RMSE over the `running` ticks of a recording, and their count.
+pub fn tracking(bytes: &[u8]) -> (f64, usize) {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for c in json_of(bytes, "/control") {
+        if c["state"] != "running" {
+            continue;
+        }
+        let e = c["setpoint_n"].as_f64().unwrap() - c["measured_n"].as_f64().unwrap();
+        sum += e * e;
+        n += 1;
+    }
+    assert!(n > 0, "no running ticks");
+    ((sum / n as f64).sqrt(), n)
+}
+
+/// The recording of a summary.
+pub fn recording(summary: &Value) -> Vec<u8> {
+    std::fs::read(summary["recording"].as_str().expect("recording path")).unwrap()
+}
+
+/// Events of a recording: (kind, value).
+pub fn events(bytes: &[u8]) -> Vec<(String, f64)> {
+    json_of(bytes, "/events")
+        .iter()
+        .map(|e| (e["kind"].as_str().unwrap().to_string(), e["value"].as_f64().unwrap()))
+        .collect()
+}
