@@ -65,6 +65,9 @@ pub enum BackendKind {
     /// The in-process simulated rig of `sim-backend`.
     #[default]
     Sim,
+    /// The physical rig (or the rig emulator) over CAN and serial links,
+    /// configured in `[hardware]`.
+    Hardware,
 }
 
 impl BackendKind {
@@ -72,6 +75,7 @@ impl BackendKind {
     pub fn name(self) -> &'static str {
         match self {
             BackendKind::Sim => "sim",
+            BackendKind::Hardware => "hardware",
         }
     }
 }
@@ -290,6 +294,8 @@ pub struct Config {
     pub kinematics: CondyleParams,
     /// `[sim]`: parameters of the simulated rig.
     pub sim: RigParams,
+    /// `[hardware]`: the physical rig's links (hardware backend, emulator).
+    pub hardware: crate::hardware::config::HardwareSection,
 }
 
 /// A configuration with where it came from.
@@ -399,6 +405,9 @@ impl LoadedConfig {
         }
         if let Err(sim_backend::ParamError::OutOfRange { key, value, reason }) = c.sim.validate() {
             return Err(self.invalid(key, value, reason));
+        }
+        if let Err((key, value, reason)) = c.hardware.validate() {
+            return Err(self.invalid(&key, value, reason));
         }
         Ok(())
     }

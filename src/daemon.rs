@@ -40,6 +40,14 @@ pub enum DaemonError {
     /// The run cannot be done as asked.
     #[error("{0}")]
     Unsupported(String),
+    /// The hardware could not be brought up.
+    #[error("{file}: hardware bring-up failed: {source}")]
+    Hardware {
+        /// The config file.
+        file: PathBuf,
+        /// What failed.
+        source: crate::hardware::HardwareError,
+    },
     /// An I/O failure (listener, signals, threads).
     #[error("{what}: {source}")]
     Io {
@@ -107,6 +115,8 @@ pub struct RunSummary {
     pub recording: Option<PathBuf>,
     /// The backend error that ended the run, if any.
     pub error: Option<String>,
+    /// Link statistics at the end (hardware backend).
+    pub link: Option<crate::backend::LinkStats>,
 }
 
 /// A backend per the config.
@@ -123,6 +133,14 @@ pub fn make_backend(
                     source,
                 }
             })?;
+            Ok(Box::new(b))
+        }
+        BackendKind::Hardware => {
+            let b = crate::hardware::backend::HardwareBackend::connect(&cfg.config.hardware, cfg.config.loop_.period_us)
+                .map_err(|source| DaemonError::Hardware {
+                    file: cfg.path.clone(),
+                    source,
+                })?;
             Ok(Box::new(b))
         }
     }
@@ -327,6 +345,7 @@ pub fn summarize(
         recording_dropped: report.records.1,
         recording: Some(rec.path),
         error: report.error.as_ref().map(|e| e.to_string()),
+        link: report.link.clone(),
     })
 }
 
