@@ -398,7 +398,12 @@ async fn metrics(State(s): State<ApiState>) -> Response {
         "Late VIVO step episodes.",
         snap.late_steps as f64,
     );
-    metric("kneerig_link_errors_total", "counter", "Device link errors.", 0.0);
+    metric(
+        "kneerig_link_errors_total",
+        "counter",
+        "Device link errors (damaged or lost frames; 0 without device links).",
+        snap.link.map_or(0, |l| l.errors()) as f64,
+    );
     metric(
         "kneerig_recorder_queue_depth",
         "gauge",

@@ -80,6 +80,12 @@ fn every_channel_is_recorded_with_a_schema_and_metadata() {
         "/control",
         "/events",
         "/sim/truth",
+        "/tf",
+        "/log",
+        "/kinematics/tibiofemoral",
+        "/kinematics/patellofemoral",
+        "/kinematics/lowest_points",
+        "/loop/timing",
     ] {
         assert!(topics.iter().any(|x| x == t), "{t} missing from {topics:?}");
     }
@@ -91,10 +97,29 @@ fn every_channel_is_recorded_with_a_schema_and_metadata() {
     }
     let stats = s.stats.unwrap();
     assert_eq!(stats.message_count, summary["recording_messages"].as_u64().unwrap());
-    // 1 kHz load samples over the whole run, one per tick.
+    // What the loop produced is what the file holds: one control record
+    // per tick, one load sample per 1 kHz DAQ sample, every VIVO step.
     let ticks = summary["ticks"].as_u64().unwrap();
+    assert_eq!(messages(&bytes, |t| t == "/control").len() as u64, ticks);
     let quad = messages(&bytes, |t| t == "/quad/load").len() as u64;
     assert!(quad.abs_diff(ticks) <= 1, "{quad} quad samples in {ticks} ticks");
+    assert_eq!(
+        messages(&bytes, |t| t == "/vivo/step").len() as u64,
+        summary["vivo_steps"].as_u64().unwrap()
+    );
+    assert_eq!(summary["recording_dropped"], 0);
+    // Derived channels: Foxglove transforms in metres, joint kinematics.
+    let tf = json_of(&bytes, "/tf");
+    assert!(tf.iter().any(|m| m["child_frame_id"] == "patella"));
+    assert!(
+        tf.iter().all(|m| m["translation"]["x"].as_f64().unwrap().abs() < 1.0),
+        "translations in metres"
+    );
+    let kin = json_of(&bytes, "/kinematics/tibiofemoral");
+    let flex = kin.last().unwrap()["coords"]["flexion_deg"].as_f64().unwrap();
+    assert!((flex - 30.0).abs() < 1.0, "T-F flexion from the tracker {flex}");
+    assert!(!json_of(&bytes, "/kinematics/lowest_points").is_empty());
+    assert!(json_of(&bytes, "/log").iter().any(|l| l["level"].is_number()));
     // The run's metadata and config travel with it.
     assert_eq!(s.metadata_indexes.len(), 1);
     let meta = mcap::read::metadata(&bytes, &s.metadata_indexes[0]).unwrap();

@@ -74,6 +74,13 @@ pub struct CanLinkStats {
     pub sync_rtt_mean_us: u64,
 }
 
+impl SerialLinkStats {
+    /// Frames that arrived damaged or were lost.
+    pub fn errors(&self) -> u64 {
+        self.crc_errors + self.malformed + self.too_long + self.version_mismatch + self.lost_frames + self.queue_dropped
+    }
+}
+
 /// All links of a hardware backend.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
 pub struct LinkStats {
@@ -83,4 +90,12 @@ pub struct LinkStats {
     pub daq: SerialLinkStats,
     /// Tracker bridge serial link.
     pub tracker: SerialLinkStats,
+}
+
+impl LinkStats {
+    /// Every link error counted so far: damaged or lost serial frames, CAN
+    /// frames that could not be decoded or were dropped.
+    pub fn errors(&self) -> u64 {
+        self.daq.errors() + self.tracker.errors() + self.can.rx_errors + self.can.queue_dropped
+    }
 }

@@ -79,7 +79,9 @@ pub struct CanBus {
 
 impl std::fmt::Debug for CanBus {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("CanBus").field("link", &self.describe).finish_non_exhaustive()
+        f.debug_struct("CanBus")
+            .field("link", &self.describe)
+            .finish_non_exhaustive()
     }
 }
 
