@@ -346,7 +346,7 @@ pub fn summarize(
         recording_dropped: report.records.1,
         recording: Some(rec.path),
         error: report.error.as_ref().map(|e| e.to_string()),
-        link: report.link.clone(),
+        link: report.link,
     })
 }
 
