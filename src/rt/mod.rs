@@ -113,3 +113,47 @@ pub fn apply_to_current_thread(req: &RtRequest) -> RtReport {
         mlockall,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn refusals_are_reported_not_hidden() {
+        // Run in a scratch thread so the test runner's threads keep their
+        // scheduling.
+        let r = std::thread::spawn(|| {
+            apply_to_current_thread(&RtRequest {
+                priority: 0,
+                cpu: Some(100_000),
+                lock_memory: false,
+            })
+        })
+        .join()
+        .unwrap();
+        assert!(
+            matches!(&r.cpu_pinning, RtOutcome::Refused(why) if why.contains("100000")),
+            "{r:?}"
+        );
+        assert_eq!(r.sched_fifo, RtOutcome::NotRequested);
+        assert_eq!(r.mlockall, RtOutcome::NotRequested);
+        assert!(r.any_refused());
+        let json = serde_json::to_value(&r).unwrap();
+        assert_eq!(json["cpu_pinning"]["outcome"], "refused");
+    }
+
+    #[test]
+    fn fifo_request_is_answered_either_way() {
+        let r = std::thread::spawn(|| {
+            apply_to_current_thread(&RtRequest {
+                priority: 10,
+                cpu: Some(0),
+                lock_memory: false,
+            })
+        })
+        .join()
+        .unwrap();
+        assert_ne!(r.sched_fifo, RtOutcome::NotRequested);
+        assert_ne!(r.cpu_pinning, RtOutcome::NotRequested);
+    }
+}
