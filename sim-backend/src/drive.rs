@@ -299,7 +299,13 @@ mod tests {
             step(&p, &mut s, 50.0, 0.0, 250e-6);
         }
         assert!(s.at_limit);
-        assert!(s.position_mm(&p) < 8.0, "{}", s.position_mm(&p));
+        // The drive pushes into the stop with its full torque: the stop
+        // yields by that force over its stiffness, and the carriage stands.
+        let max_force_n = p.torque_limit_nm / (p.mm_per_rad() * 1e-3);
+        let yield_mm = max_force_n / p.end_stop_stiffness_n_per_mm;
+        let x = s.position_mm(&p);
+        assert!(x > p.travel_max_mm && x < p.travel_max_mm + yield_mm + 0.5, "{x} mm");
+        assert!(s.velocity_mm_s(&p).abs() < 1.0, "{}", s.velocity_mm_s(&p));
     }
 
     #[test]

@@ -409,10 +409,12 @@ mod tests {
                 counts[i] += 1;
             });
         }
-        assert_eq!(counts[0], 1000);
-        assert_eq!(counts[1], 1000);
-        assert_eq!(counts[3], 100);
-        assert_eq!(counts[4], 300);
+        // Samples at 0, 1, …, 1000 ms (DAQ), 0, 10, …, 1000 ms (VIVO state and
+        // tracker, three bodies), drive feedback once per advance.
+        assert_eq!(counts[0], 1001);
+        assert_eq!(counts[1], 1001);
+        assert_eq!(counts[3], 101);
+        assert_eq!(counts[4], 303);
         assert_eq!(counts[5], 1000);
     }
 

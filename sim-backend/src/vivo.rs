@@ -223,7 +223,10 @@ impl VivoRunner {
         if t < 0.0 {
             return None;
         }
-        let due = (t * self.program.frequency_hz * n as f64).floor() as u64;
+        // A step is due when its time has come; the small epsilon keeps
+        // float rounding (1.3 s × 10 steps/s = 12.999…) from delaying a step
+        // by a tick.
+        let due = (t * self.program.frequency_hz * n as f64 + 1e-6).floor() as u64;
         if due < self.next_step {
             return None;
         }
