@@ -186,6 +186,9 @@ pub struct ControlSection {
     pub ramp_n_per_s: f64,
     /// Force the run ramps down to before the actuator is disabled (N).
     pub unload_to_n: f64,
+    /// Tuning file whose gains the loop runs with (relative to the config's
+    /// folder); gains set in `[control.pid]` override its gains one by one.
+    pub tuning: Option<PathBuf>,
     /// PID gains and limits.
     pub pid: PidParams,
 }
@@ -197,6 +200,7 @@ impl Default for ControlSection {
             profile: PathBuf::from("profiles/dkb-500.toml"),
             ramp_n_per_s: 250.0,
             unload_to_n: 20.0,
+            tuning: None,
             pid: PidParams::default(),
         }
     }
@@ -278,6 +282,8 @@ pub struct Config {
     pub recording: RecordingSection,
     /// `[sim]`: parameters of the simulated rig.
     pub sim: RigParams,
+    /// `[tune]`: the tuning experiment.
+    pub tune: crate::tune::settings::TuneSettings,
 }
 
 /// A configuration with where it came from.
@@ -373,6 +379,9 @@ impl LoadedConfig {
         }
         if !(1..=19).contains(&c.recording.zstd_level) {
             return Err(self.invalid("recording.zstd_level", c.recording.zstd_level, "must be 1–19"));
+        }
+        if let Err((key, value, reason)) = c.tune.validate() {
+            return Err(self.invalid(&format!("tune.{key}"), value, reason));
         }
         if let Err(sim_backend::ParamError::OutOfRange { key, value, reason }) = c.sim.validate() {
             return Err(self.invalid(key, value, reason));

@@ -9,8 +9,8 @@
 //! Layout: [`config`] and [`profile`] (what to run), [`backend`] (the rig),
 //! [`control`] (PID, phase lock, sequencer, the real-time loop), [`rt`]
 //! (scheduling, clocks, latency), [`record`] and [`recorder`] (MCAP),
-//! [`status`] and [`http`] (the API), [`daemon`] (wiring), [`bench`], and
-//! [`cli`].
+//! [`status`] and [`http`] (the API), [`daemon`] (wiring), [`bench`],
+//! [`tune`] (Ziegler–Nichols tuning of the force loop), and [`cli`].
 
 pub mod backend;
 pub mod bench;
@@ -24,3 +24,4 @@ pub mod record;
 pub mod recorder;
 pub mod rt;
 pub mod status;
+pub mod tune;
