@@ -1,4 +1,4 @@
-//! The command line (clap): `run`, `bench loop`, `check`.
+//! The command line (clap): `run`, `tune`, `bench loop`, `check`.
 
 use crate::config::ClockMode;
 use clap::{Args, Parser, Subcommand};
@@ -22,6 +22,9 @@ pub enum Command {
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Tune the force loop (Ziegler–Nichols from a relay or ultimate-gain
+    /// experiment) on the config's backend and write a tuning file.
+    Tune(TuneArgs),
     /// Check a config and its profile without running anything.
     Check {
         /// Config file.
@@ -52,6 +55,41 @@ pub struct RunArgs {
     /// Noise seed of the simulated rig, overriding `rig.seed`.
     #[arg(long)]
     pub seed: Option<u64>,
+}
+
+/// `kneerig tune`
+#[derive(Debug, Args)]
+pub struct TuneArgs {
+    /// Config file (TOML); its `[tune]` section holds the defaults.
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Tuning file to write.
+    #[arg(long, value_name = "TUNING.toml")]
+    pub out: PathBuf,
+    /// Print the result as one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Flexion the knee is held at (deg), overriding `tune.flexion_deg`.
+    #[arg(long, value_name = "DEG")]
+    pub flexion: Option<f64>,
+    /// Preload (N), overriding `tune.preload_n`.
+    #[arg(long, value_name = "N")]
+    pub preload: Option<f64>,
+    /// Experiment, overriding `tune.method`.
+    #[arg(long, value_enum)]
+    pub method: Option<crate::tune::settings::Method>,
+    /// Tuning rule, overriding `tune.rule`.
+    #[arg(long, value_enum)]
+    pub rule: Option<crate::tune::rules::Rule>,
+    /// Clock; lockstep by default on the simulated rig, paced on the rig.
+    #[arg(long, value_enum)]
+    pub clock: Option<ClockMode>,
+    /// Noise seed of the simulated rig, overriding `rig.seed`.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Skip the step-response report.
+    #[arg(long)]
+    pub no_step_report: bool,
 }
 
 /// `kneerig bench …`

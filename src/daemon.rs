@@ -15,6 +15,7 @@ use crate::profile::LoadedProfile;
 use crate::recorder::{self, RecordSink, Recorder, RecorderError, RecordingSummary, RunMetadata};
 use crate::rt::RtRequest;
 use crate::status::{LoopStatus, StaticStatus};
+use crate::tune::file::{ResolvedGains, resolve_gains};
 use serde::Serialize;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
@@ -132,7 +133,14 @@ pub fn make_backend(
 /// The git revision the binary was built from.
 pub const GIT_REVISION: &str = env!("KNEERIG_GIT_REVISION");
 
-fn metadata(cfg: &LoadedConfig, profile: &LoadedProfile, run_id: &str, clock: ClockMode, seed: u64) -> RunMetadata {
+fn metadata(
+    cfg: &LoadedConfig,
+    profile: &LoadedProfile,
+    run_id: &str,
+    clock: ClockMode,
+    seed: u64,
+    gains: &ResolvedGains,
+) -> RunMetadata {
     let c = &cfg.config;
     let mut m = RunMetadata::default();
     let mut put = |k: &str, v: String| {
@@ -150,8 +158,14 @@ fn metadata(cfg: &LoadedConfig, profile: &LoadedProfile, run_id: &str, clock: Cl
     put("config_path", cfg.path.display().to_string());
     put("profile_path", profile.path.display().to_string());
     put("profile", profile.profile.name.clone());
-    put("pid", serde_json::to_string(&c.control.pid).unwrap_or_default());
-    put("gains_source", "config".to_string());
+    put("pid", serde_json::to_string(&gains.pid).unwrap_or_default());
+    // `config`: [control.pid] alone; `tuning`: the tuning file's gains;
+    // `tuning+hand`: the tuning file's, some overridden in [control.pid].
+    put("gains_source", gains.source().to_string());
+    if let Some(t) = &gains.tuning_file {
+        put("tuning_file", t.display().to_string());
+        put("gains_overridden", gains.overridden.join(","));
+    }
     m.attachments.push((
         "config.toml".into(),
         "application/toml".into(),
@@ -162,6 +176,10 @@ fn metadata(cfg: &LoadedConfig, profile: &LoadedProfile, run_id: &str, clock: Cl
         "application/toml".into(),
         profile.text.clone().into_bytes(),
     ));
+    if let Some(text) = &gains.tuning_text {
+        m.attachments
+            .push(("tuning.toml".into(), "application/toml".into(), text.clone().into_bytes()));
+    }
     m
 }
 
@@ -195,6 +213,7 @@ pub fn run(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSummary, Dae
             cfg.path.display()
         )));
     }
+    let gains = resolve_gains(&cfg)?;
     let backend = make_backend(&cfg, &profile, seed)?;
     let info = backend.info();
     if clock == ClockMode::Lockstep && !info.lockstep {
@@ -211,7 +230,7 @@ pub fn run(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSummary, Dae
         chrono::Utc::now().format("%Y%m%dT%H%M%SZ")
     );
     let path = recording_path(&data_dir, &run_id);
-    let meta = metadata(&cfg, &profile, &run_id, clock, seed);
+    let meta = metadata(&cfg, &profile, &run_id, clock, seed, &gains);
     let (sink, recorder) = recorder::start(
         &path,
         meta,
@@ -231,7 +250,7 @@ pub fn run(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSummary, Dae
             lock_memory: c.loop_.lock_memory,
         },
         status_every: c.loop_.status_every_ticks,
-        pid: c.control.pid,
+        pid: gains.pid,
         sequencer: Sequencer::new(c.control.mode, quad, c.control.ramp_n_per_s, c.control.unload_to_n),
         phase: PhaseTracker::new(
             vivo.frequency_hz,
@@ -250,6 +269,8 @@ pub fn run(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSummary, Dae
         recording_path: Some(path.clone()),
         profile: profile.profile.name.clone(),
         config_path: cfg.path.clone(),
+        tuning_file: gains.tuning_file.clone(),
+        gains_source: gains.source(),
         rt: Arc::new(OnceLock::new()),
     });
     let http_addr = overrides.http.unwrap_or(c.http.addr);

@@ -83,16 +83,80 @@ fn real_main() -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Tune(args) => {
+            let cfg = LoadedConfig::load(&args.config)?;
+            let req = kneerig::tune::TuneRequest {
+                flexion_deg: args.flexion,
+                preload_n: args.preload,
+                method: args.method,
+                rule: args.rule,
+                clock: args.clock,
+                seed: args.seed,
+                step_report: !args.no_step_report,
+            };
+            let r = kneerig::tune::run_tuning(&cfg, &req).context("tuning failed")?;
+            r.write(&args.out)?;
+            if args.json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                print_tuning(&r, &args.out);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Check { config } => {
             let cfg = LoadedConfig::load(&config)?;
             let profile = LoadedProfile::load(&cfg.profile_path())?;
+            let gains = kneerig::tune::file::resolve_gains(&cfg)?;
             println!(
-                "{}: ok (profile {}: {})",
+                "{}: ok (profile {}: {}; gains from {}{})",
                 config.display(),
                 profile.path.display(),
-                profile.profile.name
+                profile.profile.name,
+                gains.source(),
+                gains
+                    .tuning_file
+                    .as_ref()
+                    .map(|p| format!(" {}", p.display()))
+                    .unwrap_or_default()
             );
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+fn print_tuning(r: &kneerig::tune::TuningResult, out: &std::path::Path) {
+    println!(
+        "{} experiment on the {} backend at {:.0}° flexion, {:.0} N preload: force stayed in {:.1}–{:.1} N (band {:.0}–{:.0} N)",
+        r.method, r.backend, r.flexion_deg, r.preload_n, r.force_range_n[0], r.force_range_n[1], r.band_n[0], r.band_n[1]
+    );
+    println!("Ku = {:.4} (mm/s)/N, Tu = {:.2} ms from {} cycles", r.ku, r.tu_s * 1e3, r.cycles_used);
+    if let Some(rel) = &r.relay {
+        println!(
+            "relay: a = {:.2} N (first harmonic; peak {:.2} N), d = {} mm/s, ε = {} N; spread: period {:.2} %, amplitude {:.2} %",
+            rel.amplitude_n,
+            rel.peak_amplitude_n,
+            rel.relay_amplitude_mm_s,
+            rel.hysteresis_n,
+            rel.period_spread * 100.0,
+            rel.amplitude_spread * 100.0
+        );
+    }
+    println!(
+        "{} rule: kp = {:.4}, ki = {:.3}, kd = {:.6}, d_filter_hz = {:.1}",
+        r.rule, r.kp, r.ki, r.kd, r.d_filter_hz
+    );
+    if let Some(s) = &r.step_response {
+        let opt = |v: Option<f64>| v.map_or("never".to_string(), |v| format!("{:.1} ms", v * 1e3));
+        println!(
+            "step response {:.0} → {:.0} N on the simulated rig: rise {}, overshoot {:.1} %, settling (±{:.1} N) {}, steady-state error {:.2} N",
+            s.from_n,
+            s.to_n,
+            opt(s.rise_time_s),
+            s.overshoot_pct,
+            s.settling_tolerance_n,
+            opt(s.settling_time_s),
+            s.steady_state_error_n
+        );
+    }
+    println!("tuning file: {}", out.display());
 }

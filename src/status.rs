@@ -74,6 +74,10 @@ pub struct StaticStatus {
     pub profile: String,
     /// Config file.
     pub config_path: PathBuf,
+    /// Tuning file whose gains are in force, if any.
+    pub tuning_file: Option<PathBuf>,
+    /// Where the gains came from: `config`, `tuning` or `tuning+hand`.
+    pub gains_source: &'static str,
     /// What the loop thread got of its real-time requests (set by the loop).
     pub rt: Arc<OnceLock<RtReport>>,
 }
@@ -92,6 +96,10 @@ pub fn status_json(s: &LoopStatus, info: &StaticStatus, recorder_written: u64, r
         "mode": info.mode,
         "clock": info.clock,
         "profile": info.profile,
+        "gains": {
+            "source": info.gains_source,
+            "tuning_file": info.tuning_file.as_ref().map(|p| p.display().to_string()),
+        },
         "rig_time_s": s.rig_time_us as f64 * 1e-6,
         "quad": {
             "setpoint_n": s.setpoint_n,

@@ -29,9 +29,10 @@ pub enum Rule {
     /// Pessen integral rule.
     Pessen,
     /// "Some overshoot" PID.
-    #[default]
     SomeOvershoot,
-    /// "No overshoot" PID.
+    /// "No overshoot" PID (the default: the gentlest, with the most gain
+    /// margin for a first run on the rig).
+    #[default]
     NoOvershoot,
 }
 

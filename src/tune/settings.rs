@@ -103,7 +103,7 @@ impl Default for TuneSettings {
             band_n: 80.0,
             max_force_n: 600.0,
             method: Method::Relay,
-            rule: Rule::SomeOvershoot,
+            rule: Rule::NoOvershoot,
             relay_amplitude_mm_s: 20.0,
             hysteresis_n: 1.5,
             cycles: 10,
