@@ -121,7 +121,7 @@ impl Default for TuneSettings {
             d_filter_ratio: 10.0,
             ultimate_kp_start: 0.1,
             ultimate_kp_factor: 1.2,
-            ultimate_step_n: 10.0,
+            ultimate_step_n: 20.0,
             ultimate_observe_s: 0.5,
             ultimate_max_steps: 60,
             step_n: 100.0,

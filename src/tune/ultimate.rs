@@ -88,14 +88,22 @@ fn observe(sess: &mut Session, s: &TuneSettings, kp: f64, target: f64, bias: f64
     }
     // Swings between successive extrema: their ratio is the half-cycle
     // decay ratio, whatever the offset a self-regulating plant leaves.
+    // Swings below the floor are noise: the run of swings is judged up to
+    // the first of them.
+    let floor = 3.0 * h;
     let swings: Vec<f64> = ext.windows(2).map(|w| (w[1].1 - w[0].1).abs()).collect();
-    let ratios: Vec<f64> = swings.windows(2).map(|w| w[1] / w[0]).collect();
+    let ratios: Vec<f64> = swings
+        .windows(2)
+        .take_while(|w| w[0] >= floor)
+        .map(|w| w[1] / w[0])
+        .collect();
     let ratio = if ratios.is_empty() {
         0.0
     } else {
         (ratios.iter().map(|r| r.ln()).sum::<f64>() / ratios.len() as f64).exp()
     };
-    let peaks = &ext[ext.len().min(1)..];
+    let judged = ratios.len() + 1;
+    let peaks = &ext[ext.len().min(1)..ext.len().min(judged + 1)];
     let period_s =
         (peaks.len() >= 3).then(|| 2.0 * (peaks[peaks.len() - 1].0 - peaks[0].0) / (peaks.len() - 1) as f64);
     Ok(Observed {
@@ -136,6 +144,9 @@ pub fn run(sess: &mut Session, s: &TuneSettings, bias: f64) -> Result<UltimateRe
             factor = factor.min(FINE_FACTOR);
         }
         kp *= factor;
+    }
+    if std::env::var_os("KNEERIG_TUNE_DEBUG").is_some() {
+        eprintln!("{steps:#?}");
     }
     Err(TuneError::NoOscillation {
         kp,
