@@ -177,8 +177,11 @@ fn metadata(
         profile.text.clone().into_bytes(),
     ));
     if let Some(text) = &gains.tuning_text {
-        m.attachments
-            .push(("tuning.toml".into(), "application/toml".into(), text.clone().into_bytes()));
+        m.attachments.push((
+            "tuning.toml".into(),
+            "application/toml".into(),
+            text.clone().into_bytes(),
+        ));
     }
     m
 }

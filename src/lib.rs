@@ -9,7 +9,7 @@
 //! Layout: [`config`] and [`profile`] (what to run), [`backend`] (the rig),
 //! [`control`] (PID, phase lock, sequencer, the real-time loop), [`rt`]
 //! (scheduling, clocks, latency), [`record`] and [`recorder`] (MCAP),
-//! [`status`] and [`http`] (the API), [`daemon`] (wiring), [`bench`],
+//! [`status`] and [`http`] (the API), [`daemon`] (wiring), [`mod@bench`],
 //! [`tune`] (Ziegler–Nichols tuning of the force loop), and [`cli`].
 
 pub mod backend;

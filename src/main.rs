@@ -127,9 +127,21 @@ fn real_main() -> anyhow::Result<ExitCode> {
 fn print_tuning(r: &kneerig::tune::TuningResult, out: &std::path::Path) {
     println!(
         "{} experiment on the {} backend at {:.0}° flexion, {:.0} N preload: force stayed in {:.1}–{:.1} N (band {:.0}–{:.0} N)",
-        r.method, r.backend, r.flexion_deg, r.preload_n, r.force_range_n[0], r.force_range_n[1], r.band_n[0], r.band_n[1]
+        r.method,
+        r.backend,
+        r.flexion_deg,
+        r.preload_n,
+        r.force_range_n[0],
+        r.force_range_n[1],
+        r.band_n[0],
+        r.band_n[1]
     );
-    println!("Ku = {:.4} (mm/s)/N, Tu = {:.2} ms from {} cycles", r.ku, r.tu_s * 1e3, r.cycles_used);
+    println!(
+        "Ku = {:.4} (mm/s)/N, Tu = {:.2} ms from {} cycles",
+        r.ku,
+        r.tu_s * 1e3,
+        r.cycles_used
+    );
     if let Some(rel) = &r.relay {
         println!(
             "relay: a = {:.2} N (first harmonic; peak {:.2} N), d = {} mm/s, ε = {} N; spread: period {:.2} %, amplitude {:.2} %",

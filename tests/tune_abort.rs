@@ -126,7 +126,9 @@ fn growing_oscillation_aborts_and_disables() {
     let mut spy = Spy::new(p, s.max_force_n);
     let e = run(&mut spy, &s).unwrap_err();
     match &e {
-        TuneError::OscillationGrowing { amplitudes_n, ratio, .. } => {
+        TuneError::OscillationGrowing {
+            amplitudes_n, ratio, ..
+        } => {
             assert!(amplitudes_n.len() >= 2, "{amplitudes_n:?}");
             assert!(amplitudes_n.windows(3).all(|w| w[2] > w[0]), "{amplitudes_n:?}");
             assert_eq!(*ratio, s.growth_ratio);

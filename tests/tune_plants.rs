@@ -4,10 +4,10 @@
 
 use kneerig::control::pid::PidParams;
 use kneerig::rt::clock::TickClock;
+use kneerig::tune::TuneError;
 use kneerig::tune::experiment::{self, ExperimentReport};
 use kneerig::tune::plant::LinearPlant;
 use kneerig::tune::settings::{Method, TuneSettings};
-use kneerig::tune::TuneError;
 
 /// Settings for a noise-free plant of unit-ish gain held at 10 around a
 /// band of ±2.
@@ -54,7 +54,11 @@ fn tune(plant: &mut LinearPlant, s: &TuneSettings) -> Result<ExperimentReport, T
 
 fn within(what: &str, est: f64, truth: f64, tol: f64) {
     let e = (est - truth) / truth;
-    assert!(e.abs() <= tol, "{what}: estimated {est:.5}, true {truth:.5} ({:+.2} %)", e * 100.0);
+    assert!(
+        e.abs() <= tol,
+        "{what}: estimated {est:.5}, true {truth:.5} ({:+.2} %)",
+        e * 100.0
+    );
 }
 
 #[test]

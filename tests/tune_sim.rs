@@ -20,7 +20,11 @@ fn tune(config: &Path, out: &Path, extra: &[&str]) -> Value {
         .args(extra)
         .output()
         .expect("kneerig runs");
-    assert!(o.status.success(), "tune failed: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "tune failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     serde_json::from_slice(&o.stdout).expect("one JSON object")
 }
 
@@ -35,7 +39,10 @@ fn config_with_tuning(dir: &Path, name: &str, tuning: &Path, extra_pid: &str) ->
             if l.starts_with("tuning =") {
                 format!("tuning = {:?}", tuning.display().to_string())
             } else if let Some(p) = l.strip_prefix("profile = \"profiles/") {
-                format!("profile = {:?}", profiles.join(p.trim_end_matches('"')).display().to_string())
+                format!(
+                    "profile = {:?}",
+                    profiles.join(p.trim_end_matches('"')).display().to_string()
+                )
             } else if l == "[control.pid]" {
                 format!("{l}\n{extra_pid}")
             } else {
@@ -65,8 +72,14 @@ fn check_tuning(r: &Value, flexion: f64) {
     assert_eq!(r["cycles_used"], 10);
     // Stayed inside preload ± band the whole experiment.
     let (lo, hi) = (r["band_n"][0].as_f64().unwrap(), r["band_n"][1].as_f64().unwrap());
-    let (fmin, fmax) = (r["force_range_n"][0].as_f64().unwrap(), r["force_range_n"][1].as_f64().unwrap());
-    assert!(lo <= fmin && fmax <= hi, "force {fmin}..{fmax} outside the band {lo}..{hi}");
+    let (fmin, fmax) = (
+        r["force_range_n"][0].as_f64().unwrap(),
+        r["force_range_n"][1].as_f64().unwrap(),
+    );
+    assert!(
+        lo <= fmin && fmax <= hi,
+        "force {fmin}..{fmax} outside the band {lo}..{hi}"
+    );
     assert!(r["max_force_seen_n"].as_f64().unwrap() <= 600.0);
     // A sane ultimate point for a 250 N/mm chain behind an 80 Hz drive
     // loop with ~1 ms latency: Tu of a few tens of ms, Ku of order 1.
@@ -136,7 +149,15 @@ fn ultimate_gain_method_and_rules_from_the_command_line() {
     let r = tune(
         &root().join("configs/sim-isolated-30.toml"),
         &out,
-        &["--method", "ultimate", "--rule", "classic-pid", "--preload", "250", "--no-step-report"],
+        &[
+            "--method",
+            "ultimate",
+            "--rule",
+            "classic-pid",
+            "--preload",
+            "250",
+            "--no-step-report",
+        ],
     );
     assert_eq!(r["method"], "ultimate");
     assert_eq!(r["rule"], "classic-pid");

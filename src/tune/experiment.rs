@@ -6,13 +6,13 @@
 //! step-response report with the tuned gains, ramp down and disable. Any
 //! error on the way aborts: zero command and the actuator disabled at once.
 
+use super::TuneError;
 use super::growth::GrowthWatch;
 use super::relay::{self, RelayReport};
 use super::session::Session;
 use super::settings::{Method, TuneSettings};
 use super::step::{self, StepReport};
 use super::ultimate::{self, UltimateReport};
-use super::TuneError;
 use crate::backend::RigBackend;
 use crate::control::pid::{Pid, PidParams};
 use crate::rt::clock::TickClock;

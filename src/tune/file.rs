@@ -236,3 +236,118 @@ pub fn resolve_gains(cfg: &LoadedConfig) -> Result<ResolvedGains, ConfigError> {
         overridden,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tuning() -> TuningFile {
+        TuningFile {
+            rule: Rule::NoOvershoot,
+            method: Method::Relay,
+            gains: FileGains {
+                kp: 0.35,
+                ki: 40.0,
+                kd: 0.002,
+                d_filter_hz: 200.0,
+                ti_s: Some(0.0087),
+                td_s: Some(0.0058),
+            },
+            ultimate: UltimatePoint {
+                ku: 1.73,
+                tu_s: 0.0173,
+                cycles_used: 10,
+                period_spread: Some(0.03),
+                amplitude_spread: None,
+            },
+            experiment: Conditions {
+                flexion_deg: 30.0,
+                preload_n: 300.0,
+                band_n: 80.0,
+                max_force_n: 600.0,
+                relay_amplitude_mm_s: 20.0,
+                hysteresis_n: 1.5,
+                force_range_n: [280.0, 317.0],
+                ff1: 0.004,
+                period_us: 1000,
+            },
+            provenance: Provenance {
+                date: "2026-12-12T06:00:00Z".into(),
+                backend: "sim".into(),
+                clock: "lockstep".into(),
+                config: "configs/sim-isolated-30.toml".into(),
+                seed: Some(1),
+                software: "kneerig test".into(),
+                git_revision: "unknown".into(),
+            },
+            step_response: None,
+        }
+    }
+
+    fn config(dir: &Path, body: &str) -> LoadedConfig {
+        let p = dir.join("c.toml");
+        std::fs::write(&p, body).unwrap();
+        LoadedConfig::load(&p).unwrap()
+    }
+
+    #[test]
+    fn round_trip() {
+        let t = tuning();
+        let text = t.to_toml();
+        assert!(text.starts_with("# Written by `kneerig tune`"));
+        let back: TuningFile = toml::from_str(&text).unwrap();
+        assert_eq!(back, t);
+    }
+
+    #[test]
+    fn tuning_file_gains_with_hand_overrides() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::create_dir(dir.path().join("tuning")).unwrap();
+        std::fs::write(dir.path().join("tuning/t.toml"), tuning().to_toml()).unwrap();
+
+        let plain = config(dir.path(), "[control.pid]\nkp = 0.4\n");
+        let g = resolve_gains(&plain).unwrap();
+        assert_eq!((g.source(), g.pid.kp), ("config", 0.4));
+
+        let tuned = config(
+            dir.path(),
+            "[control]\ntuning = \"tuning/t.toml\"\n[control.pid]\nff1 = 0.003\n",
+        );
+        let g = resolve_gains(&tuned).unwrap();
+        assert_eq!(g.source(), "tuning");
+        assert_eq!(
+            (g.pid.kp, g.pid.ki, g.pid.kd, g.pid.d_filter_hz),
+            (0.35, 40.0, 0.002, 200.0)
+        );
+        assert_eq!(g.pid.ff1, 0.003, "feed-forward stays the config's");
+        assert_eq!(g.tuning_file, Some(dir.path().join("tuning/t.toml")));
+
+        let hand = config(
+            dir.path(),
+            "[control]\ntuning = \"tuning/t.toml\"\n[control.pid]\nki = 20.0\nkd = 0.0\n",
+        );
+        let g = resolve_gains(&hand).unwrap();
+        assert_eq!(g.source(), "tuning+hand");
+        assert_eq!(g.overridden, ["ki", "kd"]);
+        assert_eq!((g.pid.kp, g.pid.ki, g.pid.kd), (0.35, 20.0, 0.0));
+    }
+
+    #[test]
+    fn missing_or_bad_tuning_file_names_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let c = config(dir.path(), "[control]\ntuning = \"nope.toml\"\n");
+        let e = resolve_gains(&c).unwrap_err().to_string();
+        assert!(e.contains("nope.toml"), "{e}");
+        std::fs::write(
+            dir.path().join("bad.toml"),
+            tuning().to_toml().replace("kp = 0.35", "kp = -1.0"),
+        )
+        .unwrap();
+        let c = config(dir.path(), "[control]\ntuning = \"bad.toml\"\n");
+        let e = resolve_gains(&c).unwrap_err().to_string();
+        assert!(
+            e.contains("bad.toml") && e.contains("gains.kp") && e.contains("-1"),
+            "{e}"
+        );
+    }
+}

@@ -4,8 +4,7 @@
 //! them with the conditions they were found under.
 //!
 //! The experiment runs on whichever backend the config selects, through
-//! the [`RigBackend`](crate::backend::RigBackend) trait and a
-//! [`TickClock`](crate::rt::clock::TickClock) (lockstep on the simulated
+//! the [`RigBackend`] trait and a [`TickClock`] (lockstep on the simulated
 //! rig, paced on the rig), with the knee held at a chosen flexion and the
 //! force kept in a band around a chosen preload, on the loop's real
 //! structure: the output is the actuator carriage velocity, the input the
@@ -21,7 +20,7 @@
 //! - [`ultimate`]: the classic ultimate-gain procedure;
 //! - [`rules`]: the Ziegler–Nichols table and variants;
 //! - [`step`]: the step-response report;
-//! - [`file`]: the tuning file and how a config's gains are resolved;
+//! - [`mod@file`]: the tuning file and how a config's gains are resolved;
 //! - [`plant`]: analytic test plants as backends.
 //!
 //! [`run_tuning`] is the entry point of `kneerig tune` (and of an HTTP
@@ -84,7 +83,9 @@ pub enum TuneError {
         phase: &'static str,
     },
     /// An oscillation grew instead of settling.
-    #[error("oscillation growing during {phase}: amplitudes {amplitudes_n:.1?} N, each more than {ratio}× the cycle before; actuator disabled")]
+    #[error(
+        "oscillation growing during {phase}: amplitudes {amplitudes_n:.1?} N, each more than {ratio}× the cycle before; actuator disabled"
+    )]
     OscillationGrowing {
         /// Phase.
         phase: &'static str,
@@ -117,7 +118,9 @@ pub enum TuneError {
         timeout_s: f64,
     },
     /// The relay cycles disagreed.
-    #[error("relay cycles inconsistent: period spread {period_spread:.3}, amplitude spread {amplitude_spread:.3} (limit tune.max_spread = {limit})")]
+    #[error(
+        "relay cycles inconsistent: period spread {period_spread:.3}, amplitude spread {amplitude_spread:.3} (limit tune.max_spread = {limit})"
+    )]
     Inconsistent {
         /// Relative spread of the periods.
         period_spread: f64,
@@ -323,11 +326,17 @@ pub fn run_tuning(cfg: &LoadedConfig, req: &TuneRequest) -> Result<TuningResult,
         ),
     };
     let info = backend.info();
-    let clock_mode = req
-        .clock
-        .unwrap_or(if info.lockstep { ClockMode::Lockstep } else { ClockMode::Paced });
+    let clock_mode = req.clock.unwrap_or(if info.lockstep {
+        ClockMode::Lockstep
+    } else {
+        ClockMode::Paced
+    });
     if clock_mode == ClockMode::Lockstep && !info.lockstep {
-        return Err(invalid("--clock", "lockstep", "this backend runs on the paced clock only"));
+        return Err(invalid(
+            "--clock",
+            "lockstep",
+            "this backend runs on the paced clock only",
+        ));
     }
     let period_us = c.loop_.period_us;
     let clock = match clock_mode {

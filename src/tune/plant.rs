@@ -136,7 +136,12 @@ impl LinearPlant {
         };
         let h = SUBSTEP_US as f64 * 1e-6;
         let n = self.x.len();
-        let (mut k1, mut k2, mut k3, mut k4) = ([0.0; MAX_STATES], [0.0; MAX_STATES], [0.0; MAX_STATES], [0.0; MAX_STATES]);
+        let (mut k1, mut k2, mut k3, mut k4) = (
+            [0.0; MAX_STATES],
+            [0.0; MAX_STATES],
+            [0.0; MAX_STATES],
+            [0.0; MAX_STATES],
+        );
         let mut tmp = [0.0; MAX_STATES];
         self.deriv(&self.x[..n], u, &mut k1);
         for i in 0..n {
@@ -226,6 +231,10 @@ mod tests {
         p.sync(20_000, &mut |_| {}).unwrap();
         assert!(p.output().abs() < 1e-9, "dead time");
         p.sync(120_000, &mut |_| {}).unwrap();
-        assert!((p.output() - 2.0 * (1.0 - (-1f64).exp())).abs() < 1e-3, "{}", p.output());
+        assert!(
+            (p.output() - 2.0 * (1.0 - (-1f64).exp())).abs() < 1e-3,
+            "{}",
+            p.output()
+        );
     }
 }

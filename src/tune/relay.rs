@@ -18,9 +18,9 @@
 //! (relative spread = standard deviation over mean); an oscillation that
 //! grows cycle after cycle aborts the experiment.
 
+use super::TuneError;
 use super::session::Session;
 use super::settings::TuneSettings;
-use super::TuneError;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -182,7 +182,7 @@ fn analyse(
     let a = fundamental(&t, &e, omega);
     let u1 = fundamental(&t, &u, omega);
     let eps = s.hysteresis_n;
-    if !(a > eps * 1.01) {
+    if a.is_nan() || a <= eps * 1.01 {
         return Err(TuneError::BadEstimate {
             what: "relay oscillation amplitude (N), at or below the hysteresis",
             value: a,
@@ -231,10 +231,16 @@ mod tests {
         assert_eq!(spread(&[2.0, 2.0, 2.0]), 0.0);
         assert!((spread(&[1.0, 3.0]) - 2f64.sqrt() / 2.0).abs() < 1e-12);
         let t: Vec<f64> = (0..1000).map(|k| k as f64 * 1e-3).collect();
-        let x: Vec<f64> = t.iter().map(|t| 5.0 + 3.0 * (2.0 * PI * 10.0 * t + 0.3).sin()).collect();
+        let x: Vec<f64> = t
+            .iter()
+            .map(|t| 5.0 + 3.0 * (2.0 * PI * 10.0 * t + 0.3).sin())
+            .collect();
         assert!((fundamental(&t, &x, 2.0 * PI * 10.0) - 3.0).abs() < 1e-9);
         // A square wave of ±d has a first harmonic of 4d/π.
-        let sq: Vec<f64> = t.iter().map(|t| if (t * 10.0).fract() < 0.5 { 2.0 } else { -2.0 }).collect();
+        let sq: Vec<f64> = t
+            .iter()
+            .map(|t| if (t * 10.0).fract() < 0.5 { 2.0 } else { -2.0 })
+            .collect();
         assert!((fundamental(&t, &sq, 2.0 * PI * 10.0) - 8.0 / PI).abs() < 0.01);
     }
 }

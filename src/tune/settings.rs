@@ -169,7 +169,11 @@ impl TuneSettings {
             return Err(("band_n", self.band_n, "must leave the band's lower edge above 0 N"));
         }
         if self.preload_n + self.band_n > self.max_force_n {
-            return Err(("band_n", self.band_n, "the band's upper edge must not exceed tune.max_force_n"));
+            return Err((
+                "band_n",
+                self.band_n,
+                "the band's upper edge must not exceed tune.max_force_n",
+            ));
         }
         if self.preload_n + self.step_n > self.max_force_n {
             return Err(("step_n", self.step_n, "preload + step must not exceed tune.max_force_n"));

@@ -4,9 +4,9 @@
 //! the load-cell noise) and steady-state error (mean over the last fifth of
 //! the window), so a user sees what the gains do before using them.
 
+use super::TuneError;
 use super::session::Session;
 use super::settings::TuneSettings;
-use super::TuneError;
 use crate::control::pid::{Pid, PidParams};
 use serde::{Deserialize, Serialize};
 

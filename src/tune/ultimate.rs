@@ -8,9 +8,9 @@
 //! of the last step. The factor shrinks once the response is lightly damped,
 //! so the gain approaches Ku in small steps; a step that grows is cut short.
 
+use super::TuneError;
 use super::session::Session;
 use super::settings::TuneSettings;
-use super::TuneError;
 use serde::{Deserialize, Serialize};
 
 /// Decay ratio at which the oscillation counts as sustained.
@@ -104,8 +104,7 @@ fn observe(sess: &mut Session, s: &TuneSettings, kp: f64, target: f64, bias: f64
     };
     let judged = ratios.len() + 1;
     let peaks = &ext[ext.len().min(1)..ext.len().min(judged + 1)];
-    let period_s =
-        (peaks.len() >= 3).then(|| 2.0 * (peaks[peaks.len() - 1].0 - peaks[0].0) / (peaks.len() - 1) as f64);
+    let period_s = (peaks.len() >= 3).then(|| 2.0 * (peaks[peaks.len() - 1].0 - peaks[0].0) / (peaks.len() - 1) as f64);
     Ok(Observed {
         ratio,
         period_s,
@@ -191,17 +190,17 @@ mod tests {
         let s = [
             GainStep {
                 kp: 1.0,
-                ratio: (-0.2f64).exp(),
-                period_s: Some(1.0),
+                ratio: (-0.4f64).exp(),
+                period_s: Some(1.2),
             },
             GainStep {
-                kp: 1.5,
+                kp: 1.6,
                 ratio: (-0.1f64).exp(),
-                period_s: Some(1.0),
+                period_s: Some(1.1),
             },
         ];
-        let (ku, tu) = interpolate(&s, 1.0);
-        assert!((ku - 2.0).abs() < 1e-9);
-        assert_eq!(tu, 1.0);
+        let (ku, tu) = interpolate(&s, 1.1);
+        assert!((ku - 1.8).abs() < 1e-9, "{ku}");
+        assert!((tu - (1.1 - 0.1 / 0.6 * 0.2)).abs() < 1e-9, "{tu}");
     }
 }
