@@ -152,6 +152,17 @@ fn print_tuning(r: &kneerig::tune::TuningResult, out: &std::path::Path) {
             rel.period_spread * 100.0,
             rel.amplitude_spread * 100.0
         );
+        if rel.refined {
+            println!(
+                "relay refined from two points ({:.1}° at {:.1} Hz, {:.1}° at {:.1} Hz); describing function alone: Ku = {:.4}, Tu = {:.2} ms",
+                rel.phase_at_omega_deg,
+                rel.omega_rad_s / std::f64::consts::TAU,
+                rel.second_phase_deg.unwrap_or(f64::NAN),
+                rel.second_omega_rad_s.unwrap_or(f64::NAN) / std::f64::consts::TAU,
+                rel.ku_describing_function,
+                rel.tu_describing_function_s * 1e3
+            );
+        }
     }
     println!(
         "{} rule: kp = {:.4}, ki = {:.3}, kd = {:.6}, d_filter_hz = {:.1}",

@@ -69,15 +69,17 @@ fn relay_on_third_order_plant_finds_ku_8_over_k_and_tu() {
     let (ku, tu) = (8.0 / k, 2.0 * std::f64::consts::PI / (3f64.sqrt() / t));
     let r = tune(&mut p, &settings(Method::Relay)).unwrap();
     eprintln!("third order: {:#?}", r.relay);
+    within("Ku", r.ku, ku, 0.05);
     within("Tu", r.tu_s, tu, 0.05);
-    // The describing function's known bias on a third-order lag: the
-    // harmonics make the relay switch a little late, so the limit cycle
-    // sits slightly below ωu and Ku comes out about 6 % low (the Fourier
-    // amplitude is exact for the frequency the cycle runs at).
-    within("Ku", r.ku, ku, 0.08);
-    assert!(r.ku < ku);
     let relay = r.relay.unwrap();
     assert!(relay.consistent && relay.cycles_used == 10);
+    assert!(relay.refined);
+    // The describing function alone has its known bias on a third-order
+    // lag: the harmonics make the relay switch a little late, the limit
+    // cycle sits slightly below ωu and Ku comes out about 6 % low.
+    within("Ku (describing function)", relay.ku_describing_function, ku, 0.08);
+    within("Tu (describing function)", relay.tu_describing_function_s, tu, 0.05);
+    assert!(relay.ku_describing_function < ku);
     // It stayed in its band.
     assert!(r.band_seen_n.0 >= 8.0 && r.band_seen_n.1 <= 12.0, "{:?}", r.band_seen_n);
 }
@@ -93,6 +95,30 @@ fn relay_on_lag_dominated_fopdt_plant_finds_ku_and_tu() {
     within("Tu", r.tu_s, tu, 0.05);
     let relay = r.relay.unwrap();
     assert!(relay.ku_from_peak < 0.9 * ku, "{relay:?}");
+}
+
+#[test]
+fn relay_without_refinement_reports_the_describing_function() {
+    let mut p = LinearPlant::fopdt(2.0, 0.2, 0.05);
+    let (ku, tu) = p.ultimate();
+    let s = TuneSettings {
+        relay_refine: false,
+        ..settings(Method::Relay)
+    };
+    let r = tune(&mut p, &s).unwrap();
+    let relay = r.relay.unwrap();
+    assert!(!relay.refined && relay.second_omega_rad_s.is_none());
+    assert_eq!(
+        (r.ku, r.tu_s),
+        (relay.ku_describing_function, relay.tu_describing_function_s)
+    );
+    // Ku = 4d/(π·√(a² − ε²)) with 4d/π the relay's first harmonic.
+    let eps = s.hysteresis_n;
+    let expect = relay.relay_fundamental_mm_s / (relay.amplitude_n.powi(2) - eps * eps).sqrt();
+    assert!((r.ku - expect).abs() < 1e-12);
+    assert!((relay.relay_fundamental_mm_s - 4.0 / std::f64::consts::PI).abs() < 0.01);
+    within("Ku", r.ku, ku, 0.05);
+    within("Tu", r.tu_s, tu, 0.05);
 }
 
 #[test]
@@ -131,12 +157,14 @@ fn relay_on_integrating_plant_with_delay_like_the_rig() {
     };
     let r = tune(&mut p, &s).unwrap();
     eprintln!("integrator: true ku {ku} tu {tu}; {:#?}", r.relay);
+    within("Ku", r.ku, ku, 0.05);
+    within("Tu", r.tu_s, tu, 0.05);
     // Delay and lag of equal size behind an integrator give the force a
-    // strongly non-sinusoidal cycle: the relay reads Ku about 10 % low and
-    // Tu about 8 % long, both on the conservative side.
-    within("Ku", r.ku, ku, 0.12);
-    within("Tu", r.tu_s, tu, 0.10);
-    assert!(r.ku < ku && r.tu_s > tu);
+    // strongly non-sinusoidal cycle: the describing function alone reads Ku
+    // about 10 % low and Tu about 8 % long, both on the conservative side.
+    let relay = r.relay.unwrap();
+    within("Ku (describing function)", relay.ku_describing_function, ku, 0.12);
+    assert!(relay.ku_describing_function < ku && relay.tu_describing_function_s > tu);
 }
 
 #[test]

@@ -17,6 +17,18 @@
 //! The per-cycle periods and peak amplitudes give the consistency report
 //! (relative spread = standard deviation over mean); an oscillation that
 //! grows cycle after cycle aborts the experiment.
+//!
+//! The describing function is an approximation: the force's harmonics make
+//! the relay switch a little off the fundamental's zero crossing, so the
+//! limit cycle runs somewhat below the ultimate frequency (about 3 % on a
+//! third-order lag, 8 % on the rig's integrator with delay and lag), and Ku
+//! comes out 6–10 % low. With `tune.relay_refine` (the default) a second
+//! relay run with a larger hysteresis puts a second point on the Nyquist
+//! curve ~15° earlier in phase; both points are exact (the first harmonics
+//! of command and force over whole cycles give G(jω) = F₁/U₁ at the cycle's
+//! frequency, whatever the waveform), and phase and log-magnitude,
+//! extrapolated linearly in log-frequency through them to −180°, give the
+//! ultimate point. The describing-function estimates stay in the report.
 
 use super::TuneError;
 use super::session::Session;
@@ -62,6 +74,24 @@ pub struct RelayReport {
     pub amplitude_spread: f64,
     /// Whether both spreads are within `tune.max_spread`.
     pub consistent: bool,
+    /// Frequency of the limit cycle (rad/s).
+    pub omega_rad_s: f64,
+    /// |G(jω)| there, from the first harmonics (N per mm/s).
+    pub gain_at_omega: f64,
+    /// arg G(jω) there (deg).
+    pub phase_at_omega_deg: f64,
+    /// Ku of the describing function (with the hysteresis correction).
+    pub ku_describing_function: f64,
+    /// Tu of the describing function: the limit cycle's period (s).
+    pub tu_describing_function_s: f64,
+    /// Whether `ku` and `tu_s` come from the two-point refinement.
+    pub refined: bool,
+    /// The second run's hysteresis (N), when refined.
+    pub second_hysteresis_n: Option<f64>,
+    /// The second point's frequency (rad/s), when refined.
+    pub second_omega_rad_s: Option<f64>,
+    /// The second point's phase (deg), when refined.
+    pub second_phase_deg: Option<f64>,
 }
 
 /// Relative spread (standard deviation over mean).
@@ -75,9 +105,9 @@ pub fn spread(v: &[f64]) -> f64 {
     if m == 0.0 { f64::INFINITY } else { var.sqrt() / m.abs() }
 }
 
-/// Amplitude of the first harmonic at `omega` of `x` sampled at `t`
-/// (uniformly), mean removed.
-fn fundamental(t: &[f64], x: &[f64], omega: f64) -> f64 {
+/// First harmonic at `omega` of `x` sampled (uniformly) at `t`, mean
+/// removed: the phasor (re, im) of `x ≈ Re[(re + j·im)·e^{jωt}]`.
+fn harmonic(t: &[f64], x: &[f64], omega: f64) -> (f64, f64) {
     let n = x.len() as f64;
     let mean = x.iter().sum::<f64>() / n;
     let (mut re, mut im) = (0.0, 0.0);
@@ -86,15 +116,65 @@ fn fundamental(t: &[f64], x: &[f64], omega: f64) -> f64 {
         re += v * (omega * ti).cos();
         im += v * (omega * ti).sin();
     }
-    2.0 * (re * re + im * im).sqrt() / n
+    (2.0 * re / n, -2.0 * im / n)
 }
 
+/// Amplitude of the first harmonic.
+#[cfg(test)]
+fn fundamental(t: &[f64], x: &[f64], omega: f64) -> f64 {
+    let (re, im) = harmonic(t, x, omega);
+    (re * re + im * im).sqrt()
+}
+
+/// Phase lag of the hysteresis the second refinement run adds (deg).
+const REFINE_LAG_DEG: f64 = 15.0;
+
 /// Run the relay at the preload the loop holds now, with the relay around
-/// `bias_mm_s`.
+/// `bias_mm_s`; with `tune.relay_refine`, run it a second time with a
+/// larger hysteresis and refine Ku and Tu from the two points.
 pub fn run(sess: &mut Session, s: &TuneSettings, bias_mm_s: f64) -> Result<RelayReport, TuneError> {
     sess.phase = "relay";
+    let a = run_once(sess, s, bias_mm_s, s.hysteresis_n)?;
+    if !s.relay_refine {
+        return Ok(a);
+    }
+    sess.phase = "relay (second point)";
+    let eps2 = s.hysteresis_n + a.amplitude_n * REFINE_LAG_DEG.to_radians().sin();
+    let b = run_once(sess, s, bias_mm_s, eps2)?;
+    Ok(refine(a, &b))
+}
+
+/// Extrapolate phase and log-magnitude, linear in log-frequency through
+/// the points of `a` and `b`, to −180°; `a` unchanged if the points do not
+/// allow it (phase not falling with frequency, or a step beyond 30 %).
+fn refine(mut a: RelayReport, b: &RelayReport) -> RelayReport {
+    let (xa, xb) = (a.omega_rad_s.ln(), b.omega_rad_s.ln());
+    let (pa, pb) = (a.phase_at_omega_deg.to_radians(), b.phase_at_omega_deg.to_radians());
+    let (ga, gb) = (a.gain_at_omega.ln(), b.gain_at_omega.ln());
+    a.second_hysteresis_n = Some(b.hysteresis_n);
+    a.second_omega_rad_s = Some(b.omega_rad_s);
+    a.second_phase_deg = Some(b.phase_at_omega_deg);
+    if (xa - xb).abs() < 1e-6 {
+        return a;
+    }
+    let m = (pa - pb) / (xa - xb);
+    if !(m < 0.0) {
+        return a;
+    }
+    let xu = xa + (-PI - pa) / m;
+    if (xu - xa).abs() > 0.3f64.ln_1p() {
+        return a;
+    }
+    let gu = ga + (ga - gb) / (xa - xb) * (xu - xa);
+    a.ku = (-gu).exp();
+    a.tu_s = 2.0 * PI / xu.exp();
+    a.refined = true;
+    a
+}
+
+/// One relay run with hysteresis `eps`.
+fn run_once(sess: &mut Session, s: &TuneSettings, bias_mm_s: f64, eps: f64) -> Result<RelayReport, TuneError> {
     let d = s.relay_amplitude_mm_s;
-    let eps = s.hysteresis_n;
     let sp = s.preload_n;
     let total = (s.warmup_cycles + s.cycles) as usize;
     let max_ticks = (s.timeout_s / sess.dt).ceil() as u64;
@@ -132,7 +212,7 @@ pub fn run(sess: &mut Session, s: &TuneSettings, bias_mm_s: f64) -> Result<Relay
                         cycle_amps.push(amp);
                         if streak >= s.growth_cycles {
                             return Err(TuneError::OscillationGrowing {
-                                phase: "relay",
+                                phase: sess.phase,
                                 amplitudes_n: cycle_amps[cycle_amps.len() - 1 - s.growth_cycles as usize..].to_vec(),
                                 ratio: s.growth_ratio,
                             });
@@ -149,11 +229,11 @@ pub fn run(sess: &mut Session, s: &TuneSettings, bias_mm_s: f64) -> Result<Relay
         let u = sess.actuate(bias_mm_s + state * d)?;
         samples.push((t, e, u));
         if ups.len() > total {
-            return analyse(&ups, &samples, s, bias_mm_s, &cycle_amps);
+            return analyse(&ups, &samples, s, bias_mm_s, eps, &cycle_amps);
         }
     }
     Err(TuneError::Timeout {
-        phase: "relay",
+        phase: sess.phase,
         timeout_s: s.timeout_s,
     })
 }
@@ -166,6 +246,7 @@ fn analyse(
     samples: &[(f64, f64, f64)],
     s: &TuneSettings,
     bias_mm_s: f64,
+    eps: f64,
     cycle_amps: &[f64],
 ) -> Result<RelayReport, TuneError> {
     let w = s.warmup_cycles as usize;
@@ -179,9 +260,18 @@ fn analyse(
     let t: Vec<f64> = window.iter().map(|x| x.0).collect();
     let e: Vec<f64> = window.iter().map(|x| x.1).collect();
     let u: Vec<f64> = window.iter().map(|x| x.2).collect();
-    let a = fundamental(&t, &e, omega);
-    let u1 = fundamental(&t, &u, omega);
-    let eps = s.hysteresis_n;
+    let (er, ei) = harmonic(&t, &e, omega);
+    let (ur, ui) = harmonic(&t, &u, omega);
+    let a = (er * er + ei * ei).sqrt();
+    let u1 = (ur * ur + ui * ui).sqrt();
+    // G(jω) = F₁/U₁ with the force F = preload − e.
+    let (fr, fi) = (-er, -ei);
+    let den = ur * ur + ui * ui;
+    let (gr, gi) = ((fr * ur + fi * ui) / den, (fi * ur - fr * ui) / den);
+    let mut phase = gi.atan2(gr);
+    if phase > 0.0 {
+        phase -= 2.0 * PI;
+    }
     if a.is_nan() || a <= eps * 1.01 {
         return Err(TuneError::BadEstimate {
             what: "relay oscillation amplitude (N), at or below the hysteresis",
@@ -211,6 +301,15 @@ fn analyse(
         period_spread,
         amplitude_spread,
         consistent,
+        omega_rad_s: omega,
+        gain_at_omega: (gr * gr + gi * gi).sqrt(),
+        phase_at_omega_deg: phase.to_degrees(),
+        ku_describing_function: ku,
+        tu_describing_function_s: tu,
+        refined: false,
+        second_hysteresis_n: None,
+        second_omega_rad_s: None,
+        second_phase_deg: None,
     };
     if !consistent {
         return Err(TuneError::Inconsistent {

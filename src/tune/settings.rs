@@ -50,6 +50,10 @@ pub struct TuneSettings {
     pub relay_amplitude_mm_s: f64,
     /// Relay hysteresis ε on the force error (N); above the load-cell noise.
     pub hysteresis_n: f64,
+    /// Refine Ku and Tu from a second relay run with a larger hysteresis
+    /// (two exact points of the frequency response around the ultimate
+    /// point) instead of the describing function alone.
+    pub relay_refine: bool,
     /// Limit cycles Ku and Tu are estimated from.
     pub cycles: u32,
     /// Relay cycles discarded before those (start-up transient).
@@ -106,6 +110,7 @@ impl Default for TuneSettings {
             rule: Rule::NoOvershoot,
             relay_amplitude_mm_s: 20.0,
             hysteresis_n: 1.5,
+            relay_refine: true,
             cycles: 10,
             warmup_cycles: 3,
             max_spread: 0.1,
