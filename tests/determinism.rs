@@ -16,7 +16,10 @@ fn short_config(dir: &Path) -> std::path::PathBuf {
     )
     .unwrap();
     let base = std::fs::read_to_string(root().join("configs/sim-dkb.toml")).unwrap();
-    let text = base.replace("profiles/dkb-500.toml", profile.to_str().unwrap());
+    let tuning = root().join("configs/tuning/sim-30.toml");
+    let text = base
+        .replace("profiles/dkb-500.toml", profile.to_str().unwrap())
+        .replace("tuning/sim-30.toml", tuning.to_str().unwrap());
     let cfg = dir.join("short-dkb.toml");
     std::fs::write(&cfg, text).unwrap();
     cfg

@@ -185,3 +185,32 @@ fn ultimate_gain_procedure_on_third_order_plant() {
     within("Ku", r.ku, ku, 0.05);
     within("Tu", r.tu_s, tu, 0.05);
 }
+
+#[test]
+fn paced_clock_runs_the_same_experiment() {
+    // The rig's clock: wall-time paced. A cheap plant keeps every tick far
+    // inside its period; the result matches the lockstep one.
+    let s = TuneSettings {
+        cycles: 4,
+        warmup_cycles: 2,
+        settle_s: 1.0,
+        ..settings(Method::Relay)
+    };
+    let mut p = LinearPlant::fopdt(2.0, 0.2, 0.05);
+    let paced = experiment::run(&mut p, TickClock::paced(1000), 1000, &s, &base(), None);
+    let mut q = LinearPlant::fopdt(2.0, 0.2, 0.05);
+    let lockstep = tune(&mut q, &s).unwrap();
+    match paced {
+        Ok(r) => {
+            eprintln!("paced: {} s of rig time", r.rig_time_s);
+            within("Ku paced vs lockstep", r.ku, lockstep.ku, 0.02);
+            within("Tu paced vs lockstep", r.tu_s, lockstep.tu_s, 0.02);
+        }
+        // A machine too loaded to keep a 1 ms period: the stall guard must
+        // have stopped it, nothing else.
+        Err(e) => {
+            eprintln!("paced: {e}");
+            assert!(matches!(e, TuneError::Stalled { .. }), "{e}")
+        }
+    }
+}

@@ -141,7 +141,7 @@ pub fn run(
     period_us: u32,
     s: &TuneSettings,
     base: &PidParams,
-    step_pid: Option<&dyn Fn(f64, f64) -> PidParams>,
+    step_pid: Option<&(dyn Fn(f64, f64) -> PidParams + Sync)>,
 ) -> Result<ExperimentReport, TuneError> {
     let mut sess = Session::new(backend, clock, period_us, s.max_force_n, base.out_max_mm_s);
     match run_on(&mut sess, s, base, step_pid) {
@@ -160,7 +160,7 @@ fn run_on(
     sess: &mut Session,
     s: &TuneSettings,
     base: &PidParams,
-    step_pid: Option<&dyn Fn(f64, f64) -> PidParams>,
+    step_pid: Option<&(dyn Fn(f64, f64) -> PidParams + Sync)>,
 ) -> Result<ExperimentReport, TuneError> {
     let mut hold = Hold {
         pid: Pid::default(),

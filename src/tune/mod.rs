@@ -41,6 +41,7 @@ use crate::backend::sim::SimBackend;
 use crate::backend::{BackendError, RigBackend};
 use crate::config::{BackendKind, ClockMode, ConfigError, LoadedConfig};
 use crate::control::pid::PidParams;
+use crate::rt::RtRequest;
 use crate::rt::clock::TickClock;
 use file::{Conditions, FileGains, Provenance, TuningFile, UltimatePoint};
 use firmware_protocol::FaultSource;
@@ -101,6 +102,16 @@ pub enum TuneError {
         device: FaultSource,
         /// Its error code.
         code: u16,
+        /// Rig time (s).
+        t_s: f64,
+        /// Phase.
+        phase: &'static str,
+    },
+    /// The paced loop stalled.
+    #[error("the tuning loop stalled for {missed} periods at t = {t_s:.3} s ({phase}); actuator disabled")]
+    Stalled {
+        /// Periods missed in one go.
+        missed: u64,
         /// Rig time (s).
         t_s: f64,
         /// Phase.
@@ -310,7 +321,11 @@ pub fn tuned_pid(rule: Rule, ku: f64, tu_s: f64, base: &PidParams, d_filter_rati
 /// Tune per `cfg` and `req`: build the config's backend with the knee held
 /// at the flexion, run the experiment, apply the rule, and return the gains
 /// with the tuning file's content (not yet written; see
-/// [`TuningResult::write`]).
+/// [`TuningResult::write`]). Blocks until the experiment ends: seconds of
+/// wall time on the lockstep clock, its rig time on the paced clock (where
+/// it runs on a thread of its own with the config's real-time requests);
+/// an async caller should use `spawn_blocking`. The backend is shut down
+/// (actuator disabled) on every path out.
 pub fn run_tuning(cfg: &LoadedConfig, req: &TuneRequest) -> Result<TuningResult, TuneError> {
     let s = settings_for(cfg, req)?;
     let c = &cfg.config;
@@ -348,10 +363,42 @@ pub fn run_tuning(cfg: &LoadedConfig, req: &TuneRequest) -> Result<TuningResult,
     let ratio = s.d_filter_ratio;
     let tuned = move |ku: f64, tu: f64| tuned_pid(rule, ku, tu, &base, ratio, period_us);
     // The step response is taken on the simulated rig only.
-    let step: Option<&dyn Fn(f64, f64) -> PidParams> =
-        (req.step_report && c.rig.backend == BackendKind::Sim).then_some(&tuned as &dyn Fn(f64, f64) -> PidParams);
-    let r = experiment::run(backend.as_mut(), clock, period_us, &s, &base, step)?;
+    let step: Option<&(dyn Fn(f64, f64) -> PidParams + Sync)> = (req.step_report && c.rig.backend == BackendKind::Sim)
+        .then_some(&tuned as &(dyn Fn(f64, f64) -> PidParams + Sync));
+    let r = if clock_mode == ClockMode::Paced {
+        // On the wall clock the experiment gets a thread of its own with the
+        // loop's real-time requests, as the control loop does.
+        let rt_req = RtRequest {
+            priority: c.loop_.priority,
+            cpu: c.loop_.cpu,
+            lock_memory: c.loop_.lock_memory,
+        };
+        let (b, s, base) = (backend.as_mut(), &s, &base);
+        std::thread::scope(|scope| {
+            std::thread::Builder::new()
+                .name("tune-loop".into())
+                .spawn_scoped(scope, move || {
+                    let rt = crate::rt::apply_to_current_thread(&rt_req);
+                    if rt.any_refused() {
+                        tracing::warn!(?rt, "real-time requests of the tuning thread were refused");
+                    }
+                    experiment::run(b, clock, period_us, s, base, step)
+                })
+                .map_err(|source| TuneError::Write {
+                    path: PathBuf::from("<tuning thread>"),
+                    source,
+                })?
+                .join()
+                .unwrap_or(Err(TuneError::BadEstimate {
+                    what: "tuning thread panicked",
+                    value: f64::NAN,
+                }))
+        })
+    } else {
+        experiment::run(backend.as_mut(), clock, period_us, &s, &base, step)
+    };
     let _ = backend.shutdown();
+    let r = r?;
     let g = rule.gains(r.ku, r.tu_s);
     let pid = tuned(r.ku, r.tu_s);
     let file = TuningFile {

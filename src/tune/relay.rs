@@ -158,7 +158,7 @@ fn refine(mut a: RelayReport, b: &RelayReport) -> RelayReport {
         return a;
     }
     let m = (pa - pb) / (xa - xb);
-    if !(m < 0.0) {
+    if m.is_nan() || m >= 0.0 {
         return a;
     }
     let xu = xa + (-PI - pa) / m;

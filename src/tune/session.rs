@@ -4,7 +4,8 @@
 //! (once armed) or above the maximum ends the session with an error; the
 //! caller then calls [`Session::abort`], which disables the actuator. A
 //! pulling command is never sent while the force is at or above the
-//! maximum.
+//! maximum. On the paced clock, a tick that finds the loop stalled for
+//! [`MAX_MISSED`] periods or more aborts as well.
 
 use super::TuneError;
 use crate::backend::{RigBackend, RigEvent};
@@ -34,7 +35,13 @@ pub struct Session<'a> {
     pub max_seen_n: f64,
     /// Ticks run.
     pub ticks: u64,
+    /// Periods missed (paced clock).
+    pub missed: u64,
 }
+
+/// Periods a paced tick may miss in one go before the experiment aborts: a
+/// stalled loop holds the last command (a relay's full amplitude) open.
+pub const MAX_MISSED: u64 = 10;
 
 impl<'a> Session<'a> {
     /// A session on `backend` ticking on `clock` every `period_us`; forces
@@ -62,6 +69,7 @@ impl<'a> Session<'a> {
             band_seen: None,
             max_seen_n: f64::NEG_INFINITY,
             ticks: 0,
+            missed: 0,
         }
     }
 
@@ -88,6 +96,14 @@ impl<'a> Session<'a> {
         let tick = self.clock.wait_next();
         self.t_us = tick.rig_time_us;
         self.ticks += 1;
+        self.missed += tick.missed;
+        if tick.missed >= MAX_MISSED {
+            return Err(TuneError::Stalled {
+                missed: tick.missed,
+                t_s: self.t_s(),
+                phase: self.phase,
+            });
+        }
         let mut fault = None;
         let mut force = None;
         self.backend.sync(self.t_us, &mut |ev| match ev {
