@@ -1,4 +1,4 @@
-//! The command line (clap): `run`, `bench loop`, `check`.
+//! The command line (clap): `run`, `tune`, `bench loop`, `check`.
 
 use crate::config::ClockMode;
 use clap::{Args, Parser, Subcommand};
@@ -25,6 +25,9 @@ pub enum Command {
     /// The rig emulator: the simulated rig behind the real wire protocols
     /// (cannelloni drive node, DAQ board and tracker bridge on ptys).
     Emulate(EmulateArgs),
+    /// Tune the force loop (Ziegler–Nichols from a relay or ultimate-gain
+    /// experiment) on the config's backend and write a tuning file.
+    Tune(TuneArgs),
     /// Check a config and its profile without running anything.
     Check {
         /// Config file.
@@ -110,6 +113,41 @@ pub struct EmulateArgs {
     /// The drive powers up in fault and needs a fault reset.
     #[arg(long)]
     pub start_in_fault: bool,
+}
+
+/// `kneerig tune`
+#[derive(Debug, Args)]
+pub struct TuneArgs {
+    /// Config file (TOML); its `[tune]` section holds the defaults.
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Tuning file to write.
+    #[arg(long, value_name = "TUNING.toml")]
+    pub out: PathBuf,
+    /// Print the result as one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Flexion the knee is held at (deg), overriding `tune.flexion_deg`.
+    #[arg(long, value_name = "DEG")]
+    pub flexion: Option<f64>,
+    /// Preload (N), overriding `tune.preload_n`.
+    #[arg(long, value_name = "N")]
+    pub preload: Option<f64>,
+    /// Experiment, overriding `tune.method`.
+    #[arg(long, value_enum)]
+    pub method: Option<crate::tune::settings::Method>,
+    /// Tuning rule, overriding `tune.rule`.
+    #[arg(long, value_enum)]
+    pub rule: Option<crate::tune::rules::Rule>,
+    /// Clock; lockstep by default on the simulated rig, paced on the rig.
+    #[arg(long, value_enum)]
+    pub clock: Option<ClockMode>,
+    /// Noise seed of the simulated rig, overriding `rig.seed`.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Skip the step-response report.
+    #[arg(long)]
+    pub no_step_report: bool,
 }
 
 /// `kneerig bench …`

@@ -10,8 +10,8 @@
 //! [`control`] (PID, phase lock, sequencer, the real-time loop), [`rt`]
 //! (scheduling, clocks, latency), [`hardware`] (the physical rig's links
 //! and the rig emulator), [`record`] and [`recorder`] (MCAP),
-//! [`status`] and [`http`] (the API), [`daemon`] (wiring), [`bench`](mod@bench), and
-//! [`cli`].
+//! [`status`] and [`http`] (the API), [`daemon`] (wiring), [`mod@bench`],
+//! [`tune`] (Ziegler–Nichols tuning of the force loop), and [`cli`].
 
 pub mod backend;
 pub mod bench;
@@ -33,3 +33,4 @@ pub mod rt;
 pub mod runs;
 pub mod serve;
 pub mod status;
+pub mod tune;
