@@ -64,6 +64,7 @@ pub fn router(state: ApiState) -> Router {
         .route("/api/v1/runs", post(post_runs))
         .route("/api/v1/runs/current/stop", post(stop_run))
         .route("/api/v1/estop/reset", post(estop_reset))
+        .route("/api/v1/tune", post(post_tune))
         .route_layer(middleware::from_fn_with_state(state.clone(), require_token));
     Router::new()
         .route("/api/v1/status", get(get_status))
@@ -253,6 +254,85 @@ async fn post_runs(State(s): State<ApiState>, body: Bytes) -> Response {
             StatusCode::INTERNAL_SERVER_ERROR,
             json!({"error": "starting the run panicked"}),
         ),
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TuneBody {
+    flexion_deg: Option<f64>,
+    preload_n: Option<f64>,
+    method: Option<crate::tune::settings::Method>,
+    rule: Option<crate::tune::rules::Rule>,
+    /// File name (no folders) to write the tuning file to, under
+    /// `<data_dir>/tuning/`.
+    out: Option<String>,
+}
+
+async fn post_tune(State(s): State<ApiState>, body: Bytes) -> Response {
+    let req: TuneBody = match serde_json::from_slice(if body.is_empty() { b"{}" } else { &body }) {
+        Ok(r) => r,
+        Err(e) => {
+            return error(
+                StatusCode::BAD_REQUEST,
+                json!({"error": format!("body must be JSON {{flexion_deg?, preload_n?, method?, rule?, out?}}: {e}")}),
+            );
+        }
+    };
+    if let Some(out) = &req.out
+        && (out.is_empty() || out.contains(['/', '\\']) || out.starts_with('.'))
+    {
+        return error(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            json!({"error": format!("out = {out:?} must be a plain file name"), "field": "out"}),
+        );
+    }
+    let mgr = s.mgr.clone();
+    let result = tokio::task::spawn_blocking(move || {
+        let _guard = match mgr.begin_tuning() {
+            Ok(g) => g,
+            Err(e) => return Err(run_error(e)),
+        };
+        let treq = crate::tune::TuneRequest {
+            flexion_deg: req.flexion_deg,
+            preload_n: req.preload_n,
+            method: req.method,
+            rule: req.rule,
+            clock: None,
+            seed: mgr.overrides().seed,
+            step_report: true,
+        };
+        let cfg = mgr.config();
+        let tuned = crate::tune::run_tuning(cfg, &treq).map_err(|e| {
+            let code = if matches!(e, crate::tune::TuneError::Invalid { .. }) {
+                StatusCode::UNPROCESSABLE_ENTITY
+            } else {
+                StatusCode::CONFLICT
+            };
+            error(code, json!({"error": format!("tuning failed: {e}")}))
+        })?;
+        let written = match &req.out {
+            Some(name) => {
+                let dir = mgr
+                    .overrides()
+                    .data_dir
+                    .clone()
+                    .unwrap_or(cfg.config.recording.data_dir.clone());
+                let path = dir.join("tuning").join(name);
+                tuned
+                    .write(&path)
+                    .map_err(|e| error(StatusCode::INTERNAL_SERVER_ERROR, json!({"error": e.to_string()})))?;
+                Some(path.display().to_string())
+            }
+            None => None,
+        };
+        Ok((tuned, written))
+    })
+    .await;
+    match result {
+        Ok(Ok((tuned, written))) => axum::Json(json!({"result": tuned, "written": written})).into_response(),
+        Ok(Err(resp)) => resp,
+        Err(_) => error(StatusCode::INTERNAL_SERVER_ERROR, json!({"error": "tuning panicked"})),
     }
 }
 

@@ -50,6 +50,12 @@ pub const ROUTES: &[(&str, &str, bool, &str)] = &[
         "Clear the e-stop latch (refused while a run is active)",
     ),
     (
+        "post",
+        "/api/v1/tune",
+        true,
+        "Run the Ziegler–Nichols tuning experiment (no run may be active)",
+    ),
+    (
         "get",
         "/api/v1/stream",
         false,
@@ -75,6 +81,9 @@ fn responses(method: &str, path: &str) -> Value {
         ("post", "/api/v1/runs") => {
             json!({"201": ok_json("run started"), "400": err, "401": err, "404": err, "409": err})
         }
+        ("post", "/api/v1/tune") => {
+            json!({"200": ok_json("tuning result"), "400": err, "401": err, "409": err, "422": err, "500": err})
+        }
         ("post", "/api/v1/runs/current/stop") | ("post", "/api/v1/estop/reset") => {
             json!({"200": ok_json("done"), "401": err, "409": err})
         }
@@ -96,6 +105,11 @@ fn body(method: &str, path: &str) -> Option<Value> {
         }
         ("post", "/api/v1/runs") => json!({"type": "object", "required": ["profile"], "additionalProperties": false,
             "properties": {"profile": {"type": "string", "description": "name of a configured profile"}}}),
+        ("post", "/api/v1/tune") => json!({"type": "object", "additionalProperties": false, "properties": {
+            "flexion_deg": {"type": "number"}, "preload_n": {"type": "number"},
+            "method": {"type": "string", "enum": ["relay", "ultimate"]},
+            "rule": {"type": "string"},
+            "out": {"type": "string", "description": "file name under <data_dir>/tuning/"}}}),
         _ => return None,
     };
     Some(json!({"required": true, "content": {"application/json": {"schema": schema}}}))

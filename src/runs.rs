@@ -100,7 +100,17 @@ pub struct RunManager {
     profiles: Vec<LoadedProfile>,
     stop: Arc<AtomicBool>,
     estop: AtomicBool,
+    tuning: AtomicBool,
     inner: Mutex<Inner>,
+}
+
+/// Holds the rig for a tuning experiment; released on drop.
+pub struct TuningGuard<'a>(&'a AtomicBool);
+
+impl Drop for TuningGuard<'_> {
+    fn drop(&mut self) {
+        self.0.store(false, Ordering::SeqCst);
+    }
 }
 
 impl RunManager {
@@ -114,6 +124,7 @@ impl RunManager {
             profiles,
             stop,
             estop: AtomicBool::new(false),
+            tuning: AtomicBool::new(false),
             inner: Mutex::default(),
         })
     }
@@ -146,6 +157,9 @@ impl RunManager {
         }
         if self.estop_latched() {
             return Err(RunError::EStopLatched);
+        }
+        if self.tuning.load(Ordering::SeqCst) {
+            return Err(RunError::Busy("tuning".into()));
         }
         let lp = match profile {
             None => &self.profiles[0],
@@ -207,6 +221,28 @@ impl RunManager {
             ended,
         });
         Ok(info)
+    }
+
+    /// Take the rig for a tuning experiment: refused while a run is active,
+    /// while another tuning runs, or while the e-stop is latched.
+    pub fn begin_tuning(&self) -> Result<TuningGuard<'_>, RunError> {
+        self.reap();
+        let inner = self.lock();
+        if let Some(a) = &inner.active {
+            return Err(RunError::Busy(a.info.id.clone()));
+        }
+        if self.estop_latched() {
+            return Err(RunError::EStopLatched);
+        }
+        if self.tuning.swap(true, Ordering::SeqCst) {
+            return Err(RunError::Busy("tuning".into()));
+        }
+        Ok(TuningGuard(&self.tuning))
+    }
+
+    /// The command-line overrides the daemon runs with.
+    pub fn overrides(&self) -> &RunOverrides {
+        &self.overrides
     }
 
     /// Ask the active run to stop (actuator off at the next tick).

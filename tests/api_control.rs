@@ -23,7 +23,11 @@ fn manual_config(dir: &std::path::Path, extra: &str) -> std::path::PathBuf {
                 profiles.display()
             ),
         )
-        .replace("[http]\n", &format!("[http]\n{extra}"));
+        .replace("[http]\n", &format!("[http]\n{extra}"))
+        .replace(
+            "tuning = \"tuning/",
+            &format!("tuning = \"{}/configs/tuning/", root().display()),
+        );
     let p = dir.join("api.toml");
     std::fs::write(&p, text).unwrap();
     p
@@ -73,6 +77,22 @@ fn runs_estop_config_metrics_stream() {
     );
     assert_eq!(d.request("POST", "/runs", Some(r#"{"prof": 1}"#), None).0, 400);
 
+    // Tuning needs the rig to itself: refused during a run (below), run
+    // here while idle, with the tuning file written under the data folder.
+    let (code, body) = d.request(
+        "POST",
+        "/tune",
+        Some(r#"{"flexion_deg": 30.0, "out": "api-30.toml"}"#),
+        None,
+    );
+    assert_eq!(code, 200, "{body}");
+    assert!(body["result"]["ku"].as_f64().unwrap() > 0.0 && body["result"]["kp"].as_f64().unwrap() > 0.0);
+    assert!(std::path::Path::new(body["written"].as_str().unwrap()).exists());
+    assert_eq!(
+        d.request("POST", "/tune", Some(r#"{"out": "../escape.toml"}"#), None).0,
+        422
+    );
+
     // A second run from the configured set.
     let (code, body) = d.request("POST", "/runs", Some(r#"{"profile": "hold-30"}"#), None);
     assert_eq!(code, 201, "{body}");
@@ -80,6 +100,11 @@ fn runs_estop_config_metrics_stream() {
         s["state"] == "manual" && s["loop"]["ticks"].as_u64().unwrap() > 100
     });
     assert_eq!(d.put_setpoint(r#"{"quad_force_n": 100}"#).0, 200);
+    assert_eq!(
+        d.request("POST", "/tune", Some("{}"), None).0,
+        409,
+        "tuning during a run"
+    );
 
     // E-stop: actuator off at once, latched; new runs refused until reset.
     let (code, body) = d.request("POST", "/estop", None, None);
@@ -187,7 +212,7 @@ fn openapi_matches_the_server_and_the_token_guards_state_changes() {
             );
         }
     }
-    assert_eq!(guarded, 4, "setpoint, runs, stop and e-stop reset need the token");
+    assert_eq!(guarded, 5, "setpoint, runs, stop, e-stop reset and tune need the token");
     // Reads stay open; undocumented paths do not exist.
     assert_eq!(d.request("GET", "/status", None, None).0, 200);
     assert_eq!(d.request("GET", "/nothing", None, None).0, 404);
