@@ -412,8 +412,18 @@ impl LoadedConfig {
         if let Err((key, value, reason)) = c.tune.validate() {
             return Err(self.invalid(&format!("tune.{key}"), value, reason));
         }
-        if let Err(sim_backend::ParamError::OutOfRange { key, value, reason }) = c.sim.validate() {
-            return Err(self.invalid(key, value, reason));
+        match c.sim.validate() {
+            Ok(()) => {}
+            Err(sim_backend::ParamError::OutOfRange { key, value, reason }) => {
+                // The full knee names its fields without the table prefix.
+                let key = if key.starts_with("sim.") {
+                    key.to_string()
+                } else {
+                    format!("sim.full_knee.{key}")
+                };
+                return Err(self.invalid(&key, value, reason));
+            }
+            Err(sim_backend::ParamError::Model(why)) => return Err(self.invalid("sim", "", why)),
         }
         if let Err((key, value, reason)) = c.hardware.validate() {
             return Err(self.invalid(&key, value, reason));

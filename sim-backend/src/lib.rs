@@ -11,6 +11,7 @@ pub mod chain;
 pub mod delay;
 pub mod drive;
 pub mod knee;
+pub mod mesh;
 pub mod noise;
 pub mod params;
 pub mod rig;

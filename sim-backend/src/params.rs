@@ -4,6 +4,7 @@
 
 use crate::chain::ChainParams;
 use crate::drive::DriveParams;
+use crate::knee::full::FullKneeParams;
 use crate::knee::reduced::ReducedKneeParams;
 use crate::sensors::{LoadCellParams, TrackerParams};
 use serde::{Deserialize, Serialize};
@@ -21,6 +22,9 @@ pub enum ParamError {
         /// What a valid value looks like.
         reason: &'static str,
     },
+    /// The knee model could not be built from its parameters.
+    #[error("sim knee model: {0}")]
+    Model(String),
 }
 
 impl ParamError {
@@ -41,6 +45,8 @@ pub enum KneeKind {
     /// The reduced sagittal extensor mechanism of [`crate::knee::reduced`].
     #[default]
     Reduced,
+    /// The full contact model of [`crate::knee::full`].
+    Full,
 }
 
 /// All parameters of the simulated rig.
@@ -75,6 +81,8 @@ pub struct RigParams {
     pub knee_model: KneeKind,
     /// Parameters of the reduced knee.
     pub reduced_knee: ReducedKneeParams,
+    /// Parameters of the full knee.
+    pub full_knee: FullKneeParams,
 }
 
 impl Default for RigParams {
@@ -102,6 +110,7 @@ impl Default for RigParams {
             tracker: TrackerParams::default(),
             knee_model: KneeKind::default(),
             reduced_knee: ReducedKneeParams::default(),
+            full_knee: FullKneeParams::default(),
         }
     }
 }
@@ -142,6 +151,13 @@ impl RigParams {
         }
         self.drive.validate(dt as f64 * 1e-6)?;
         self.chain.validate()?;
-        self.reduced_knee.validate()
+        self.reduced_knee.validate()?;
+        self.full_knee.validate().map_err(|e| match e {
+            crate::knee::full::ParamError::OutOfRange { name, value, why } => ParamError::OutOfRange {
+                key: name,
+                value,
+                reason: why,
+            },
+        })
     }
 }

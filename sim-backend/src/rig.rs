@@ -138,6 +138,10 @@ impl SimRig {
         let flexion0 = program.flexion_deg(0.0);
         let knee: Box<dyn KneeModel> = match params.knee_model {
             KneeKind::Reduced => Box::new(ReducedKnee::new(params.reduced_knee, flexion0)),
+            KneeKind::Full => Box::new(
+                crate::knee::full::FullKnee::new(params.full_knee.clone())
+                    .map_err(|e| ParamError::Model(e.to_string()))?,
+            ),
         };
         Self::with_knee(params, program, seed, knee)
     }
@@ -162,6 +166,10 @@ impl SimRig {
             ..tib
         };
         let tr = params.tracker;
+        // One unloaded step at the program's start pose, so every model
+        // reports its real geometry (path length, poses) before the first tick.
+        let mut knee = knee;
+        knee.step(&program.targets(0.0), 0.0, params.knee_dt_us as f64 * 1e-6);
         let path_mm = knee.outputs().quad_path_mm;
         let latency_slots = (params.command_latency_us / params.physics_dt_us.max(1)) as usize + 8;
         Ok(SimRig {

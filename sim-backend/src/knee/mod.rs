@@ -8,6 +8,7 @@
 //! the quadriceps strap tension at the actuator clamp. The model returns
 //! everything the rig's sensors measure plus model-only truths.
 
+pub mod full;
 pub mod reduced;
 
 use nalgebra::Isometry3;

@@ -1,0 +1,104 @@
+//! The initial state of a [`FullKnee`]: the tibia brought onto the insert
+//! under the femoral lowest points and the patella placed along the groove
+//! where its tendon is just taut, before the first equilibrium solve.
+
+use super::grood_suntay as gs;
+use super::model::{FullKnee, dof_target_value};
+use crate::knee::{DofTarget, VivoTargets, dof};
+use nalgebra::{Rotation3, Vector3};
+
+impl FullKnee {
+    pub(super) fn initial_guess(&mut self, targets: &VivoTargets) {
+        let theta = targets.flexion_deg().unwrap_or(0.0).to_radians();
+        self.q = [theta, 0.0, 0.0, 0.0, 0.0, 0.0];
+        for k in 1..6 {
+            if let DofTarget::Displacement(_) = targets.dofs[k] {
+                self.q[k] = dof_target_value(&targets.dofs[k], k);
+            }
+        }
+        // Tibia: bring the insert to 5 µm overclosure under the lowest points.
+        let (r, t) = gs::pose(&self.q);
+        let lp = self.geo.lowest.lowest(r.matrix(), &t);
+        let lp_y = 0.5 * (lp[0][1] + lp[1][1]);
+        self.q[dof::AP] += lp_y - self.insert_low.y;
+        let (r, t) = gs::pose(&self.q);
+        let minphi = self.min_phi_tf(&r, &t);
+        if minphi < self.p.sdf_band_mm - 1e-9 {
+            self.q[dof::SI] += minphi + 0.005;
+        } else {
+            let lp = self.geo.lowest.lowest(r.matrix(), &t);
+            self.q[dof::SI] += lp[0][2].min(lp[1][2]) - self.insert_low.z + 0.005;
+        }
+        // Patella: along the groove (or its straight extension above the
+        // trochlea) where the patellar tendon is just taut.
+        let (rt_, ot_) = gs::pose(&self.q);
+        let bt = rt_ * self.tuberosity + ot_;
+        let f = self.p.implant.femur;
+        let (gy, gz, rt) = self.geo.groove;
+        let composite = self.p.patella_composite_mm;
+        let med = self.p.implant.patella.medialisation;
+        let place = |s: f64| {
+            let (pg, m, up) = if s <= 0.0 {
+                let z = gz - s;
+                (Vector3::new(f.groove_x(z), f.groove_ap, z), Vector3::y(), Vector3::z())
+            } else {
+                let phi = s / rt;
+                let z = gz - rt * phi.sin();
+                (
+                    Vector3::new(f.groove_x(z), gy + rt * phi.cos(), z),
+                    Vector3::new(0.0, phi.cos(), -phi.sin()),
+                    Vector3::new(0.0, phi.sin(), phi.cos()),
+                )
+            };
+            let x = m.cross(&up);
+            let r = Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[x, m, up]));
+            (r, pg + m * composite + x * med)
+        };
+        let s_end = rt * f.groove_arc_deg.to_radians();
+        // Scan down the groove from above the flange: the tendon shortens as
+        // the patella descends; take the first position where it is just
+        // taut (a deeper second crossing exists in the arc).
+        let target = self.p.patellar_tendon_mm + 0.02;
+        let mut best = (f64::INFINITY, -80.0);
+        let mut s = -80.0;
+        while s <= s_end {
+            let (r, t) = place(s);
+            let len = (bt - (r * self.pt_local + t)).norm();
+            let err = (len - target).abs();
+            if err < best.0 {
+                best = (err, s);
+            }
+            if len <= target {
+                best = (err, s);
+                break;
+            }
+            s += 0.25;
+        }
+        let (r, t) = place(best.1);
+        self.pat_r = r;
+        self.pat_t = t;
+        let minphi = self.min_phi_pf(&self.pat_r.clone(), &self.pat_t.clone());
+        if minphi < self.p.sdf_band_mm - 1e-9 {
+            let m = self.pat_r * Vector3::y();
+            self.pat_t += m * (-minphi - 0.005);
+        }
+    }
+
+    pub(super) fn min_phi_tf(&self, r: &Rotation3<f64>, t: &Vector3<f64>) -> f64 {
+        self.geo
+            .insert
+            .points
+            .iter()
+            .map(|v| self.geo.femur_tf.distance(&(r * v + t)))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    pub(super) fn min_phi_pf(&self, r: &Rotation3<f64>, t: &Vector3<f64>) -> f64 {
+        self.geo
+            .button
+            .points
+            .iter()
+            .map(|v| self.geo.femur_pf.distance(&(r * v + t)))
+            .fold(f64::INFINITY, f64::min)
+    }
+}

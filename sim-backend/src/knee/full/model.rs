@@ -1,0 +1,498 @@
+//! [`FullKnee`]: rigid femur, tibia and patella fixture; elastic-foundation
+//! contact over the meshes; wrapping straps; the VIVO's Grood–Suntay chain
+//! with per-DoF load-control PI; solved as a quasi-static equilibrium of
+//! the secondary DoFs every `solve_period_ms`, outputs extrapolated to
+//! first order in between.
+
+use super::contact::{self, ContactEval, Friction};
+use super::foundation::Foundation;
+use super::geometry::{GeometryError, KneeGeometry};
+use super::grood_suntay as gs;
+use super::params::FullKneeParams;
+use super::straps::QuadPath;
+use crate::knee::{DofTarget, KneeModel, KneeOutputs, VivoTargets, dof};
+use nalgebra::{Isometry3, Rotation3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3};
+use std::sync::Arc;
+
+pub(super) type Vec12 = SVector<f64, 12>;
+pub(super) type Mat12 = SMatrix<f64, 12, 12>;
+/// A solved state: time, tibial coordinates, patella rotation and origin.
+pub(super) type Snapshot = (f64, [f64; 6], Rotation3<f64>, Vector3<f64>);
+/// Strap results: wrench on the patella, wrench on the tibia, quadriceps
+/// path, tendon tension, tendon length, strap energy.
+pub(super) type StrapTerms = ([Vector3<f64>; 2], [Vector3<f64>; 2], QuadPath, f64, f64, f64);
+
+/// Length scale turning moments into forces for the merit function (mm).
+pub(super) const MOMENT_ARM: f64 = 20.0;
+/// Row scale of displacement-controlled DoFs (N per mm, N·mm per rad).
+pub(super) const FIXED_ROW: f64 = 1e4;
+/// Margin of the active vertex sets (mm).
+pub(super) const ACTIVE_MARGIN: f64 = 0.3;
+/// Margin of the candidate vertex sets (mm).
+pub(super) const CANDIDATE_MARGIN: f64 = 1.5;
+/// Transition width of the strap tension law (mm).
+pub(super) const STRAP_W: f64 = 0.002;
+/// Flexion from which the initial solve is continued to the requested one
+/// (degrees).
+pub(super) const INIT_FLEXION_DEG: f64 = 30.0;
+/// Distance a vertex may move from where its local contact model was built
+/// before the model is rebuilt (mm).
+pub(super) const REBUILD_MM: f64 = 0.25;
+
+/// Model-only truths beyond [`KneeOutputs`], from the latest solve.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FullKneeDetails {
+    /// Centres of pressure of the T-F contact, tibial frame, [medial, lateral] (mm).
+    pub tf_cop_mm: [[f64; 3]; 2],
+    /// Centre of pressure of the P-F contact, patella frame (mm).
+    pub pf_cop_mm: [f64; 3],
+    /// T-F contact force on the tibia, tibial frame (N).
+    pub tf_force_n: [f64; 3],
+    /// T-F compressive load: the contact force along the tibia's −z (N).
+    pub tf_compression_n: f64,
+    /// Quadriceps wrap angle (degrees).
+    pub wrap_angle_deg: f64,
+    /// Quadriceps tension of the solve (N).
+    pub quad_tension_n: f64,
+    /// Patellar tendon length (mm).
+    pub patellar_tendon_length_mm: f64,
+    /// Patellar tendon stretch beyond its rest length (mm).
+    pub patellar_tendon_stretch_mm: f64,
+    /// Patellar tendon axial stiffness (N/mm).
+    pub patellar_tendon_stiffness_n_mm: f64,
+    /// Residual net force on the patella (N).
+    pub patella_residual_n: f64,
+    /// Residual net moment on the patella (N·m).
+    pub patella_residual_nm: f64,
+    /// Largest residual of a tibial DoF: load-controlled ones against the
+    /// VIVO load (N or N·m), displacement ones ≈ 0.
+    pub tibia_residual: f64,
+    /// Newton iterations of the latest solve.
+    pub iterations: usize,
+    /// Whether the latest solve met the tolerances.
+    pub converged: bool,
+    /// Number of solves so far.
+    pub solves: u64,
+    /// Vertices in contact (insert, button).
+    pub contacts: [usize; 2],
+    /// Elastic energy stored in the contacts and straps (J).
+    pub elastic_energy_j: f64,
+}
+
+/// Everything one evaluation of the equilibrium produces.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Eval {
+    pub(super) r: Vec12,
+    pub(super) tf: ContactEval,
+    pub(super) pf: ContactEval,
+    pub(super) quad: QuadPath,
+    pub(super) pt_tension: f64,
+    pub(super) pt_len: f64,
+    pub(super) tib_wrench: [Vector3<f64>; 2],
+    pub(super) strap_energy: f64,
+}
+
+/// Number of scalar outputs extrapolated between solves.
+const NY: usize = 32;
+
+/// The full knee model.
+#[derive(Debug, Clone)]
+pub struct FullKnee {
+    pub(super) p: FullKneeParams,
+    pub(super) geo: Arc<KneeGeometry>,
+    pub(super) law_tf: Foundation,
+    pub(super) law_pf: Foundation,
+    pub(super) fric: Friction,
+    pub(super) quad_ref: Vector3<f64>,
+    pub(super) quad_local: Vector3<f64>,
+    pub(super) pt_local: Vector3<f64>,
+    pub(super) tuberosity: Vector3<f64>,
+    pub(super) k_pt: f64,
+    pub(super) insert_low: Vector3<f64>,
+    // state
+    pub(super) q: [f64; 6],
+    pub(super) pat_r: Rotation3<f64>,
+    pub(super) pat_t: Vector3<f64>,
+    pub(super) vivo_u: [f64; 6],
+    pub(super) vivo_e: [f64; 6],
+    pub(super) time: f64,
+    pub(super) next_solve: f64,
+    pub(super) initialised: bool,
+    pub(super) last_solved: Option<Snapshot>,
+    pub(super) before_last: Option<Snapshot>,
+    pub(super) prev_tib: Option<(Rotation3<f64>, Vector3<f64>, f64)>,
+    pub(super) prev_pat: Option<(Rotation3<f64>, Vector3<f64>, f64)>,
+    pub(super) active_tf: Vec<u32>,
+    pub(super) active_pf: Vec<u32>,
+    pub(super) cand_tf: Vec<u32>,
+    pub(super) cand_pf: Vec<u32>,
+    pub(super) cand_pose: ([f64; 6], Vector3<f64>, Rotation3<f64>),
+    pub(super) planes_tf: contact::LocalModels,
+    pub(super) planes_pf: contact::LocalModels,
+    pub(super) scratch: Vec<u32>,
+    pub(super) refresh_pose: ([f64; 6], Vector3<f64>, Rotation3<f64>),
+    pub(super) snaps: [(f64, [f64; NY]); 2],
+    pub(super) jac: Mat12,
+    pub(super) counters: std::cell::Cell<[u64; 4]>,
+    pub(super) out: KneeOutputs,
+    pub(super) details: FullKneeDetails,
+}
+
+pub(super) fn dof_target_value(t: &DofTarget, k: usize) -> f64 {
+    let rot = k < 3;
+    match *t {
+        DofTarget::Displacement(v) => {
+            if rot {
+                v.to_radians()
+            } else {
+                v
+            }
+        }
+        DofTarget::Load(v) => {
+            if rot {
+                v * 1000.0
+            } else {
+                v
+            }
+        }
+    }
+}
+
+impl FullKnee {
+    /// A knee with the parametric implant set of `params`.
+    pub fn new(params: FullKneeParams) -> Result<Self, GeometryError> {
+        let geo = Arc::new(KneeGeometry::parametric(&params)?);
+        Self::with_geometry(params, geo)
+    }
+
+    /// A knee on prebuilt (e.g. shared or STL) geometry.
+    pub fn with_geometry(params: FullKneeParams, geo: Arc<KneeGeometry>) -> Result<Self, GeometryError> {
+        params.validate()?;
+        let p = params;
+        let k_found = p.foundation_modulus();
+        let f = &p.implant.femur;
+        let base = Vector3::new(f.groove_ml, f.groove_ap + p.quad_attach_height_mm, 0.0);
+        let dir = Vector3::new(
+            p.q_angle_deg.to_radians().tan(),
+            p.quad_sagittal_deg.to_radians().tan(),
+            1.0,
+        )
+        .normalize();
+        let insert_low = geo
+            .insert
+            .points
+            .iter()
+            .min_by(|a, b| a.z.total_cmp(&b.z))
+            .copied()
+            .unwrap_or_default();
+        let mut k = FullKnee {
+            law_tf: Foundation {
+                modulus: k_found,
+                thickness: p.insert_thickness_mm,
+            },
+            law_pf: Foundation {
+                modulus: k_found,
+                thickness: p.button_thickness_mm,
+            },
+            fric: Friction {
+                mu: p.friction,
+                eps: p.friction_slip_mm_s,
+            },
+            quad_ref: base + dir * p.quad_reference_mm,
+            quad_local: Vector3::new(
+                0.0,
+                p.quad_attach_height_mm - p.patella_composite_mm,
+                p.quad_attach_si_mm,
+            ),
+            pt_local: Vector3::new(0.0, p.pt_attach_height_mm - p.patella_composite_mm, -p.pt_attach_si_mm),
+            tuberosity: Vector3::new(p.tuberosity_ml_mm, p.tuberosity_ap_mm, p.tuberosity_si_mm),
+            k_pt: p.strap_stiffness(p.patellar_tendon_mm),
+            insert_low,
+            q: [0.0; 6],
+            pat_r: Rotation3::identity(),
+            pat_t: Vector3::zeros(),
+            vivo_u: [0.0; 6],
+            vivo_e: [0.0; 6],
+            time: 0.0,
+            next_solve: 0.0,
+            initialised: false,
+            last_solved: None,
+            before_last: None,
+            prev_tib: None,
+            prev_pat: None,
+            active_tf: Vec::new(),
+            active_pf: Vec::new(),
+            cand_tf: Vec::new(),
+            cand_pf: Vec::new(),
+            cand_pose: ([f64::NAN; 6], Vector3::zeros(), Rotation3::identity()),
+            planes_tf: contact::LocalModels::default(),
+            planes_pf: contact::LocalModels::default(),
+            scratch: Vec::new(),
+            refresh_pose: ([f64::NAN; 6], Vector3::zeros(), Rotation3::identity()),
+            snaps: [(0.0, [0.0; NY]); 2],
+            jac: Mat12::zeros(),
+            counters: std::cell::Cell::new([0; 4]),
+            out: KneeOutputs::default(),
+            details: FullKneeDetails::default(),
+            p,
+            geo,
+        };
+        k.out = KneeOutputs::default();
+        Ok(k)
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &FullKneeParams {
+        &self.p
+    }
+
+    /// The shared geometry.
+    pub fn geometry(&self) -> &Arc<KneeGeometry> {
+        &self.geo
+    }
+
+    /// Model-only truths of the latest solve.
+    pub fn details(&self) -> &FullKneeDetails {
+        &self.details
+    }
+
+    /// Work counters: contact evaluations, vertex-evaluations, local
+    /// models rebuilt, candidate vertices rescanned.
+    pub fn counters(&self) -> [u64; 4] {
+        self.counters.get()
+    }
+
+    /// Rig time so far (s).
+    pub fn time_s(&self) -> f64 {
+        self.time
+    }
+
+    /// Turn a converged evaluation into the flat output vector and details.
+    fn outputs_of(&mut self, ev: &Eval, tension: f64) -> [f64; NY] {
+        let (rt, ot) = gs::pose(&self.q);
+        let rti = rt.inverse();
+        let pri = self.pat_r.inverse();
+        let mut y = [0.0; NY];
+        y[0] = ev.quad.length;
+        let fpf = pri * ev.pf.force;
+        y[1..4].copy_from_slice(fpf.as_slice());
+        // Stage wrench on the tibia = −(knee's wrench), tibial frame, N·m.
+        let f = rti * -ev.tib_wrench[0];
+        let m = rti * -ev.tib_wrench[1] / 1000.0;
+        y[4..7].copy_from_slice(f.as_slice());
+        y[7..10].copy_from_slice(m.as_slice());
+        for k in 0..6 {
+            y[10 + k] = if k < 3 { self.q[k].to_degrees() } else { self.q[k] };
+        }
+        let pk = gs::coordinates(&self.pat_r, &self.pat_t);
+        for k in 0..6 {
+            y[16 + k] = if k < 3 { pk[k].to_degrees() } else { pk[k] };
+        }
+        y[22] = ev.pt_tension;
+        y[23] = ev.quad.wrap_force_per_n.norm() * tension.max(0.0);
+        y[24] = ev.tf.side_force[0].norm();
+        y[25] = ev.tf.side_force[1].norm();
+        let lp = self.geo.lowest.lowest(rt.matrix(), &ot);
+        y[26..29].copy_from_slice(&lp[0]);
+        y[29..32].copy_from_slice(&lp[1]);
+        // details
+        let d = &mut self.details;
+        for s in 0..2 {
+            if ev.tf.side_normal[s] > 0.0 {
+                let c = rti * (ev.tf.side_cop[s] - ot);
+                d.tf_cop_mm[s] = [c.x, c.y, c.z];
+            } else {
+                d.tf_cop_mm[s] = [0.0; 3];
+            }
+        }
+        if ev.pf.side_normal[0] + ev.pf.side_normal[1] > 0.0 {
+            let c = pri * (ev.pf.side_cop[1] - self.pat_t);
+            d.pf_cop_mm = [c.x, c.y, c.z];
+        }
+        let ftf = rti * ev.tf.force;
+        d.tf_force_n = [ftf.x, ftf.y, ftf.z];
+        d.tf_compression_n = -ftf.z;
+        d.wrap_angle_deg = ev.quad.wrap_angle.to_degrees();
+        d.quad_tension_n = tension;
+        d.patellar_tendon_length_mm = ev.pt_len;
+        d.patellar_tendon_stretch_mm = ev.pt_len - self.p.patellar_tendon_mm;
+        d.patellar_tendon_stiffness_n_mm = self.k_pt;
+        d.patella_residual_n = Vector3::new(ev.r[6], ev.r[7], ev.r[8]).norm();
+        d.patella_residual_nm = Vector3::new(ev.r[9], ev.r[10], ev.r[11]).norm() / 1000.0;
+        d.tibia_residual = (0..6)
+            .map(|k| if k < 3 { ev.r[k].abs() / 1000.0 } else { ev.r[k].abs() })
+            .fold(0.0, f64::max);
+        d.contacts = [ev.tf.in_contact, ev.pf.in_contact];
+        d.elastic_energy_j = (ev.tf.energy + ev.pf.energy + ev.strap_energy) / 1000.0;
+        d.solves += 1;
+        y
+    }
+
+    fn write_outputs(&mut self, y: &[f64; NY]) {
+        let o = &mut self.out;
+        o.quad_path_mm = y[0];
+        o.pf_force_n.copy_from_slice(&y[1..4]);
+        o.tibial_load.copy_from_slice(&y[4..10]);
+        o.tf_kinematics.copy_from_slice(&y[10..16]);
+        o.pf_kinematics.copy_from_slice(&y[16..22]);
+        o.patellar_tendon_n = y[22];
+        o.wrap_force_n = y[23];
+        o.tf_contact_n = [y[24], y[25]];
+        o.lowest_points_mm = [[y[26], y[27], y[28]], [y[29], y[30], y[31]]];
+        let pose_of = |k: &[f64]| {
+            let q = [
+                k[0].to_radians(),
+                k[1].to_radians(),
+                k[2].to_radians(),
+                k[3],
+                k[4],
+                k[5],
+            ];
+            let (r, t) = gs::pose(&q);
+            Isometry3::from_parts(Translation3::from(t), UnitQuaternion::from_rotation_matrix(&r))
+        };
+        o.poses = [Isometry3::identity(), pose_of(&y[10..16]), pose_of(&y[16..22])];
+    }
+
+    fn update_vivo(&mut self, targets: &VivoTargets, dt: f64) {
+        for k in 0..6 {
+            if let DofTarget::Load(_) = targets.dofs[k] {
+                let target = dof_target_value(&targets.dofs[k], k);
+                if !self.initialised {
+                    self.vivo_u[k] = target;
+                    self.vivo_e[k] = 0.0;
+                    continue;
+                }
+                // The load cell reads the stage load at equilibrium.
+                let e = target - self.vivo_u[k];
+                self.vivo_u[k] += self.p.vivo_kp * (e - self.vivo_e[k]) + self.p.vivo_ki * e * dt;
+                self.vivo_e[k] = e;
+            } else {
+                self.vivo_u[k] = 0.0;
+                self.vivo_e[k] = 0.0;
+            }
+        }
+    }
+
+    /// Before a solve: the poses of the previous solve and the time since,
+    /// for the implicit friction.
+    fn set_previous(&mut self) {
+        if let Some((t0, q0, pr0, pt0)) = self.last_solved {
+            let dt = self.time - t0;
+            if dt > 0.0 {
+                let (r0, o0) = gs::pose(&q0);
+                self.prev_tib = Some((r0, o0, dt));
+                self.prev_pat = Some((pr0, pt0, dt));
+                return;
+            }
+        }
+        self.prev_tib = None;
+        self.prev_pat = None;
+    }
+
+    fn record_solved(&mut self) {
+        self.before_last = self.last_solved;
+        self.last_solved = Some((self.time, self.q, self.pat_r, self.pat_t));
+    }
+
+    /// Linear predictor of the secondary DoFs from the last two solves
+    /// (warm start for Newton).
+    fn predict(&mut self) {
+        if let (Some((t0, q0, r0, p0)), Some((t1, q1, r1, p1))) = (self.before_last, self.last_solved)
+            && t1 > t0
+        {
+            let s = ((self.time - t1) / (t1 - t0)).min(1.0);
+            for ((q, a), b) in self.q.iter_mut().zip(&q1).zip(&q0) {
+                *q = a + (a - b) * s;
+            }
+            self.pat_t = p1 + (p1 - p0) * s;
+            self.pat_r = Rotation3::new(gs::small_rotvec(&(r1 * r0.inverse())) * s) * r1;
+        }
+    }
+}
+
+impl KneeModel for FullKnee {
+    fn name(&self) -> &'static str {
+        "full"
+    }
+
+    fn step(&mut self, targets: &VivoTargets, quad_tension_n: f64, dt_s: f64) -> KneeOutputs {
+        let dt = if dt_s.is_finite() && dt_s > 0.0 { dt_s } else { 0.0 };
+        let tension = if quad_tension_n.is_finite() {
+            quad_tension_n.max(0.0)
+        } else {
+            0.0
+        };
+        self.time += dt;
+        self.update_vivo(targets, dt);
+        let period = self.p.solve_period_ms * 1e-3;
+        if !self.initialised {
+            // Continuation from a flexion where the patella is engaged in
+            // the groove down (or up) to the requested one: the extended
+            // knee alone is near-degenerate (straps almost collinear).
+            let flex = targets.flexion_deg().unwrap_or(0.0);
+            let start = flex.max(INIT_FLEXION_DEG);
+            let mut t0 = *targets;
+            t0.dofs[dof::FLEXION] = DofTarget::Displacement(start);
+            self.initial_guess(&t0);
+            self.refresh_active(true);
+            self.solve(&t0, tension, 60 * self.p.max_iterations);
+            let mut f = start;
+            let mut prev: Option<([f64; 6], Rotation3<f64>, Vector3<f64>)> = None;
+            while f > flex {
+                let step = (f - flex).min(0.25);
+                f -= step;
+                t0.dofs[dof::FLEXION] = DofTarget::Displacement(f);
+                // secant predictor along the continuation path
+                let here = (self.q, self.pat_r, self.pat_t);
+                if let Some((q0, r0, p0)) = prev {
+                    for (q, (a, b)) in self.q.iter_mut().zip(here.0.iter().zip(&q0)) {
+                        *q = a + (a - b);
+                    }
+                    self.pat_t = here.2 + (here.2 - p0);
+                    self.pat_r = Rotation3::new(gs::small_rotvec(&(here.1 * r0.inverse()))) * here.1;
+                }
+                prev = Some(here);
+                self.refresh_active(true);
+                self.solve(&t0, tension, 10 * self.p.max_iterations);
+            }
+            self.refresh_active(true);
+            let ev2 = self.solve(targets, tension, 10 * self.p.max_iterations);
+            let y = self.outputs_of(&ev2, tension);
+            self.snaps = [(self.time - period, y), (self.time, y)];
+            self.write_outputs(&y);
+            self.last_solved = Some((self.time, self.q, self.pat_r, self.pat_t));
+            self.next_solve = self.time + period;
+            self.initialised = true;
+            return self.out;
+        }
+        if self.time >= self.next_solve - 1e-9 * period {
+            self.set_previous();
+            if self.details.converged {
+                self.predict();
+            }
+            let ev = self.solve(targets, tension, self.p.max_iterations);
+            self.record_solved();
+            let y = self.outputs_of(&ev, tension);
+            self.snaps = [self.snaps[1], (self.time, y)];
+            self.write_outputs(&y);
+            while self.next_solve <= self.time + 1e-9 * period {
+                self.next_solve += period;
+            }
+        } else {
+            let (t0, y0) = self.snaps[0];
+            let (t1, y1) = self.snaps[1];
+            let s = if t1 > t0 { (self.time - t1) / (t1 - t0) } else { 0.0 };
+            let mut y = [0.0; NY];
+            for k in 0..NY {
+                y[k] = y1[k] + (y1[k] - y0[k]) * s;
+            }
+            self.write_outputs(&y);
+        }
+        self.out
+    }
+
+    fn outputs(&self) -> &KneeOutputs {
+        &self.out
+    }
+}

@@ -1,0 +1,263 @@
+//! The full knee's parameter set: implant dimensions and meshing, contact
+//! materials, straps and fixtures, the five sensitivity-study parameters,
+//! the VIVO's load-control PI gains and the numerics. Defaults are the
+//! calibrated neutral set (see `docs/knee-model.md`); a TOML `[sim.knee]`
+//! table can override any field.
+
+use crate::mesh::ImplantDims;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// A parameter value that makes no physical or numerical sense.
+#[derive(Debug, Error, PartialEq)]
+pub enum ParamError {
+    /// A value outside its valid range.
+    #[error("knee parameter `{name}` = {value} is out of range ({why})")]
+    OutOfRange {
+        /// Field name.
+        name: &'static str,
+        /// The bad value.
+        value: f64,
+        /// The valid range.
+        why: &'static str,
+    },
+}
+
+/// Patella height presets of the study (patellar tendon length).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PatellaHeight {
+    /// 40 mm tendon (Blackburne–Peel 0.5).
+    Baja,
+    /// 60 mm tendon (Blackburne–Peel 0.8).
+    Neutral,
+    /// 80 mm tendon (Blackburne–Peel 1.0).
+    Alta,
+}
+
+impl PatellaHeight {
+    /// Patellar tendon length in mm.
+    pub fn tendon_mm(self) -> f64 {
+        match self {
+            PatellaHeight::Baja => 40.0,
+            PatellaHeight::Neutral => 60.0,
+            PatellaHeight::Alta => 80.0,
+        }
+    }
+}
+
+/// Parameters of [`super::FullKnee`]. Lengths mm, angles degrees, forces N,
+/// moduli MPa unless the name says otherwise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FullKneeParams {
+    /// Parametric implant dimensions (ignored for surfaces loaded from STL).
+    pub implant: ImplantDims,
+    /// Target edge length of the parametric articular meshes.
+    pub mesh_edge_mm: f64,
+    /// Grid spacing of the femur's signed-distance fields.
+    pub sdf_spacing_mm: f64,
+    /// Width of the exact band of the distance fields.
+    pub sdf_band_mm: f64,
+
+    /// UHMWPE elastic modulus (Fregly et al. 2003: 463 MPa).
+    pub poly_modulus_mpa: f64,
+    /// UHMWPE Poisson ratio (0.46).
+    pub poly_poisson: f64,
+    /// Insert polyethylene layer thickness.
+    pub insert_thickness_mm: f64,
+    /// Patellar button polyethylene layer thickness.
+    pub button_thickness_mm: f64,
+    /// Coulomb friction coefficient CoCr on UHMWPE.
+    pub friction: f64,
+    /// Slip speed below which friction is regularised (stick).
+    pub friction_slip_mm_s: f64,
+    /// Time constant of the low-pass filter on the slip rates (ms).
+    pub friction_filter_ms: f64,
+
+    /// Sensitivity 1: A-P position of the tibial tuberosity slot (tibial frame).
+    pub tuberosity_ap_mm: f64,
+    /// S-I position of the tuberosity slot (tibial frame).
+    pub tuberosity_si_mm: f64,
+    /// M-L position of the tuberosity slot (tibial frame, + lateral).
+    pub tuberosity_ml_mm: f64,
+    /// Sensitivity 2: patellar tendon length (40 / 60 / 80 = baja / neutral / alta).
+    pub patellar_tendon_mm: f64,
+    /// Sensitivity 3: patella composite thickness (anterior face to dome apex).
+    pub patella_composite_mm: f64,
+    /// Sensitivity 4: quadriceps sagittal angle (actuator's upper attachment
+    /// anterior of the femoral S-I axis, seen from the knee centre).
+    pub quad_sagittal_deg: f64,
+    /// Sensitivity 5: Q-angle (upper attachment lateral of the S-I axis).
+    pub q_angle_deg: f64,
+    /// Distance of the quadriceps line-of-action reference point from the
+    /// femoral origin.
+    pub quad_reference_mm: f64,
+    /// Height of the quadriceps strap hinge above the patella centre.
+    pub quad_attach_si_mm: f64,
+    /// Height of the quadriceps strap hinge above the dome apex (anterior,
+    /// so the hinge line stays behind the dome's sphere centre for any
+    /// composite thickness: a hanging, stable patella).
+    pub quad_attach_height_mm: f64,
+    /// Distance of the patellar tendon hinge below the patella centre.
+    pub pt_attach_si_mm: f64,
+    /// Height of the patellar tendon hinge above the dome apex.
+    pub pt_attach_height_mm: f64,
+
+    /// Kevlar strap modulus (GPa, fabric effective).
+    pub strap_modulus_gpa: f64,
+    /// Strap width.
+    pub strap_width_mm: f64,
+    /// Strap thickness.
+    pub strap_thickness_mm: f64,
+    /// In-plane bending stiffness of a strap at its hinge (N·m/rad).
+    pub hinge_bending_nm_rad: f64,
+    /// Torsional stiffness of a slack strap (N·m/rad); tension adds T·b²/12L.
+    pub strap_torsion_nm_rad: f64,
+    /// Extra radius of the quadriceps wrap cylinder over the groove's arc.
+    pub wrap_offset_mm: f64,
+
+    /// Mass of the patella fixture with its button (kg).
+    pub patella_mass_kg: f64,
+    /// Mass of the tibial fixture, tray and insert (kg).
+    pub tibia_mass_kg: f64,
+    /// Mass of the femoral fixture and component (kg).
+    pub femur_mass_kg: f64,
+    /// Principal moment of inertia of the patella fixture (kg·m²).
+    pub patella_inertia_kgm2: f64,
+    /// Gravity acting on the patella along −z of the lab (m/s²; 0 = tared).
+    pub gravity_m_s2: f64,
+
+    /// VIVO load-control proportional gain (per DoF, dimensionless).
+    pub vivo_kp: f64,
+    /// VIVO load-control integral gain (1/s).
+    pub vivo_ki: f64,
+
+    /// Period of the full contact-equilibrium solve (ms); the outputs are
+    /// extrapolated to first order between solves.
+    pub solve_period_ms: f64,
+    /// Force tolerance of the equilibrium (N).
+    pub tol_force_n: f64,
+    /// Moment tolerance of the equilibrium (N·mm).
+    pub tol_moment_nmm: f64,
+    /// Maximum Newton iterations per solve.
+    pub max_iterations: usize,
+}
+
+impl Default for FullKneeParams {
+    fn default() -> Self {
+        FullKneeParams {
+            implant: ImplantDims::default(),
+            mesh_edge_mm: 1.0,
+            sdf_spacing_mm: 0.5,
+            sdf_band_mm: 2.0,
+            poly_modulus_mpa: 463.0,
+            poly_poisson: 0.46,
+            insert_thickness_mm: 8.0,
+            button_thickness_mm: 7.0,
+            friction: 0.04,
+            friction_slip_mm_s: 0.2,
+            friction_filter_ms: 50.0,
+            tuberosity_ap_mm: 50.0,
+            tuberosity_si_mm: -50.0,
+            tuberosity_ml_mm: 0.0,
+            patellar_tendon_mm: 60.0,
+            patella_composite_mm: 22.0,
+            quad_sagittal_deg: 3.5,
+            q_angle_deg: 0.0,
+            quad_reference_mm: 300.0,
+            quad_attach_si_mm: 22.0,
+            quad_attach_height_mm: 14.0,
+            pt_attach_si_mm: 22.0,
+            pt_attach_height_mm: 14.0,
+            strap_modulus_gpa: 40.0,
+            strap_width_mm: 6.0,
+            strap_thickness_mm: 3.0,
+            hinge_bending_nm_rad: 20.0,
+            strap_torsion_nm_rad: 1.0,
+            wrap_offset_mm: 1.5,
+            patella_mass_kg: 0.15,
+            tibia_mass_kg: 2.0,
+            femur_mass_kg: 2.0,
+            patella_inertia_kgm2: 5e-5,
+            gravity_m_s2: 0.0,
+            vivo_kp: 0.2,
+            vivo_ki: 40.0,
+            solve_period_ms: 20.0,
+            tol_force_n: 0.1,
+            tol_moment_nmm: 5.0,
+            max_iterations: 40,
+        }
+    }
+}
+
+impl FullKneeParams {
+    /// The defaults with a patella-height preset.
+    pub fn with_height(h: PatellaHeight) -> Self {
+        FullKneeParams {
+            patellar_tendon_mm: h.tendon_mm(),
+            ..Self::default()
+        }
+    }
+
+    /// Check ranges; the first bad value is reported.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let pos: [(&'static str, f64); 13] = [
+            ("mesh_edge_mm", self.mesh_edge_mm),
+            ("sdf_spacing_mm", self.sdf_spacing_mm),
+            ("sdf_band_mm", self.sdf_band_mm),
+            ("poly_modulus_mpa", self.poly_modulus_mpa),
+            ("insert_thickness_mm", self.insert_thickness_mm),
+            ("button_thickness_mm", self.button_thickness_mm),
+            ("friction_slip_mm_s", self.friction_slip_mm_s),
+            ("patellar_tendon_mm", self.patellar_tendon_mm),
+            ("patella_composite_mm", self.patella_composite_mm),
+            ("quad_reference_mm", self.quad_reference_mm),
+            ("strap_modulus_gpa", self.strap_modulus_gpa),
+            ("solve_period_ms", self.solve_period_ms),
+            ("tol_force_n", self.tol_force_n),
+        ];
+        for (name, value) in pos {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(ParamError::OutOfRange {
+                    name,
+                    value,
+                    why: "must be positive and finite",
+                });
+            }
+        }
+        if !(self.poly_poisson > -1.0 && self.poly_poisson < 0.5) {
+            return Err(ParamError::OutOfRange {
+                name: "poly_poisson",
+                value: self.poly_poisson,
+                why: "-1 < nu < 0.5",
+            });
+        }
+        if !(0.0..=1.0).contains(&self.friction) {
+            return Err(ParamError::OutOfRange {
+                name: "friction",
+                value: self.friction,
+                why: "0 ≤ mu ≤ 1",
+            });
+        }
+        if self.mesh_edge_mm < 0.1 || self.sdf_spacing_mm < 0.1 {
+            return Err(ParamError::OutOfRange {
+                name: "mesh_edge_mm/sdf_spacing_mm",
+                value: self.mesh_edge_mm.min(self.sdf_spacing_mm),
+                why: "at least 0.1 mm",
+            });
+        }
+        Ok(())
+    }
+
+    /// Elastic-foundation modulus (1−ν)E / ((1+ν)(1−2ν)) in MPa.
+    pub fn foundation_modulus(&self) -> f64 {
+        let nu = self.poly_poisson;
+        (1.0 - nu) * self.poly_modulus_mpa / ((1.0 + nu) * (1.0 - 2.0 * nu))
+    }
+
+    /// Axial stiffness of a strap of length `len_mm` (N/mm).
+    pub fn strap_stiffness(&self, len_mm: f64) -> f64 {
+        self.strap_modulus_gpa * 1e3 * self.strap_width_mm * self.strap_thickness_mm / len_mm.max(1.0)
+    }
+}

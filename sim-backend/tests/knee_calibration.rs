@@ -1,0 +1,113 @@
+//! The full knee against the neutral numbers of RIG.md, reached through
+//! physical parameters only: isolated quadriceps loading at 15–60°, the DKB
+//! peak P-F resultant at 80°, and the qualitative kinematic trends.
+
+use sim_backend::knee::full::protocols::{
+    DkbConfig, DkbSample, IsolatedConfig, Phase, deep_knee_bend, isolated_loading,
+};
+use sim_backend::knee::full::{FullKneeParams, KneeGeometry};
+use std::sync::{Arc, OnceLock};
+
+fn geometry() -> Arc<KneeGeometry> {
+    static G: OnceLock<Arc<KneeGeometry>> = OnceLock::new();
+    G.get_or_init(|| Arc::new(KneeGeometry::parametric(&FullKneeParams::default()).expect("geometry")))
+        .clone()
+}
+
+fn dkb() -> &'static [DkbSample] {
+    static S: OnceLock<Vec<DkbSample>> = OnceLock::new();
+    S.get_or_init(|| {
+        deep_knee_bend(
+            &FullKneeParams::default(),
+            Some(geometry()),
+            &DkbConfig {
+                cycles: 1,
+                ..Default::default()
+            },
+        )
+        .expect("dkb")
+    })
+}
+
+fn at(phase: Phase, deg: f64) -> DkbSample {
+    *dkb()
+        .iter()
+        .find(|s| s.phase == phase && s.flexion_deg == deg)
+        .expect("sample")
+}
+
+#[test]
+fn isolated_loading_matches_the_neutral_calibration() {
+    let r = isolated_loading(&FullKneeParams::default(), Some(geometry()), &IsolatedConfig::default()).expect("run");
+    for p in &r {
+        println!(
+            "{:>3}°: P-F [ml {:7.1}, ap {:7.1}, si {:7.1}] N, PT {:6.1} N, T-F {:6.1} N",
+            p.flexion_deg, p.pf_force_n[0], p.pf_force_n[1], p.pf_force_n[2], p.patellar_tendon_n, p.tf_compression_n
+        );
+    }
+    let ap: Vec<f64> = r.iter().map(|p| p.pf_force_n[1]).collect();
+    let e15 = (ap[0] - 127.2) / 127.2;
+    let e60 = (ap[3] - 963.5) / 963.5;
+    assert!(e15.abs() < 0.15, "15°: {:.1} N ({:+.1} %)", ap[0], e15 * 100.0);
+    assert!(e60.abs() < 0.15, "60°: {:.1} N ({:+.1} %)", ap[3], e60 * 100.0);
+    assert!(ap.windows(2).all(|w| w[1] > w[0]), "monotonic in flexion: {ap:?}");
+    for p in &r {
+        assert!(
+            p.pf_force_n[0].abs() < 111.0 && p.pf_force_n[2].abs() < 111.0,
+            "other components {:?}",
+            p.pf_force_n
+        );
+    }
+}
+
+#[test]
+fn dkb_peak_resultant_at_80_degrees() {
+    let peak = at(Phase::Flexing, 80.0)
+        .pf_resultant_n
+        .max(at(Phase::Extending, 80.0).pf_resultant_n);
+    let target = 1.10 * 500.0;
+    println!(
+        "DKB neutral peak P-F resultant at 80°: {peak:.1} N ({:.1} % of quad)",
+        peak / 5.0
+    );
+    assert!((peak - target).abs() / target < 0.15, "{peak} N vs {target} N");
+}
+
+#[test]
+fn dkb_qualitative_trends() {
+    let f = |d| at(Phase::Flexing, d);
+    // tibia translates posteriorly relative to the femur with flexion
+    assert!(
+        f(60.0).tf_kinematics[4] < f(0.0).tf_kinematics[4] - 1.0,
+        "A-P {} → {}",
+        f(0.0).tf_kinematics[4],
+        f(60.0).tf_kinematics[4]
+    );
+    // patella translates medially with flexion (M-L negative = medial)
+    assert!(
+        f(80.0).pf_kinematics[3] < f(20.0).pf_kinematics[3] - 1.0,
+        "M-L {} → {}",
+        f(20.0).pf_kinematics[3],
+        f(80.0).pf_kinematics[3]
+    );
+    // P-F I-E rotation negligible
+    for s in dkb() {
+        assert!(
+            s.pf_kinematics[2].abs() < 6.0,
+            "P-F I-E {} at {}",
+            s.pf_kinematics[2],
+            s.flexion_deg
+        );
+    }
+    // S-I component: friction makes it more superior while flexing than
+    // while extending, and it changes sign between directions somewhere.
+    let mut flips = 0;
+    for d in 20..=75 {
+        let (a, b) = (f(d as f64).pf_force_n[2], at(Phase::Extending, d as f64).pf_force_n[2]);
+        assert!(a > b, "S-I at {d}°: flexing {a} extending {b}");
+        if a > 0.0 && b < 0.0 {
+            flips += 1;
+        }
+    }
+    assert!(flips > 0, "S-I sign flips with the direction of motion");
+}

@@ -1,0 +1,223 @@
+//! Meshes, STL import (binary and ASCII, bad input), signed-distance fields
+//! against analytic distances, and mesh-based contact against the analytic
+//! elastic-foundation solution on the same shape.
+
+use nalgebra::{Rotation3, Vector3};
+use sim_backend::knee::full::contact::{self, ContactSurface, Friction, LocalModels};
+use sim_backend::knee::full::foundation::Foundation;
+use sim_backend::mesh::{FemurDims, ImplantDims, SignedDistanceField, StlError, TriMesh, read_stl_bytes};
+
+fn binary_stl(tris: &[[[f32; 3]; 3]]) -> Vec<u8> {
+    let mut b = vec![0u8; 80];
+    b.extend_from_slice(&(tris.len() as u32).to_le_bytes());
+    for t in tris {
+        b.extend_from_slice(&[0u8; 12]);
+        for v in t {
+            for c in v {
+                b.extend_from_slice(&c.to_le_bytes());
+            }
+        }
+        b.extend_from_slice(&[0u8; 2]);
+    }
+    b
+}
+
+const SQUARE: [[[f32; 3]; 3]; 2] = [
+    [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0]],
+    [[0.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]],
+];
+
+#[test]
+fn binary_stl_round_trip_welds_and_scales() {
+    let m = read_stl_bytes(&binary_stl(&SQUARE), 1000.0).expect("valid STL");
+    assert_eq!(m.triangles.len(), 2);
+    assert_eq!(m.vertices.len(), 4);
+    assert!((m.area() - 1e6).abs() < 1e-6);
+}
+
+#[test]
+fn ascii_stl_is_parsed() {
+    let text = "solid sq\n facet normal 0 0 1\n  outer loop\n   vertex 0 0 0\n   vertex 1 0 0\n   vertex 1 1 0\n  endloop\n endfacet\n facet normal 0 0 1\n  outer loop\n   vertex 0 0 0\n   vertex 1 1 0\n   vertex 0 1 0\n  endloop\n endfacet\nendsolid sq\n";
+    let m = read_stl_bytes(text.as_bytes(), 1.0).expect("valid ASCII STL");
+    assert_eq!(m.triangles.len(), 2);
+    assert_eq!(m.vertices.len(), 4);
+}
+
+#[test]
+fn bad_stl_is_an_error_not_a_panic() {
+    assert!(matches!(read_stl_bytes(b"xx", 1.0), Err(StlError::TooShort { len: 2 })));
+    let mut b = binary_stl(&SQUARE);
+    b.truncate(b.len() - 10);
+    assert!(matches!(
+        read_stl_bytes(&b, 1.0),
+        Err(StlError::SizeMismatch { count: 2, .. })
+    ));
+    let bad = "solid x\n outer loop\n vertex 0 0 zz\n endloop\nendsolid\n";
+    let e = read_stl_bytes(bad.as_bytes(), 1.0).unwrap_err();
+    assert!(e.to_string().contains("zz"), "{e}");
+    let two = "solid x\n outer loop\n vertex 0 0 0\n vertex 1 0 0\n endloop\nendsolid\n";
+    assert!(matches!(
+        read_stl_bytes(two.as_bytes(), 1.0),
+        Err(StlError::Ascii { .. })
+    ));
+    let empty = binary_stl(&[]);
+    assert!(matches!(read_stl_bytes(&empty, 1.0), Err(StlError::Mesh(_))));
+    let mut nan = SQUARE;
+    nan[0][1][0] = f32::NAN;
+    assert!(matches!(read_stl_bytes(&binary_stl(&nan), 1.0), Err(StlError::Mesh(_))));
+    assert!(matches!(
+        read_stl_bytes(&binary_stl(&SQUARE), -1.0),
+        Err(StlError::BadScale(_))
+    ));
+    assert!(sim_backend::mesh::read_stl("/nonexistent/x.stl", 1.0).is_err());
+}
+
+/// A UV sphere of radius `r` centred at `c`, outward normals.
+fn sphere(r: f64, c: Vector3<f64>, n: usize) -> TriMesh {
+    let mut soup = Vec::new();
+    let p = |i: usize, j: usize| {
+        let th = std::f64::consts::PI * i as f64 / n as f64;
+        let ph = std::f64::consts::TAU * j as f64 / (2 * n) as f64;
+        c + Vector3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos()) * r
+    };
+    for i in 0..n {
+        for j in 0..2 * n {
+            let (a, b, cc, d) = (p(i, j), p(i + 1, j), p(i + 1, j + 1), p(i, j + 1));
+            soup.push([a, b, cc]);
+            soup.push([a, cc, d]);
+        }
+    }
+    let mut m = TriMesh::from_soup(&soup, 1e-9).expect("sphere");
+    m.orient_at_extreme(&Vector3::z(), &(-Vector3::z()));
+    m
+}
+
+#[test]
+fn sdf_matches_the_analytic_sphere_distance() {
+    let m = sphere(20.0, Vector3::zeros(), 60);
+    let sdf = SignedDistanceField::from_mesh(&m, 0.5, 2.0).expect("sdf");
+    let mut worst: f64 = 0.0;
+    for k in 0..200 {
+        let dir = Vector3::new(
+            (k as f64 * 0.37).sin(),
+            (k as f64 * 0.71).cos(),
+            (k as f64 * 0.13).sin(),
+        )
+        .normalize();
+        let d = -1.0 + 2.0 * (k as f64 / 200.0);
+        let p = dir * (20.0 + d);
+        let (phi, g) = sdf.sample(&p);
+        worst = worst.max((phi - d).abs());
+        assert!((g.normalize() - dir).norm() < 0.05, "normal at {p:?}");
+    }
+    // faceting of a 60-segment sphere (≈0.05 mm) plus interpolation
+    assert!(worst < 0.08, "worst SDF error {worst} mm");
+    assert_eq!(sdf.distance(&Vector3::new(100.0, 0.0, 0.0)), 2.0);
+}
+
+#[test]
+fn parametric_implant_set_is_sane() {
+    let d = ImplantDims::default();
+    let f = FemurDims::default();
+    let condyles = f.condyles_mesh(1.0);
+    let trochlea = f.trochlea_mesh(1.0);
+    let insert = d.insert.mesh(&f, 1.0);
+    let button = d.patella.mesh(22.0, 1.0);
+    for m in [&condyles, &trochlea, &insert, &button] {
+        assert!(m.triangles.len() > 500);
+        assert!((m.mean_edge() - 1.0).abs() < 0.5, "edge {}", m.mean_edge());
+    }
+    let bb = button.aabb();
+    assert!((bb.extent().x - 2.0 * d.patella.base_radius()).abs() < 1.0);
+    assert!((bb.min.y + 22.0).abs() < 0.05, "apex at −composite: {}", bb.min.y);
+    // condyles: lowest vertex at the distal depth, normal pointing distally
+    let cb = condyles.aabb();
+    assert!((cb.min.z - f.distal_z()).abs() < 0.05);
+    let ib = insert.aabb();
+    assert!(
+        (ib.min.z - f.distal_z()).abs() < 1e-9,
+        "dwell points at the distal depth"
+    );
+}
+
+/// Sphere (the button's dome) pressed into a plane: the elastic-foundation
+/// force over the mesh vertices must match the analytic integral
+/// F = ∫ p(d − r²/2R) 2πr dr for the same law.
+#[test]
+fn mesh_contact_matches_the_analytic_foundation_solution() {
+    let law = Foundation {
+        modulus: 2140.0,
+        thickness: 7.0,
+    };
+    let r = 19.0;
+    let dims = sim_backend::mesh::PatellaDims {
+        r_dome: r,
+        dome_height: 9.4,
+        medialisation: 0.0,
+    };
+    // plane z = 0 (femur), normal +z; dome apex pointing −z, posed above it
+    let plane = {
+        let n = 80;
+        let mut soup = Vec::new();
+        for i in 0..n {
+            for j in 0..n {
+                let x0 = -40.0 + i as f64;
+                let y0 = -40.0 + j as f64;
+                let a = Vector3::new(x0, y0, 0.0);
+                let b = Vector3::new(x0 + 1.0, y0, 0.0);
+                let c = Vector3::new(x0 + 1.0, y0 + 1.0, 0.0);
+                let d = Vector3::new(x0, y0 + 1.0, 0.0);
+                soup.push([a, b, c]);
+                soup.push([a, c, d]);
+            }
+        }
+        TriMesh::from_soup(&soup, 1e-9).expect("plane")
+    };
+    let sdf = SignedDistanceField::from_mesh(&plane, 0.5, 2.0).expect("sdf");
+    let analytic = |depth: f64| {
+        let n = 20000;
+        let rmax = (2.0 * r * depth).sqrt();
+        (0..n)
+            .map(|k| {
+                let rr = (k as f64 + 0.5) / n as f64 * rmax;
+                let d = depth - rr * rr / (2.0 * r);
+                law.pressure(d.max(0.0)).0 * std::f64::consts::TAU * rr * rmax / n as f64
+            })
+            .sum::<f64>()
+    };
+    for edge in [1.0, 0.5, 0.25] {
+        let dome = dims.mesh(0.0, edge);
+        let surf = ContactSurface::from_mesh(&dome, f64::NEG_INFINITY);
+        // dome apex is at y = 0 pointing −y; rotate so it points −z
+        let rot = Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
+        let depth = 0.15;
+        let t = Vector3::new(0.3, 0.2, -depth);
+        let all: Vec<u32> = (0..surf.points.len() as u32).collect();
+        let mut models = LocalModels::default();
+        let mut scratch = Vec::new();
+        models.update(&sdf, &surf, &all, &rot, &t, 0.15, &mut scratch);
+        let ev = contact::evaluate_models(
+            &models,
+            &surf,
+            &rot,
+            &t,
+            &law,
+            &Friction { mu: 0.0, eps: 1.0 },
+            None,
+            false,
+        );
+        let exact = analytic(depth);
+        let rel = (ev.force.z - exact).abs() / exact;
+        println!(
+            "edge {edge}: mesh {:.2} N, analytic {:.2} N, error {:.2} %",
+            ev.force.z,
+            exact,
+            rel * 100.0
+        );
+        assert!(ev.force.x.abs() < 0.02 * exact && ev.force.y.abs() < 0.02 * exact);
+        assert!(
+            rel < if edge < 0.6 { 0.04 } else { 0.08 },
+            "edge {edge}: rel error {rel}"
+        );
+    }
+}
