@@ -78,7 +78,10 @@ fn drive_fault_mid_run_stops_the_run_with_the_actuator_disabled() {
     let err = sum["error"].as_str().unwrap();
     assert!(err.contains("EMCY 0x2310"), "{err}");
     assert_eq!(sum["link"]["can"]["last_emcy_code"], 0x2310);
-    assert_eq!(run.status["link"]["can"]["last_emcy_code"], 0x2310, "status shows it");
+    assert!(
+        run.statuses.iter().any(|s| s["link"]["can"]["last_emcy_code"] == 0x2310 && s["state"] == "error"),
+        "status shows it"
+    );
     assert!(run.log.contains("EMCY 0x2310"), "logged");
     let bytes = recording(sum);
     let ev = events(&bytes);
@@ -104,7 +107,10 @@ fn heartbeat_loss_stops_the_run() {
     assert_eq!(sum["state"], "error", "{sum}");
     assert!(sum["error"].as_str().unwrap().contains("heartbeat lost"), "{sum}");
     assert_eq!(sum["link"]["can"]["heartbeat_lost"], true);
-    assert_eq!(run.status["link"]["can"]["heartbeat_lost"], true);
+    assert!(
+        run.statuses.iter().any(|s| s["link"]["can"]["heartbeat_lost"] == true && s["state"] == "error"),
+        "status shows it"
+    );
     assert!(run.log.contains("heartbeat lost"));
     let bytes = recording(sum);
     let ev = events(&bytes);
@@ -126,7 +132,7 @@ fn crc_corrupted_daq_frames_are_counted_and_the_run_goes_on() {
     // Each corrupted frame is a lost frame: five gaps of one.
     assert_eq!(daq["seq_gaps"], 5, "{daq}");
     assert_eq!(daq["lost_frames"], 5, "{daq}");
-    assert_eq!(run.status["link"]["daq"]["crc_errors"], 5, "status shows them");
+    assert_eq!(run.statuses.last().unwrap()["link"]["daq"]["crc_errors"], 5, "status shows them");
     let bytes = recording(sum);
     let ev = events(&bytes);
     assert!(ev.contains(&("device_fault".into(), 0x0101 as f64)), "{ev:?}");

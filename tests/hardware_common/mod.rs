@@ -81,14 +81,15 @@ pub fn start_emulator(s: &Setup, extra: &[&str]) -> Proc {
 pub struct Run {
     /// The summary JSON.
     pub summary: Value,
-    /// The last status seen over HTTP.
-    pub status: Value,
+    /// Every status seen over HTTP (polled every 20 ms), in order.
+    pub statuses: Vec<Value>,
     /// The daemon's log.
     pub log: String,
 }
 
 /// Run the daemon on `s` until its run is over (done, error or stopped),
-/// then SIGTERM it and collect the summary.
+/// then SIGTERM it (a run ended by an error exits by itself) and collect the
+/// summary.
 pub fn run_daemon(s: &Setup, data_dir: &Path) -> Run {
     let child = Command::new(env!("CARGO_BIN_EXE_kneerig"))
         .args(["run", "--json", "--config"])
@@ -102,34 +103,43 @@ pub fn run_daemon(s: &Setup, data_dir: &Path) -> Run {
     let mut p = Proc(Some(child));
     let url = format!("http://127.0.0.1:{}/api/v1/status", s.http);
     let deadline = Instant::now() + Duration::from_secs(240);
-    let mut status = Value::Null;
+    let mut statuses: Vec<Value> = Vec::new();
+    let mut exited = false;
     loop {
-        assert!(Instant::now() < deadline, "the run did not end in time; last status {status}");
+        assert!(
+            Instant::now() < deadline,
+            "the run did not end in time; last status {:?}",
+            statuses.last()
+        );
         if let Some(c) = p.0.as_mut()
-            && let Ok(Some(st)) = c.try_wait()
+            && let Ok(Some(_)) = c.try_wait()
         {
-            panic!("daemon exited early with {st}");
+            exited = true;
+            break;
         }
         if let Ok(r) = ureq::get(&url).timeout(Duration::from_secs(5)).call()
             && let Ok(v) = r.into_json::<Value>()
         {
-            status = v;
-            let st = status["state"].as_str().unwrap_or("");
-            if matches!(st, "done" | "error" | "stopped") && status["quad"]["enabled"] == false {
+            let st = v["state"].as_str().unwrap_or("").to_string();
+            let off = v["quad"]["enabled"] == false;
+            statuses.push(v);
+            if matches!(st.as_str(), "done" | "stopped") && off {
                 break;
             }
         }
-        std::thread::sleep(Duration::from_millis(200));
+        std::thread::sleep(Duration::from_millis(20));
     }
     let child = p.0.take().unwrap();
-    let pid = child.id().to_string();
-    assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
+    if !exited {
+        let pid = child.id().to_string();
+        assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
+    }
     let out = child.wait_with_output().unwrap();
     let log = String::from_utf8_lossy(&out.stderr).to_string();
     let stdout = String::from_utf8_lossy(&out.stdout);
     let summary: Value = serde_json::from_str(stdout.trim())
         .unwrap_or_else(|e| panic!("summary is not JSON ({e}): {stdout}\n{log}"));
-    Run { summary, status, log }
+    Run { summary, statuses, log }
 }
 
 /// Every message of a recording on `topic`, as JSON.
