@@ -137,11 +137,12 @@ pub fn make_backend(
             Ok(Box::new(b))
         }
         BackendKind::Hardware => {
-            let b = crate::hardware::backend::HardwareBackend::connect(&cfg.config.hardware, cfg.config.loop_.period_us)
-                .map_err(|source| DaemonError::Hardware {
-                    file: cfg.path.clone(),
-                    source,
-                })?;
+            let b =
+                crate::hardware::backend::HardwareBackend::connect(&cfg.config.hardware, cfg.config.loop_.period_us)
+                    .map_err(|source| DaemonError::Hardware {
+                        file: cfg.path.clone(),
+                        source,
+                    })?;
             Ok(Box::new(b))
         }
     }

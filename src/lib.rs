@@ -10,7 +10,7 @@
 //! [`control`] (PID, phase lock, sequencer, the real-time loop), [`rt`]
 //! (scheduling, clocks, latency), [`hardware`] (the physical rig's links
 //! and the rig emulator), [`record`] and [`recorder`] (MCAP),
-//! [`status`] and [`http`] (the API), [`daemon`] (wiring), [`bench`], and
+//! [`status`] and [`http`] (the API), [`daemon`] (wiring), [`bench`](mod@bench), and
 //! [`cli`].
 
 pub mod backend;

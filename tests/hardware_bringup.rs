@@ -19,7 +19,14 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-fn emulator(dir: &std::path::Path, faults: FaultPlan) -> (HardwareSection, Arc<AtomicBool>, std::thread::JoinHandle<Vec<kneerig::hardware::emulator::SessionReport>>) {
+fn emulator(
+    dir: &std::path::Path,
+    faults: FaultPlan,
+) -> (
+    HardwareSection,
+    Arc<AtomicBool>,
+    std::thread::JoinHandle<Vec<kneerig::hardware::emulator::SessionReport>>,
+) {
     let mut hw = HardwareSection::default();
     hw.can.gateway = "127.0.0.1:0".parse().unwrap();
     hw.daq.port = dir.join("daq");
@@ -94,7 +101,13 @@ fn bring_up_resets_a_faulted_drive_and_enables_it_at_sync() {
     stop.store(true, Ordering::Relaxed);
     let reports = h.join().unwrap();
     let states = &reports[0].cia402_states;
-    for s in ["fault", "switch on disabled", "ready to switch on", "switched on", "operation enabled"] {
+    for s in [
+        "fault",
+        "switch on disabled",
+        "ready to switch on",
+        "switched on",
+        "operation enabled",
+    ] {
         assert!(states.iter().any(|x| x == s), "{s} not in {states:?}");
     }
     // Shut down: back to ready to switch on, power stage off.
@@ -124,7 +137,8 @@ fn sdo_aborts_are_readable_errors() {
     let e = m.sdo_write(0x6060, 0, SdoData::i8(42)).unwrap_err().to_string();
     assert!(e.contains("0x06090030"), "{e}");
     // And a good one.
-    m.sdo_write(0x6060, 0, SdoData::i8(DriveMode::ProfileVelocity.code())).unwrap();
+    m.sdo_write(0x6060, 0, SdoData::i8(DriveMode::ProfileVelocity.code()))
+        .unwrap();
     assert_eq!(m.sdo_read(0x6061, 0).unwrap().to_i32(), 3);
     drop(m);
     drop(bus);

@@ -22,7 +22,15 @@ fn dkb_closed_loop_through_the_emulator_tracks_like_the_simulated_backend() {
     let link = &sum["link"];
     // Every message accounted for.
     for l in ["daq", "tracker"] {
-        for k in ["crc_errors", "malformed", "seq_gaps", "lost_frames", "sample_gaps", "queue_dropped", "stale"] {
+        for k in [
+            "crc_errors",
+            "malformed",
+            "seq_gaps",
+            "lost_frames",
+            "sample_gaps",
+            "queue_dropped",
+            "stale",
+        ] {
             assert_eq!(link[l][k], 0, "{l}.{k} in {link}");
         }
         assert!(link[l]["frames"].as_u64().unwrap() > 1000, "{link}");
@@ -40,9 +48,15 @@ fn dkb_closed_loop_through_the_emulator_tracks_like_the_simulated_backend() {
 
     let bytes = recording(sum);
     // The DAQ's sample counter is contiguous in the recording.
-    let seqs: Vec<u64> = json_of(&bytes, "/quad/load").iter().map(|q| q["seq"].as_u64().unwrap()).collect();
+    let seqs: Vec<u64> = json_of(&bytes, "/quad/load")
+        .iter()
+        .map(|q| q["seq"].as_u64().unwrap())
+        .collect();
     assert!(seqs.len() > 10_000, "{} quad samples", seqs.len());
-    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "gap in the recorded quad samples");
+    assert!(
+        seqs.windows(2).all(|w| w[1] == w[0] + 1),
+        "gap in the recorded quad samples"
+    );
     let steps = json_of(&bytes, "/vivo/step");
     assert_eq!(steps.len(), 1000 + 1, "one cycle of 1000 steps and the end");
     let (rmse_hw, n) = tracking(&bytes);
@@ -64,7 +78,10 @@ fn dkb_closed_loop_through_the_emulator_tracks_like_the_simulated_backend() {
     eprintln!(
         "tracking RMSE: hardware backend via emulator {rmse_hw:.3} N, simulated backend {rmse_sim:.3} N; link {link}"
     );
-    assert!(rmse_hw <= 2.0 * rmse_sim, "hardware {rmse_hw:.3} N vs sim {rmse_sim:.3} N");
+    assert!(
+        rmse_hw <= 2.0 * rmse_sim,
+        "hardware {rmse_hw:.3} N vs sim {rmse_sim:.3} N"
+    );
 }
 
 #[test]
@@ -79,7 +96,9 @@ fn drive_fault_mid_run_stops_the_run_with_the_actuator_disabled() {
     assert!(err.contains("EMCY 0x2310"), "{err}");
     assert_eq!(sum["link"]["can"]["last_emcy_code"], 0x2310);
     assert!(
-        run.statuses.iter().any(|s| s["link"]["can"]["last_emcy_code"] == 0x2310 && s["state"] == "error"),
+        run.statuses
+            .iter()
+            .any(|s| s["link"]["can"]["last_emcy_code"] == 0x2310 && s["state"] == "error"),
         "status shows it"
     );
     assert!(run.log.contains("EMCY 0x2310"), "logged");
@@ -88,10 +107,16 @@ fn drive_fault_mid_run_stops_the_run_with_the_actuator_disabled() {
     assert!(ev.contains(&("device_fault".into(), 0x2310 as f64)), "{ev:?}");
     assert!(ev.iter().any(|(k, _)| k == "backend_error"), "{ev:?}");
     let faults = json_of(&bytes, "/drive/fault");
-    assert!(faults.iter().any(|f| f["code"] == 0x2310 && f["source"] == "drive"), "{faults:?}");
+    assert!(
+        faults.iter().any(|f| f["code"] == 0x2310 && f["source"] == "drive"),
+        "{faults:?}"
+    );
     // The statusword showed the fault and the actuator ended disabled.
     let fb = json_of(&bytes, "/drive/feedback");
-    assert!(fb.iter().any(|d| d["statusword"].as_u64().unwrap() & 0x0008 != 0), "no fault bit seen");
+    assert!(
+        fb.iter().any(|d| d["statusword"].as_u64().unwrap() & 0x0008 != 0),
+        "no fault bit seen"
+    );
     let ctl = json_of(&bytes, "/control");
     assert_eq!(ctl.last().unwrap()["enabled"], false);
     assert_eq!(ctl.last().unwrap()["state"], "error");
@@ -108,7 +133,9 @@ fn heartbeat_loss_stops_the_run() {
     assert!(sum["error"].as_str().unwrap().contains("heartbeat lost"), "{sum}");
     assert_eq!(sum["link"]["can"]["heartbeat_lost"], true);
     assert!(
-        run.statuses.iter().any(|s| s["link"]["can"]["heartbeat_lost"] == true && s["state"] == "error"),
+        run.statuses
+            .iter()
+            .any(|s| s["link"]["can"]["heartbeat_lost"] == true && s["state"] == "error"),
         "status shows it"
     );
     assert!(run.log.contains("heartbeat lost"));
@@ -132,7 +159,11 @@ fn crc_corrupted_daq_frames_are_counted_and_the_run_goes_on() {
     // Each corrupted frame is a lost frame: five gaps of one.
     assert_eq!(daq["seq_gaps"], 5, "{daq}");
     assert_eq!(daq["lost_frames"], 5, "{daq}");
-    assert_eq!(run.statuses.last().unwrap()["link"]["daq"]["crc_errors"], 5, "status shows them");
+    assert_eq!(
+        run.statuses.last().unwrap()["link"]["daq"]["crc_errors"],
+        5,
+        "status shows them"
+    );
     let bytes = recording(sum);
     let ev = events(&bytes);
     assert!(ev.contains(&("device_fault".into(), 0x0101 as f64)), "{ev:?}");

@@ -78,7 +78,9 @@ pub struct HardwareBackend {
 
 impl std::fmt::Debug for HardwareBackend {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("HardwareBackend").field("bus", &self.bus).finish_non_exhaustive()
+        f.debug_struct("HardwareBackend")
+            .field("bus", &self.bus)
+            .finish_non_exhaustive()
     }
 }
 
@@ -394,14 +396,18 @@ impl RigBackend for HardwareBackend {
             while let Some(rx) = self.bus.try_recv() {
                 self.bus_state.observe(&rx);
             }
-            let enabled = self.bus_state.cia402().is_some_and(|s| {
-                matches!(s, State::OperationEnabled | State::QuickStopActive)
-            });
+            let enabled = self
+                .bus_state
+                .cia402()
+                .is_some_and(|s| matches!(s, State::OperationEnabled | State::QuickStopActive));
             if !enabled || self.bus.failure().is_some() {
                 break;
             }
         }
-        tracing::info!(statusword = format!("0x{:04X}", self.bus_state.tpdo1.map_or(0, |p| p.statusword)), "drive disabled; NMT pre-operational");
+        tracing::info!(
+            statusword = format!("0x{:04X}", self.bus_state.tpdo1.map_or(0, |p| p.statusword)),
+            "drive disabled; NMT pre-operational"
+        );
         if let Ok(f) = can::nmt(NmtCommand::PreOperational, node) {
             self.bus.send(f);
         }

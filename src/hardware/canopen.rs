@@ -167,7 +167,12 @@ impl<'a> Master<'a> {
     }
 
     /// Wait until `pred` accepts a received frame, or time out.
-    fn wait_for<T>(&mut self, timeout: Duration, what: &str, mut pred: impl FnMut(&Seen) -> Option<T>) -> Result<T, HardwareError> {
+    fn wait_for<T>(
+        &mut self,
+        timeout: Duration,
+        what: &str,
+        mut pred: impl FnMut(&Seen) -> Option<T>,
+    ) -> Result<T, HardwareError> {
         let deadline = Instant::now() + timeout;
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
@@ -186,7 +191,12 @@ impl<'a> Master<'a> {
             };
             let seen = self.state.observe(&rx);
             if let Seen::Emcy(e) = seen {
-                tracing::warn!(node = e.node, code = format!("0x{:04X}", e.error_code), class = e.class(), "EMCY during bring-up");
+                tracing::warn!(
+                    node = e.node,
+                    code = format!("0x{:04X}", e.error_code),
+                    class = e.class(),
+                    "EMCY during bring-up"
+                );
                 self.emcys.push(e);
             }
             if let Some(v) = pred(&seen) {
@@ -264,7 +274,10 @@ impl<'a> Master<'a> {
         for req in cfg {
             self.sdo(req)?;
         }
-        self.note(format!("PDO mapping and mode {mode:?} written ({} SDO writes)", cfg.len()));
+        self.note(format!(
+            "PDO mapping and mode {mode:?} written ({} SDO writes)",
+            cfg.len()
+        ));
         let shown = self.sdo_read(od::MODES_OF_OPERATION_DISPLAY, 0)?.to_i32();
         if shown != mode.code() as i32 {
             return Err(HardwareError::Drive(format!(
@@ -282,7 +295,9 @@ impl<'a> Master<'a> {
         loop {
             let (sw, state) = self.read_state()?;
             let Some(state) = state else {
-                return Err(HardwareError::Drive(format!("statusword 0x{sw:04X} is no CiA 402 state")));
+                return Err(HardwareError::Drive(format!(
+                    "statusword 0x{sw:04X} is no CiA 402 state"
+                )));
             };
             if last_state != Some(state) {
                 self.note(format!("cia402: {state} (statusword 0x{sw:04X})"));

@@ -229,7 +229,8 @@ impl Default for HardwareSection {
 impl HardwareSection {
     /// Check the ranges the types do not: `Err((key, value, reason))`.
     pub fn validate(&self) -> Result<(), (String, String, String)> {
-        let bad = |k: &str, v: &dyn std::fmt::Display, r: &str| Err((format!("hardware.{k}"), v.to_string(), r.to_string()));
+        let bad =
+            |k: &str, v: &dyn std::fmt::Display, r: &str| Err((format!("hardware.{k}"), v.to_string(), r.to_string()));
         let c = &self.can;
         if !(10_000..=1_000_000).contains(&c.bitrate) {
             return bad("can.bitrate", &c.bitrate, "must be 10000–1000000 bit/s");
@@ -265,7 +266,11 @@ impl HardwareSection {
             );
         }
         if d.sdo_timeout_ms == 0 || d.step_timeout_ms == 0 {
-            return bad("drive.sdo_timeout_ms", &d.sdo_timeout_ms.min(d.step_timeout_ms), "timeouts must be positive");
+            return bad(
+                "drive.sdo_timeout_ms",
+                &d.sdo_timeout_ms.min(d.step_timeout_ms),
+                "timeouts must be positive",
+            );
         }
         let s = &d.scaling;
         for (k, v) in [
@@ -285,13 +290,21 @@ impl HardwareSection {
                 return bad(&format!("{name}.timeout_ms"), &0, "must be positive");
             }
             if l.queue_capacity < 64 {
-                return bad(&format!("{name}.queue_capacity"), &l.queue_capacity, "must be at least 64");
+                return bad(
+                    &format!("{name}.queue_capacity"),
+                    &l.queue_capacity,
+                    "must be at least 64",
+                );
             }
         }
         let cal = &self.calibration;
         let gains = [cal.quad_gain, cal.pf_gain[0], cal.pf_gain[1], cal.pf_gain[2]];
         if gains.iter().any(|g| !(g.is_finite() && *g != 0.0)) {
-            return bad("calibration", &format!("{gains:?}"), "gains must be finite and non-zero");
+            return bad(
+                "calibration",
+                &format!("{gains:?}"),
+                "gains must be finite and non-zero",
+            );
         }
         Ok(())
     }

@@ -23,8 +23,9 @@
 //! sends missed SYNCs after an overrun).
 //!
 //! **Fault injection** (for tests): a drive fault at a rig time (EMCY 0x2310
-//! + statusword fault), heartbeat loss from a rig time, CRC-corrupted DAQ
-//! frames from a rig time, and a drive that starts in fault.
+//! and the statusword's fault bit), heartbeat loss from a rig time,
+//! CRC-corrupted DAQ frames from a rig time, and a drive that starts in
+//! fault.
 
 use super::can::CanReader;
 use super::can::cannelloni::{CannelloniTcp, TcpWriter};
@@ -131,13 +132,14 @@ pub struct Emulator {
 
 impl std::fmt::Debug for Emulator {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Emulator").field("gateway", &self.listener.local_addr().ok()).finish_non_exhaustive()
+        f.debug_struct("Emulator")
+            .field("gateway", &self.listener.local_addr().ok())
+            .finish_non_exhaustive()
     }
 }
 
 fn link_pty(slave: &TTYPort, link: &Path) -> io::Result<()> {
-    let target = serialport::SerialPort::name(slave)
-        .ok_or_else(|| io::Error::other("pty slave has no name"))?;
+    let target = serialport::SerialPort::name(slave).ok_or_else(|| io::Error::other("pty slave has no name"))?;
     match std::fs::symlink_metadata(link) {
         Ok(m) if m.file_type().is_symlink() => std::fs::remove_file(link)?,
         Ok(_) => {
@@ -169,28 +171,30 @@ impl Emulator {
             let mut reader = master.try_clone_native().map_err(io::Error::other)?;
             serialport::SerialPort::set_timeout(&mut reader, Duration::from_millis(100)).map_err(io::Error::other)?;
             let tx = events_tx.clone();
-            std::thread::Builder::new()
-                .name(format!("emu-pty{i}"))
-                .spawn(move || {
-                    let mut dec = FrameDecoder::new();
-                    let mut buf = [0u8; 1024];
-                    loop {
-                        match reader.read(&mut buf) {
-                            Ok(0) => std::thread::sleep(Duration::from_millis(10)),
-                            Ok(n) => {
-                                for o in dec.decode_all(&buf[..n]) {
-                                    if let firmware_protocol::serial::DecodeOutcome::Frame(f) = o
-                                        && tx.send(Ev::Serial(i, f.seq, f.msg)).is_err()
-                                    {
-                                        return;
-                                    }
+            std::thread::Builder::new().name(format!("emu-pty{i}")).spawn(move || {
+                let mut dec = FrameDecoder::new();
+                let mut buf = [0u8; 1024];
+                loop {
+                    match reader.read(&mut buf) {
+                        Ok(0) => std::thread::sleep(Duration::from_millis(10)),
+                        Ok(n) => {
+                            for o in dec.decode_all(&buf[..n]) {
+                                if let firmware_protocol::serial::DecodeOutcome::Frame(f) = o
+                                    && tx.send(Ev::Serial(i, f.seq, f.msg)).is_err()
+                                {
+                                    return;
                                 }
                             }
-                            Err(e) if matches!(e.kind(), io::ErrorKind::TimedOut | io::ErrorKind::WouldBlock | io::ErrorKind::Interrupted) => {}
-                            Err(_) => std::thread::sleep(Duration::from_millis(10)),
                         }
+                        Err(e)
+                            if matches!(
+                                e.kind(),
+                                io::ErrorKind::TimedOut | io::ErrorKind::WouldBlock | io::ErrorKind::Interrupted
+                            ) => {}
+                        Err(_) => std::thread::sleep(Duration::from_millis(10)),
                     }
-                })?;
+                }
+            })?;
             ptys[i] = Some(Pty {
                 master,
                 _slave: slave,
@@ -264,7 +268,11 @@ impl Emulator {
             let report = Session::new(self, writer)?.run(stop);
             done.store(true, Ordering::Relaxed);
             let _ = rx_thread.join();
-            tracing::info!(syncs = report.syncs, rig_time_s = report.rig_time_s, "emulator: session ended");
+            tracing::info!(
+                syncs = report.syncs,
+                rig_time_s = report.rig_time_s,
+                "emulator: session ended"
+            );
             reports.push(report);
             if self.setup.once {
                 break;
@@ -352,13 +360,23 @@ impl<'a> Session<'a> {
     fn boot(&mut self) {
         self.od.clear();
         self.heartbeat_ms = 0;
-        self.cia = if self.latched_fault { State::Fault } else { State::SwitchOnDisabled };
+        self.cia = if self.latched_fault {
+            State::Fault
+        } else {
+            State::SwitchOnDisabled
+        };
         self.note_state();
         self.set_enabled(false);
         self.prev_cw = 0;
         self.od.insert((od::MODES_OF_OPERATION, 0), SdoData::i8(0));
-        self.od.insert((od::ERROR_REGISTER, 0), SdoData::u8(if self.latched_fault { 1 } else { 0 }));
-        self.od.insert((od::ERROR_CODE, 0), SdoData::u16(if self.latched_fault { 0x5000 } else { 0 }));
+        self.od.insert(
+            (od::ERROR_REGISTER, 0),
+            SdoData::u8(if self.latched_fault { 1 } else { 0 }),
+        );
+        self.od.insert(
+            (od::ERROR_CODE, 0),
+            SdoData::u16(if self.latched_fault { 0x5000 } else { 0 }),
+        );
         if let Ok(f) = can::heartbeat(self.node, NmtState::BootUp) {
             self.send(&[f]);
         }
@@ -482,11 +500,7 @@ impl<'a> Session<'a> {
                     self.set_enabled(false);
                 }
             }
-            CobKind::Sync => {
-                if self.nmt == NmtState::Operational {
-                    self.on_sync();
-                }
-            }
+            CobKind::Sync if self.nmt == NmtState::Operational => self.on_sync(),
             CobKind::Rpdo(1, n) if n == self.node => {
                 if self.nmt == NmtState::Operational
                     && let Ok((_, r)) = DriveRpdo1::decode(&f)
@@ -540,12 +554,16 @@ impl<'a> Session<'a> {
             if let Ok(f) = e.encode() {
                 self.send(&[f]);
             }
-            self.report.injected.push(format!("drive fault (EMCY 0x2310) at {:.3} s", t_us as f64 * 1e-6));
+            self.report
+                .injected
+                .push(format!("drive fault (EMCY 0x2310) at {:.3} s", t_us as f64 * 1e-6));
             tracing::warn!(t_s = t_us as f64 * 1e-6, "emulator: injected drive fault");
         }
         if !self.hb_stopped && at(plan.heartbeat_loss_at_s) {
             self.hb_stopped = true;
-            self.report.injected.push(format!("heartbeat loss at {:.3} s", t_us as f64 * 1e-6));
+            self.report
+                .injected
+                .push(format!("heartbeat loss at {:.3} s", t_us as f64 * 1e-6));
             tracing::warn!(t_s = t_us as f64 * 1e-6, "emulator: heartbeats stopped");
         }
     }
@@ -553,13 +571,17 @@ impl<'a> Session<'a> {
     fn write_serial(&mut self, i: usize, msg: &Message, corrupt: bool) {
         let Some(pty) = self.emu.ptys[i].as_mut() else { return };
         let mut raw = [0u8; MAX_RAW_FRAME];
-        let Ok(n) = encode_raw(self.tx_seq[i], msg, &mut raw) else { return };
+        let Ok(n) = encode_raw(self.tx_seq[i], msg, &mut raw) else {
+            return;
+        };
         self.tx_seq[i] = self.tx_seq[i].wrapping_add(1);
         if corrupt && n > 8 {
             raw[5] ^= 0x10; // one payload bit; the CRC no longer matches
         }
         let mut out = [0u8; MAX_RAW_FRAME + 8];
-        let Ok(k) = cobs::try_encode(&raw[..n], &mut out[..MAX_RAW_FRAME + 7]) else { return };
+        let Ok(k) = cobs::try_encode(&raw[..n], &mut out[..MAX_RAW_FRAME + 7]) else {
+            return;
+        };
         out[k] = 0;
         if let Err(e) = pty.master.write_all(&out[..=k]) {
             tracing::debug!(error = %e, "emulator: pty write failed");
@@ -638,7 +660,11 @@ impl<'a> Session<'a> {
     }
 
     fn on_hello(&mut self, i: usize, msg: Message) {
-        let kind = if i == 0 { DeviceKind::DaqBoard } else { DeviceKind::TrackerBridge };
+        let kind = if i == 0 {
+            DeviceKind::DaqBoard
+        } else {
+            DeviceKind::TrackerBridge
+        };
         let reply = match msg {
             Message::Hello(h) => Message::HelloAck(HelloAck {
                 protocol: ProtocolVersion {
@@ -705,7 +731,9 @@ impl<'a> Session<'a> {
                 }
             }
             let wait = if self.heartbeat_ms > 0 {
-                self.next_hb.saturating_duration_since(Instant::now()).min(Duration::from_millis(20))
+                self.next_hb
+                    .saturating_duration_since(Instant::now())
+                    .min(Duration::from_millis(20))
             } else {
                 Duration::from_millis(20)
             };
@@ -747,7 +775,11 @@ pub fn run_cli(args: &crate::cli::EmulateArgs) -> anyhow::Result<()> {
             drive_fault_at_s: args.drive_fault_at,
             heartbeat_loss_at_s: args.heartbeat_loss_at,
             corrupt_daq_at_s: args.corrupt_daq_at,
-            corrupt_daq_frames: if args.corrupt_daq_at.is_some() { args.corrupt_daq_frames } else { 0 },
+            corrupt_daq_frames: if args.corrupt_daq_at.is_some() {
+                args.corrupt_daq_frames
+            } else {
+                0
+            },
             start_in_fault: args.start_in_fault,
         },
         once: args.once,

@@ -4,9 +4,9 @@
 //! decodes, counts (CRC errors, malformed frames, sequence gaps), applies
 //! the calibration and queues the messages for the loop.
 
+use super::HardwareError;
 use super::config::{CalibrationSection, SerialSection};
 use super::link_fault;
-use super::HardwareError;
 use crate::backend::RigEvent;
 use crate::backend::link::SerialLinkStats;
 use crate::rt::clock::monotonic_ns;
@@ -118,7 +118,14 @@ impl Rx {
         let n = match port.read(&mut self.buf) {
             Ok(0) => return Err(std::io::Error::new(std::io::ErrorKind::UnexpectedEof, "port closed")),
             Ok(n) => n,
-            Err(e) if matches!(e.kind(), std::io::ErrorKind::TimedOut | std::io::ErrorKind::WouldBlock | std::io::ErrorKind::Interrupted) => return Ok(0),
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::TimedOut | std::io::ErrorKind::WouldBlock | std::io::ErrorKind::Interrupted
+                ) =>
+            {
+                return Ok(0);
+            }
             Err(e) => return Err(e),
         };
         self.counters.bytes.fetch_add(n as u64, Ordering::Relaxed);
@@ -223,7 +230,9 @@ pub struct SerialLink {
 
 impl std::fmt::Debug for SerialLink {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("SerialLink").field("kind", &self.kind).finish_non_exhaustive()
+        f.debug_struct("SerialLink")
+            .field("kind", &self.kind)
+            .finish_non_exhaustive()
     }
 }
 
@@ -247,7 +256,9 @@ impl SerialLink {
         let mut port = serialport::new(cfg.port.to_string_lossy(), cfg.baud)
             .timeout(Duration::from_millis(50))
             .open_native()
-            .map_err(|e| HardwareError::Serial(format!("{} at {}: cannot open: {e}", kind.name(), cfg.port.display())))?;
+            .map_err(|e| {
+                HardwareError::Serial(format!("{} at {}: cannot open: {e}", kind.name(), cfg.port.display()))
+            })?;
         let counters = Arc::new(SerialCounters::default());
         let mut rx = Rx {
             kind,
@@ -327,7 +338,9 @@ impl SerialLink {
         }
         let (q_tx, q_rx) = bounded::<SerialItem>(cfg.queue_capacity);
         let stop = Arc::new(AtomicBool::new(false));
-        let mut rport = port.try_clone_native().map_err(|e| HardwareError::Serial(format!("{}: {e}", kind.name())))?;
+        let mut rport = port
+            .try_clone_native()
+            .map_err(|e| HardwareError::Serial(format!("{}: {e}", kind.name())))?;
         let thread = {
             let stop = stop.clone();
             let counters = counters.clone();

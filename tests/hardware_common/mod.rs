@@ -16,7 +16,11 @@ pub fn root() -> PathBuf {
 
 /// A free loopback TCP port (bound and released).
 pub fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 /// An emulated-rig config in `dir`: configs/emulated-rig.toml with free
@@ -71,7 +75,9 @@ pub fn start_emulator(s: &Setup, extra: &[&str]) -> Proc {
         .spawn()
         .expect("emulator starts");
     let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
     let v: Value = serde_json::from_str(line.trim()).unwrap_or_else(|e| panic!("ready line {line:?}: {e}"));
     assert_eq!(v["ready"], true, "{line}");
     Proc(Some(child))
@@ -137,8 +143,8 @@ pub fn run_daemon(s: &Setup, data_dir: &Path) -> Run {
     let out = child.wait_with_output().unwrap();
     let log = String::from_utf8_lossy(&out.stderr).to_string();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    let summary: Value = serde_json::from_str(stdout.trim())
-        .unwrap_or_else(|e| panic!("summary is not JSON ({e}): {stdout}\n{log}"));
+    let summary: Value =
+        serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("summary is not JSON ({e}): {stdout}\n{log}"));
     Run { summary, statuses, log }
 }
 

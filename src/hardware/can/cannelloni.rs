@@ -5,9 +5,7 @@
 
 use super::{CanReader, CanTransport, CanWriter};
 use firmware_protocol::can::CanFrame;
-use firmware_protocol::cannelloni::{
-    self, HANDSHAKE, Item, MAX_ENCODED_CLASSIC, StreamDecoder, StreamOutcome,
-};
+use firmware_protocol::cannelloni::{self, HANDSHAKE, Item, MAX_ENCODED_CLASSIC, StreamDecoder, StreamOutcome};
 use std::io::{self, Read, Write};
 use std::net::{SocketAddr, TcpStream};
 use std::time::{Duration, Instant};
@@ -37,11 +35,19 @@ impl CannelloniTcp {
         while n < got.len() {
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
-                return Err(io::Error::new(io::ErrorKind::TimedOut, "no cannelloni handshake from the peer"));
+                return Err(io::Error::new(
+                    io::ErrorKind::TimedOut,
+                    "no cannelloni handshake from the peer",
+                ));
             }
             stream.set_read_timeout(Some(left))?;
             match stream.read(&mut got[n..]) {
-                Ok(0) => return Err(io::Error::new(io::ErrorKind::UnexpectedEof, "peer closed during the handshake")),
+                Ok(0) => {
+                    return Err(io::Error::new(
+                        io::ErrorKind::UnexpectedEof,
+                        "peer closed during the handshake",
+                    ));
+                }
                 Ok(k) => n += k,
                 Err(e) if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut) => {}
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
@@ -51,7 +57,10 @@ impl CannelloniTcp {
         if &got != HANDSHAKE {
             return Err(io::Error::new(
                 io::ErrorKind::InvalidData,
-                format!("peer sent {:?}, not the CANNELLONIv1 handshake", String::from_utf8_lossy(&got)),
+                format!(
+                    "peer sent {:?}, not the CANNELLONIv1 handshake",
+                    String::from_utf8_lossy(&got)
+                ),
             ));
         }
         Ok(CannelloniTcp { stream, peer })
@@ -106,9 +115,19 @@ pub struct TcpReader {
 impl CanReader for TcpReader {
     fn read(&mut self, out: &mut dyn FnMut(CanFrame)) -> io::Result<usize> {
         let n = match self.stream.read(&mut self.buf[self.have..]) {
-            Ok(0) => return Err(io::Error::new(io::ErrorKind::UnexpectedEof, "gateway closed the connection")),
+            Ok(0) => {
+                return Err(io::Error::new(
+                    io::ErrorKind::UnexpectedEof,
+                    "gateway closed the connection",
+                ));
+            }
             Ok(n) => n,
-            Err(e) if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut | io::ErrorKind::Interrupted) => {
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut | io::ErrorKind::Interrupted
+                ) =>
+            {
                 return Ok(0);
             }
             Err(e) => return Err(e),
@@ -127,7 +146,10 @@ impl CanReader for TcpReader {
                 }
                 StreamOutcome::Item(Item::Skipped { .. }) | StreamOutcome::Handshake => self.skipped += 1,
                 StreamOutcome::Error(e) => {
-                    return Err(io::Error::new(io::ErrorKind::InvalidData, format!("cannelloni stream: {e}")));
+                    return Err(io::Error::new(
+                        io::ErrorKind::InvalidData,
+                        format!("cannelloni stream: {e}"),
+                    ));
                 }
                 StreamOutcome::Failed => {
                     return Err(io::Error::new(io::ErrorKind::InvalidData, "cannelloni stream failed"));

@@ -12,7 +12,7 @@ pub mod cannelloni;
 pub mod socketcan;
 
 use crate::rt::clock::monotonic_ns;
-use crossbeam_channel::{Receiver, Sender, TryRecvError, bounded};
+use crossbeam_channel::{Receiver, Sender, bounded};
 use firmware_protocol::can::CanFrame;
 use std::io;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -79,7 +79,9 @@ pub struct CanBus {
 
 impl std::fmt::Debug for CanBus {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("CanBus").field("link", &self.describe).finish_non_exhaustive()
+        f.debug_struct("CanBus")
+            .field("link", &self.describe)
+            .finish_non_exhaustive()
     }
 }
 
@@ -178,10 +180,7 @@ impl CanBus {
 
     /// The next received frame, if one is waiting.
     pub fn try_recv(&self) -> Option<RxFrame> {
-        match self.rx.try_recv() {
-            Ok(f) => Some(f),
-            Err(TryRecvError::Empty | TryRecvError::Disconnected) => None,
-        }
+        self.rx.try_recv().ok()
     }
 
     /// The next received frame, waiting up to `timeout` (bring-up only).

@@ -46,7 +46,12 @@ impl SocketCan {
 }
 
 fn to_socketcan(f: &CanFrame) -> io::Result<::socketcan::CanFrame> {
-    let bad = || io::Error::new(io::ErrorKind::InvalidInput, format!("CAN id 0x{:x} not representable", f.id));
+    let bad = || {
+        io::Error::new(
+            io::ErrorKind::InvalidInput,
+            format!("CAN id 0x{:x} not representable", f.id),
+        )
+    };
     let id = StandardId::new(f.id).ok_or_else(bad)?;
     let frame = if f.rtr {
         ::socketcan::CanFrame::new_remote(id, f.len as usize)
@@ -85,8 +90,15 @@ struct SocketCanHalf(Arc<CanSocket>);
 impl CanReader for SocketCanHalf {
     fn read(&mut self, out: &mut dyn FnMut(CanFrame)) -> io::Result<usize> {
         match self.0.read_frame() {
-            Ok(f) => Ok(from_socketcan(&f).map(|f| out(f)).map_or(0, |_| 1)),
-            Err(e) if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut | io::ErrorKind::Interrupted) => Ok(0),
+            Ok(f) => Ok(from_socketcan(&f).map(out).map_or(0, |_| 1)),
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut | io::ErrorKind::Interrupted
+                ) =>
+            {
+                Ok(0)
+            }
             Err(e) => Err(e),
         }
     }
