@@ -16,7 +16,7 @@ fn dkb_closed_loop_through_the_emulator_tracks_like_the_simulated_backend() {
     let _emu = start_emulator(&s, &[]);
     let run = run_daemon(&s, dir.path());
     let sum = &run.summary;
-    assert_eq!(sum["state"], "done", "{sum}\n{}", run.log);
+    assert_eq!(sum["state"], "done", "{sum}\n--- daemon log ---\n{}", run.log);
     assert!(sum["error"].is_null(), "{sum}");
     assert_eq!(sum["backend"], "hardware");
     let link = &sum["link"];
@@ -91,7 +91,7 @@ fn drive_fault_mid_run_stops_the_run_with_the_actuator_disabled() {
     let _emu = start_emulator(&s, &["--drive-fault-at", "7.0"]);
     let run = run_daemon(&s, dir.path());
     let sum = &run.summary;
-    assert_eq!(sum["state"], "error", "{sum}");
+    assert_eq!(sum["state"], "error", "{sum}\n--- daemon log ---\n{}", run.log);
     let err = sum["error"].as_str().unwrap();
     assert!(err.contains("EMCY 0x2310"), "{err}");
     assert_eq!(sum["link"]["can"]["last_emcy_code"], 0x2310);
@@ -129,7 +129,7 @@ fn heartbeat_loss_stops_the_run() {
     let _emu = start_emulator(&s, &["--heartbeat-loss-at", "6.0"]);
     let run = run_daemon(&s, dir.path());
     let sum = &run.summary;
-    assert_eq!(sum["state"], "error", "{sum}");
+    assert_eq!(sum["state"], "error", "{sum}\n--- daemon log ---\n{}", run.log);
     assert!(sum["error"].as_str().unwrap().contains("heartbeat lost"), "{sum}");
     assert_eq!(sum["link"]["can"]["heartbeat_lost"], true);
     assert!(
@@ -153,7 +153,7 @@ fn crc_corrupted_daq_frames_are_counted_and_the_run_goes_on() {
     let _emu = start_emulator(&s, &["--corrupt-daq-at", "6.0", "--corrupt-daq-frames", "5"]);
     let run = run_daemon(&s, dir.path());
     let sum = &run.summary;
-    assert_eq!(sum["state"], "done", "{sum}");
+    assert_eq!(sum["state"], "done", "{sum}\n--- daemon log ---\n{}", run.log);
     let daq = &sum["link"]["daq"];
     assert_eq!(daq["crc_errors"], 5, "{daq}");
     // Each corrupted frame is a lost frame: five gaps of one.

@@ -30,25 +30,30 @@ pub struct Setup {
     pub config: PathBuf,
     /// HTTP port of the daemon.
     pub http: u16,
-    /// Gateway port of the emulator.
-    pub gateway: u16,
+    /// The config text, with `@GATEWAY@` where the gateway address goes.
+    pub template: String,
 }
 
 /// Write the config.
 pub fn setup(dir: &Path, backend: &str) -> Setup {
     let text = std::fs::read_to_string(root().join("configs/emulated-rig.toml")).unwrap();
-    let (http, gateway) = (free_port(), free_port());
+    let http = free_port();
     let profile = root().join("configs/profiles/dkb-500-short.toml");
     let text = text
         .replace("backend = \"hardware\"", &format!("backend = \"{backend}\""))
         .replace("profiles/dkb-500-short.toml", &profile.display().to_string())
         .replace("127.0.0.1:8080", &format!("127.0.0.1:{http}"))
-        .replace("127.0.0.1:20000", &format!("127.0.0.1:{gateway}"))
+        .replace("127.0.0.1:20000", "@GATEWAY@")
         .replace("/tmp/kneerig-daq", &dir.join("daq").display().to_string())
         .replace("/tmp/kneerig-tracker", &dir.join("tracker").display().to_string());
     let config = dir.join("rig.toml");
-    std::fs::write(&config, text).unwrap();
-    Setup { config, http, gateway }
+    // The emulator binds port 0; start_emulator writes the port it got.
+    std::fs::write(&config, text.replace("@GATEWAY@", "127.0.0.1:0")).unwrap();
+    Setup {
+        config,
+        http,
+        template: text,
+    }
 }
 
 /// A child process that is killed if the test panics.
@@ -80,6 +85,8 @@ pub fn start_emulator(s: &Setup, extra: &[&str]) -> Proc {
         .unwrap();
     let v: Value = serde_json::from_str(line.trim()).unwrap_or_else(|e| panic!("ready line {line:?}: {e}"));
     assert_eq!(v["ready"], true, "{line}");
+    let gateway = v["gateway"].as_str().unwrap();
+    std::fs::write(&s.config, s.template.replace("@GATEWAY@", gateway)).unwrap();
     Proc(Some(child))
 }
 
@@ -143,8 +150,8 @@ pub fn run_daemon(s: &Setup, data_dir: &Path) -> Run {
     let out = child.wait_with_output().unwrap();
     let log = String::from_utf8_lossy(&out.stderr).to_string();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    let summary: Value =
-        serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("summary is not JSON ({e}): {stdout}\n{log}"));
+    let summary: Value = serde_json::from_str(stdout.trim())
+        .unwrap_or_else(|e| panic!("summary is not JSON ({e}): {stdout}\n--- daemon log ---\n{log}"));
     Run { summary, statuses, log }
 }
 
