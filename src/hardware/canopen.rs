@@ -353,3 +353,48 @@ pub fn run_controlword(state: Option<State>, enabled: bool, last_cw: u16) -> u16
 pub fn addr(index: u16, sub: u8) -> ObjectAddr {
     ObjectAddr::new(index, sub)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_controlword_follows_the_statusword() {
+        use State::*;
+        assert_eq!(run_controlword(Some(SwitchOnDisabled), true, 0), 0x0006);
+        assert_eq!(run_controlword(Some(ReadyToSwitchOn), true, 0x0006), 0x0007);
+        assert_eq!(run_controlword(Some(SwitchedOn), true, 0x0007), 0x000F);
+        assert_eq!(run_controlword(Some(OperationEnabled), true, 0x000F), 0x000F);
+        // No automatic fault reset during a run.
+        assert_eq!(run_controlword(Some(Fault), true, 0x000F), 0x0000);
+        assert_eq!(run_controlword(Some(OperationEnabled), false, 0x000F), 0x0006);
+        assert_eq!(run_controlword(Some(QuickStopActive), false, 0x0002), 0x0000);
+        assert_eq!(run_controlword(None, true, 0x0007), 0x0007);
+    }
+
+    #[test]
+    fn bus_state_tracks_the_drive() {
+        let mut b = BusState::new(1);
+        let rx = |frame| RxFrame { frame, at_ns: 42 };
+        let hb = can::heartbeat(1, NmtState::Operational).unwrap();
+        assert_eq!(b.observe(&rx(hb)), Seen::Heartbeat(NmtState::Operational));
+        assert_eq!((b.last_heartbeat_ns, b.heartbeats), (42, 1));
+        let t1 = DriveTpdo1 {
+            statusword: 0x0237,
+            position_actual: 5,
+        };
+        b.observe(&rx(t1.encode(1).unwrap()));
+        assert_eq!(b.cia402(), Some(State::OperationEnabled));
+        let e = Emcy {
+            node: 1,
+            error_code: 0x2310,
+            error_register: 3,
+            manufacturer: [0; 5],
+        };
+        assert!(matches!(b.observe(&rx(e.encode().unwrap())), Seen::Emcy(x) if x.error_code == 0x2310));
+        // Another node's frames are not the drive's.
+        let other = can::heartbeat(2, NmtState::Stopped).unwrap();
+        assert_eq!(b.observe(&rx(other)), Seen::Other);
+        assert_eq!(b.heartbeats, 1);
+    }
+}

@@ -309,3 +309,61 @@ impl HardwareSection {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::config::{BackendKind, LoadedConfig};
+    use std::path::Path;
+
+    fn load_str(text: &str) -> Result<LoadedConfig, crate::config::ConfigError> {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("hw.toml");
+        std::fs::write(&p, text).unwrap();
+        LoadedConfig::load(&p)
+    }
+
+    #[test]
+    fn shipped_hardware_configs_load() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        for f in ["configs/rig.toml", "configs/emulated-rig.toml"] {
+            let c = LoadedConfig::load(&root.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+            assert_eq!(c.config.rig.backend, BackendKind::Hardware);
+            assert!(c.profile_path().exists(), "{f}");
+        }
+    }
+
+    #[test]
+    fn defaults_are_valid_and_documented_values() {
+        let c = load_str("[rig]\nbackend = \"hardware\"\n").unwrap();
+        let h = &c.config.hardware;
+        assert_eq!(h.can.bitrate, 1_000_000);
+        assert_eq!(h.drive.node, 1);
+        assert_eq!(h.drive.mode, firmware_protocol::DriveMode::CyclicSyncVelocity);
+    }
+
+    #[test]
+    fn errors_name_file_key_and_value() {
+        let e = load_str("[hardware.drive]\nnod = 1\n").unwrap_err().to_string();
+        assert!(
+            e.contains("hw.toml") && e.contains("hardware.drive") && e.contains("nod"),
+            "{e}"
+        );
+        let e = load_str("[hardware.drive]\nnode = 200\n").unwrap_err().to_string();
+        assert!(e.contains("hardware.drive.node") && e.contains("= 200"), "{e}");
+        let e = load_str("[hardware.drive]\nmode = \"profile_torque\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("hardware.drive.mode") && e.contains("not supported"), "{e}");
+        let e = load_str("[hardware.can]\ntransport = \"usb\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("hardware.can.transport") && e.contains("usb"), "{e}");
+        let e = load_str("[hardware.drive]\nheartbeat_ms = 100\nheartbeat_timeout_ms = 50\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("hardware.drive.heartbeat_timeout_ms") && e.contains("= 50"),
+            "{e}"
+        );
+    }
+}
