@@ -175,3 +175,128 @@ fn the_loop_side_never_waits_on_a_dead_link() {
     assert!(stats.can.queue_dropped > 0 || errors == 1, "{stats:?}");
     b.shutdown().unwrap();
 }
+
+#[test]
+fn tracker_frames_over_udp_are_decoded_and_counted() {
+    use firmware_protocol::serial::{MAX_RAW_FRAME, MAX_WIRE_FRAME, Message, encode_frame, encode_raw};
+    use firmware_protocol::{RigidBody, TrackerFrame};
+    use kneerig::hardware::config::SerialSection;
+    use kneerig::hardware::serial::{LinkKind, SerialLink};
+    let cfg = SerialSection::default();
+    let mut link = SerialLink::open_udp(
+        LinkKind::Tracker,
+        "127.0.0.1:0".parse().unwrap(),
+        &cfg,
+        Default::default(),
+    )
+    .unwrap();
+    let to = link.udp_addr().unwrap();
+    let sock = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let frame = |k: u32| {
+        Message::Tracker(TrackerFrame {
+            frame: k,
+            t_us: k as u64 * 10_000,
+            body: RigidBody::Patella,
+            visible: true,
+            ..Default::default()
+        })
+    };
+    for k in 0..20u16 {
+        let mut buf = [0u8; MAX_WIRE_FRAME];
+        if k == 7 {
+            // One payload bit flipped after the CRC was computed.
+            let mut raw = [0u8; MAX_RAW_FRAME];
+            let n = encode_raw(k, &frame(k as u32), &mut raw).unwrap();
+            raw[6] ^= 0x01;
+            let m = cobs::try_encode(&raw[..n], &mut buf).unwrap();
+            sock.send_to(&buf[..m], to).unwrap();
+            continue;
+        }
+        let n = encode_frame(k, &frame(k as u32), &mut buf).unwrap();
+        // Half the datagrams without their delimiter (it is optional).
+        let n = if k % 2 == 0 { n - 1 } else { n };
+        sock.send_to(&buf[..n], to).unwrap();
+    }
+    let mut got = Vec::new();
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while got.len() < 19 && std::time::Instant::now() < deadline {
+        if let Ok(item) = link.rx.recv_timeout(Duration::from_millis(100)) {
+            if let RigEvent::Tracker(f) = item.event {
+                got.push(f.frame);
+            }
+        }
+    }
+    let expect: Vec<u32> = (0..20).filter(|k| *k != 7).collect();
+    assert_eq!(got, expect);
+    let s = link.counters.snapshot();
+    assert_eq!(
+        (s.frames, s.crc_errors, s.seq_gaps, s.lost_frames),
+        (19, 1, 1, 1),
+        "{s:?}"
+    );
+    link.close();
+}
+
+#[test]
+fn the_emulator_streams_the_tracker_over_udp() {
+    let dir = tempfile::tempdir().unwrap();
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let mut hw = HardwareSection::default();
+    hw.can.gateway = "127.0.0.1:0".parse().unwrap();
+    hw.daq.port = dir.path().join("daq");
+    hw.tracker.udp = Some(format!("127.0.0.1:{port}").parse().unwrap());
+    let setup = EmulatorSetup {
+        hardware: hw.clone(),
+        sim: sim_backend::RigParams::default(),
+        program: sim_backend::VivoProgram::hold(30.0, 0.1, 1),
+        seed: 1,
+        period_us: 1000,
+        faults: FaultPlan::default(),
+        once: true,
+    };
+    let mut emu = Emulator::bind(setup).unwrap();
+    hw.can.gateway = emu.gateway().unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let s2 = stop.clone();
+    let h = std::thread::spawn(move || emu.serve(&s2).unwrap());
+    let mut b = HardwareBackend::connect(&hw, 1000).expect("bring-up");
+    let mut tracker = 0;
+    for k in 0..300u64 {
+        b.command(&firmware_protocol::ActuatorCommand {
+            seq: k as u32,
+            t_us: k * 1000,
+            velocity_mm_s: 0.0,
+        })
+        .unwrap();
+        std::thread::sleep(Duration::from_millis(1));
+        b.sync((k + 1) * 1000, &mut |e| {
+            if matches!(e, RigEvent::Tracker(_)) {
+                tracker += 1;
+            }
+        })
+        .unwrap();
+    }
+    // Drain what is still in flight.
+    for k in 300..1300u64 {
+        if tracker >= 60 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+        b.sync(k * 1000, &mut |e| {
+            if matches!(e, RigEvent::Tracker(_)) {
+                tracker += 1;
+            }
+        })
+        .unwrap();
+    }
+    let s = b.link_stats().unwrap().tracker;
+    assert!(tracker >= 60, "{tracker} tracker frames ({s:?})");
+    assert_eq!((s.crc_errors, s.seq_gaps), (0, 0), "{s:?}");
+    b.shutdown().unwrap();
+    stop.store(true, Ordering::Relaxed);
+    h.join().unwrap();
+}

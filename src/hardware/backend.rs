@@ -133,7 +133,10 @@ impl HardwareBackend {
             None
         };
         let tracker = if cfg.tracker.enabled {
-            Some(SerialLink::open(LinkKind::Tracker, &cfg.tracker, cfg.calibration)?)
+            Some(match cfg.tracker.udp {
+                Some(bind) => SerialLink::open_udp(LinkKind::Tracker, bind, &cfg.tracker, cfg.calibration)?,
+                None => SerialLink::open(LinkKind::Tracker, &cfg.tracker, cfg.calibration)?,
+            })
         } else {
             None
         };

@@ -151,6 +151,9 @@ pub struct SerialSection {
     pub tare_on_start: bool,
     /// Capacity of the queue to the loop (messages).
     pub queue_capacity: usize,
+    /// Tracker only: receive the frames as UDP datagrams on this address
+    /// instead of the serial port (no handshake).
+    pub udp: Option<SocketAddr>,
 }
 
 impl Default for SerialSection {
@@ -169,6 +172,7 @@ impl SerialSection {
             sample_rate_hz: 0,
             tare_on_start: false,
             queue_capacity: 16_384,
+            udp: None,
         }
     }
 }
@@ -296,6 +300,13 @@ impl HardwareSection {
                     "must be at least 64",
                 );
             }
+        }
+        if self.daq.udp.is_some() {
+            return bad(
+                "daq.udp",
+                &format!("{:?}", self.daq.udp),
+                "only the tracker bridge can stream over UDP",
+            );
         }
         let cal = &self.calibration;
         let gains = [cal.quad_gain, cal.pf_gain[0], cal.pf_gain[1], cal.pf_gain[2]];

@@ -128,6 +128,7 @@ pub struct Emulator {
     ptys: [Option<Pty>; 2],
     events: crossbeam_channel::Receiver<Ev>,
     events_tx: crossbeam_channel::Sender<Ev>,
+    tracker_udp: Option<(std::net::UdpSocket, SocketAddr)>,
 }
 
 impl std::fmt::Debug for Emulator {
@@ -162,7 +163,7 @@ impl Emulator {
         let (events_tx, events) = crossbeam_channel::unbounded();
         let mut ptys: [Option<Pty>; 2] = [None, None];
         for (i, l) in [&setup.hardware.daq, &setup.hardware.tracker].into_iter().enumerate() {
-            if !l.enabled {
+            if !l.enabled || l.udp.is_some() {
                 continue;
             }
             let (mut master, slave) = TTYPort::pair().map_err(io::Error::other)?;
@@ -201,12 +202,17 @@ impl Emulator {
                 link: l.port.clone(),
             });
         }
+        let tracker_udp = match (setup.hardware.tracker.enabled, setup.hardware.tracker.udp) {
+            (true, Some(to)) => Some((std::net::UdpSocket::bind("127.0.0.1:0")?, to)),
+            _ => None,
+        };
         Ok(Emulator {
             setup,
             listener,
             ptys,
             events,
             events_tx,
+            tracker_udp,
         })
     }
 
@@ -569,6 +575,16 @@ impl<'a> Session<'a> {
     }
 
     fn write_serial(&mut self, i: usize, msg: &Message, corrupt: bool) {
+        if i == 1
+            && let Some((sock, to)) = &self.emu.tracker_udp
+        {
+            let mut buf = [0u8; firmware_protocol::serial::MAX_WIRE_FRAME];
+            if let Ok(n) = firmware_protocol::serial::encode_frame(self.tx_seq[i], msg, &mut buf) {
+                self.tx_seq[i] = self.tx_seq[i].wrapping_add(1);
+                let _ = sock.send_to(&buf[..n], to);
+            }
+            return;
+        }
         let Some(pty) = self.emu.ptys[i].as_mut() else { return };
         let mut raw = [0u8; MAX_RAW_FRAME];
         let Ok(n) = encode_raw(self.tx_seq[i], msg, &mut raw) else {
@@ -623,7 +639,8 @@ impl<'a> Session<'a> {
                     continue;
                 }
             };
-            if !self.streaming[i] {
+            // A UDP tracker streams without a handshake.
+            if !self.streaming[i] && !(i == 1 && self.emu.tracker_udp.is_some()) {
                 continue;
             }
             let mut corrupt = false;

@@ -114,7 +114,7 @@ struct Rx {
 
 impl Rx {
     /// One read of the port; every outcome goes to `on`.
-    fn pump(&mut self, port: &mut TTYPort, on: &mut dyn FnMut(&mut Rx, u16, Message)) -> std::io::Result<usize> {
+    fn pump(&mut self, port: &mut dyn Read, on: &mut dyn FnMut(&mut Rx, u16, Message)) -> std::io::Result<usize> {
         let n = match port.read(&mut self.buf) {
             Ok(0) => return Err(std::io::Error::new(std::io::ErrorKind::UnexpectedEof, "port closed")),
             Ok(n) => n,
@@ -218,7 +218,8 @@ impl Rx {
 /// An open serial link with its reader thread.
 pub struct SerialLink {
     kind: LinkKind,
-    port: TTYPort,
+    port: Option<TTYPort>,
+    udp: Option<std::net::SocketAddr>,
     tx_seq: u16,
     /// Messages for the loop.
     pub rx: Receiver<SerialItem>,
@@ -336,51 +337,122 @@ impl SerialLink {
                 )));
             }
         }
-        let (q_tx, q_rx) = bounded::<SerialItem>(cfg.queue_capacity);
-        let stop = Arc::new(AtomicBool::new(false));
-        let mut rport = port
+        let rport = port
             .try_clone_native()
             .map_err(|e| HardwareError::Serial(format!("{}: {e}", kind.name())))?;
-        let thread = {
-            let stop = stop.clone();
-            let counters = counters.clone();
-            std::thread::Builder::new()
-                .name(match kind {
-                    LinkKind::Daq => "daq-rx".into(),
-                    LinkKind::Tracker => "tracker-rx".into(),
-                })
-                .spawn(move || {
-                    while !stop.load(Ordering::Relaxed) {
-                        let r = rx.pump(&mut rport, &mut |rx, _seq, msg| {
-                            if let Some(event) = rx.event(msg) {
-                                let item = SerialItem {
-                                    event,
-                                    at_ns: monotonic_ns(),
-                                };
-                                if q_tx.try_send(item).is_err() {
-                                    counters.queue_dropped.fetch_add(1, Ordering::Relaxed);
-                                }
-                            }
-                        });
-                        if r.is_err() {
-                            if !stop.load(Ordering::Relaxed) {
-                                counters.down.store(true, Ordering::Relaxed);
-                            }
-                            break;
-                        }
-                    }
-                })
-                .map_err(|e| HardwareError::Serial(format!("{}: thread: {e}", kind.name())))?
-        };
+        let (q_rx, stop, thread) = spawn_reader(rx, Box::new(rport), cfg.queue_capacity)?;
         Ok(SerialLink {
             kind,
-            port,
+            port: Some(port),
+            udp: None,
             tx_seq,
             rx: q_rx,
             counters,
             stop,
             thread: Some(thread),
         })
+    }
+
+    /// A receive-only link on UDP: the device sends one frame per datagram
+    /// (delimiter optional) to `bind`; no handshake (SPEC.md §2).
+    pub fn open_udp(
+        kind: LinkKind,
+        bind: std::net::SocketAddr,
+        cfg: &SerialSection,
+        cal: CalibrationSection,
+    ) -> Result<SerialLink, HardwareError> {
+        let sock = std::net::UdpSocket::bind(bind)
+            .map_err(|e| HardwareError::Serial(format!("{} on UDP {bind}: {e}", kind.name())))?;
+        sock.set_read_timeout(Some(Duration::from_millis(50)))
+            .map_err(|e| HardwareError::Serial(format!("{} on UDP {bind}: {e}", kind.name())))?;
+        let counters = Arc::new(SerialCounters::default());
+        let rx = Rx {
+            kind,
+            decoder: FrameDecoder::new(),
+            frames: SeqTracker::frames(),
+            samples: SeqTracker::samples(),
+            counters: counters.clone(),
+            cal,
+            buf: [0; 4096],
+            last_fault_ns: 0,
+        };
+        let local = sock.local_addr().ok();
+        tracing::info!(link = kind.name(), udp = ?local, "UDP link open");
+        let (q_rx, stop, thread) = spawn_reader(rx, Box::new(UdpRead(sock)), cfg.queue_capacity)?;
+        Ok(SerialLink {
+            kind,
+            port: None,
+            udp: local,
+            tx_seq: 0,
+            rx: q_rx,
+            counters,
+            stop,
+            thread: Some(thread),
+        })
+    }
+}
+
+/// A UDP socket read as a stream of frames: each datagram is one frame, a
+/// delimiter is added when the sender left it out.
+struct UdpRead(std::net::UdpSocket);
+
+impl Read for UdpRead {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let room = buf.len().saturating_sub(1);
+        let n = self.0.recv(&mut buf[..room])?;
+        if n == 0 {
+            return Err(std::io::ErrorKind::WouldBlock.into());
+        }
+        if buf[n - 1] != 0 {
+            buf[n] = 0;
+            return Ok(n + 1);
+        }
+        Ok(n)
+    }
+}
+
+type Reader = (Receiver<SerialItem>, Arc<AtomicBool>, JoinHandle<()>);
+
+fn spawn_reader(mut rx: Rx, mut rport: Box<dyn Read + Send>, capacity: usize) -> Result<Reader, HardwareError> {
+    let kind = rx.kind;
+    let counters = rx.counters.clone();
+    let (q_tx, q_rx) = bounded::<SerialItem>(capacity);
+    let stop = Arc::new(AtomicBool::new(false));
+    let stop_out = stop.clone();
+    std::thread::Builder::new()
+        .name(match kind {
+            LinkKind::Daq => "daq-rx".into(),
+            LinkKind::Tracker => "tracker-rx".into(),
+        })
+        .spawn(move || {
+            while !stop.load(Ordering::Relaxed) {
+                let r = rx.pump(&mut *rport, &mut |rx, _seq, msg| {
+                    if let Some(event) = rx.event(msg) {
+                        let item = SerialItem {
+                            event,
+                            at_ns: monotonic_ns(),
+                        };
+                        if q_tx.try_send(item).is_err() {
+                            counters.queue_dropped.fetch_add(1, Ordering::Relaxed);
+                        }
+                    }
+                });
+                if r.is_err() {
+                    if !stop.load(Ordering::Relaxed) {
+                        counters.down.store(true, Ordering::Relaxed);
+                    }
+                    break;
+                }
+            }
+        })
+        .map_err(|e| HardwareError::Serial(format!("{}: thread: {e}", kind.name())))
+        .map(|t| (q_rx, stop_out, t))
+}
+
+impl SerialLink {
+    /// The local UDP address of a UDP link.
+    pub fn udp_addr(&self) -> Option<std::net::SocketAddr> {
+        self.udp
     }
 
     /// Whether the link went down.
@@ -395,7 +467,9 @@ impl SerialLink {
 
     /// Stop streaming and the reader thread.
     pub fn close(&mut self) {
-        let _ = send(&mut self.port, &mut self.tx_seq, &Message::StopStreaming);
+        if let Some(p) = self.port.as_mut() {
+            let _ = send(p, &mut self.tx_seq, &Message::StopStreaming);
+        }
         self.stop.store(true, Ordering::Relaxed);
         if let Some(t) = self.thread.take() {
             let _ = t.join();
