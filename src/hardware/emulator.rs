@@ -640,7 +640,8 @@ impl<'a> Session<'a> {
                 }
             };
             // A UDP tracker streams without a handshake.
-            if !self.streaming[i] && !(i == 1 && self.emu.tracker_udp.is_some()) {
+            let udp_tracker = i == 1 && self.emu.tracker_udp.is_some();
+            if !(self.streaming[i] || udp_tracker) {
                 continue;
             }
             let mut corrupt = false;
