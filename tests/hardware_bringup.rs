@@ -220,10 +220,10 @@ fn tracker_frames_over_udp_are_decoded_and_counted() {
     let mut got = Vec::new();
     let deadline = std::time::Instant::now() + Duration::from_secs(10);
     while got.len() < 19 && std::time::Instant::now() < deadline {
-        if let Ok(item) = link.rx.recv_timeout(Duration::from_millis(100)) {
-            if let RigEvent::Tracker(f) = item.event {
-                got.push(f.frame);
-            }
+        if let Ok(item) = link.rx.recv_timeout(Duration::from_millis(100))
+            && let RigEvent::Tracker(f) = item.event
+        {
+            got.push(f.frame);
         }
     }
     let expect: Vec<u32> = (0..20).filter(|k| *k != 7).collect();
