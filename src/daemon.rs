@@ -214,6 +214,12 @@ pub fn run(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSummary, Dae
             cfg.path.display()
         )));
     }
+    if clock == ClockMode::Lockstep && c.rig.backend == BackendKind::Hardware {
+        return Err(DaemonError::Unsupported(format!(
+            "{}: the hardware backend runs on the paced clock only (its rig runs on the wall clock)",
+            cfg.path.display()
+        )));
+    }
     let backend = make_backend(&cfg, &profile, seed)?;
     let info = backend.info();
     if clock == ClockMode::Lockstep && !info.lockstep {
