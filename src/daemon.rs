@@ -42,7 +42,7 @@ pub enum DaemonError {
     #[error("{0}")]
     Unsupported(String),
     /// The hardware could not be brought up.
-    #[error("{file}: hardware bring-up failed: {source}")]
+    #[error("{file}: hardware bring-up failed")]
     Hardware {
         /// The config file.
         file: PathBuf,
