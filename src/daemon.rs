@@ -236,7 +236,10 @@ pub fn run(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSummary, Dae
         chrono::Utc::now().format("%Y%m%dT%H%M%SZ")
     );
     let path = recording_path(&data_dir, &run_id);
-    let meta = metadata(&cfg, &profile, &run_id, clock, seed);
+    let mut meta = metadata(&cfg, &profile, &run_id, clock, seed);
+    if let Some(log) = backend.startup_log() {
+        meta.fields.insert("hardware_bringup".into(), log);
+    }
     let (sink, recorder) = recorder::start(
         &path,
         meta,

@@ -41,12 +41,25 @@ fn dkb_closed_loop_through_the_emulator_tracks_like_the_simulated_backend() {
     assert_eq!(can["emcy"], 0, "{can}");
     let syncs = can["syncs"].as_u64().unwrap();
     assert_eq!(can["tpdo1"], can["tpdo2"], "{can}");
-    // Every SYNC answered (the last ones may still have been in flight).
-    assert!(syncs - can["tpdo1"].as_u64().unwrap() <= 2, "{can}");
+    // Every SYNC answered.
+    assert_eq!(can["tpdo1"].as_u64().unwrap(), syncs, "{can}");
     assert_eq!(sum["vivo_missing_steps"], 0, "{sum}");
     assert_eq!(sum["recording_dropped"], 0, "{sum}");
 
     let bytes = recording(sum);
+    // The bring-up transcript travels with the recording.
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("summary section");
+    let meta = mcap::read::metadata(&bytes, &summary.metadata_indexes[0]).unwrap();
+    let bringup = &meta.metadata["hardware_bringup"];
+    for step in [
+        "NMT ResetNode",
+        "PDO mapping",
+        "NMT Start",
+        "cia402: ready to switch on",
+        "cia402: switched on",
+    ] {
+        assert!(bringup.contains(step), "{step:?} not in {bringup}");
+    }
     // The DAQ's sample counter is contiguous in the recording.
     let seqs: Vec<u64> = json_of(&bytes, "/quad/load")
         .iter()

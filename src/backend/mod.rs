@@ -114,6 +114,12 @@ pub trait RigBackend: Send {
         None
     }
 
+    /// What the backend did to bring its devices up (one step per line),
+    /// stored in the recording's metadata.
+    fn startup_log(&self) -> Option<String> {
+        None
+    }
+
     /// Link statistics, for a backend with device links.
     fn link_stats(&self) -> Option<LinkStats> {
         None

@@ -347,6 +347,15 @@ impl RigBackend for HardwareBackend {
         Ok(())
     }
 
+    fn startup_log(&self) -> Option<String> {
+        let mut s = String::new();
+        for step in &self.bringup {
+            s.push_str(&step.what);
+            s.push('\n');
+        }
+        Some(s)
+    }
+
     fn link_stats(&self) -> Option<LinkStats> {
         let c = &self.bus.counters;
         let serial = |l: &Option<SerialLink>, lat: &Lat| match l {
@@ -405,6 +414,16 @@ impl RigBackend for HardwareBackend {
                 .is_some_and(|s| matches!(s, State::OperationEnabled | State::QuickStopActive));
             if !enabled || self.bus.failure().is_some() {
                 break;
+            }
+        }
+        // Account for every SYNC: wait (bounded) for the last TPDOs.
+        let t1 = Instant::now();
+        while self.bus_state.tpdo1_count < self.syncs_sent
+            && self.bus.failure().is_none()
+            && t1.elapsed() < Duration::from_millis(500)
+        {
+            if let Some(rx) = self.bus.recv_timeout(Duration::from_millis(5)) {
+                self.bus_state.observe(&rx);
             }
         }
         tracing::info!(
