@@ -418,7 +418,7 @@ impl RigBackend for HardwareBackend {
         }
         // Account for every SYNC: wait (bounded) for the last TPDOs.
         let t1 = Instant::now();
-        while self.bus_state.tpdo1_count < self.syncs_sent
+        while self.bus_state.tpdo1_count.min(self.bus_state.tpdo2_count) < self.syncs_sent
             && self.bus.failure().is_none()
             && t1.elapsed() < Duration::from_millis(500)
         {

@@ -288,9 +288,19 @@ impl Emulator {
     }
 }
 
+/// What the heartbeat thread needs to know.
+#[derive(Debug, Default)]
+struct Heartbeat {
+    ms: std::sync::atomic::AtomicU64,
+    nmt: std::sync::atomic::AtomicU8,
+    stopped: AtomicBool,
+    done: AtomicBool,
+}
+
 struct Session<'a> {
     emu: &'a mut Emulator,
-    can: TcpWriter,
+    can: Arc<std::sync::Mutex<TcpWriter>>,
+    hb: Arc<Heartbeat>,
     node: u8,
     scaling: DriveScaling,
     period_us: u64,
@@ -334,7 +344,8 @@ impl<'a> Session<'a> {
             corrupt_left: s.faults.corrupt_daq_frames,
             latched_fault: s.faults.start_in_fault,
             rig,
-            can,
+            can: Arc::new(std::sync::Mutex::new(can)),
+            hb: Arc::new(Heartbeat::default()),
             nmt: NmtState::BootUp,
             od: BTreeMap::new(),
             cia: State::SwitchOnDisabled,
@@ -390,7 +401,8 @@ impl<'a> Session<'a> {
     }
 
     fn send(&mut self, frames: &[CanFrame]) {
-        if let Err(e) = self.can.write(frames) {
+        let r = self.can.lock().unwrap_or_else(|p| p.into_inner()).write(frames);
+        if let Err(e) = r {
             tracing::debug!(error = %e, "emulator: CAN write failed");
         }
     }
@@ -600,7 +612,10 @@ impl<'a> Session<'a> {
         };
         out[k] = 0;
         if let Err(e) = pty.master.write_all(&out[..=k]) {
-            tracing::debug!(error = %e, "emulator: pty write failed");
+            // The host stopped reading (or went away): stop this stream
+            // rather than stall the rig on a full pty.
+            tracing::warn!(error = %e, link = i, "emulator: pty write failed; streaming stopped");
+            self.streaming[i] = false;
         }
     }
 
@@ -735,27 +750,51 @@ impl<'a> Session<'a> {
         self.write_serial(i, &ack, false);
     }
 
-    fn run(mut self, stop: &AtomicBool) -> SessionReport {
-        while !stop.load(Ordering::Relaxed) {
-            let now = Instant::now();
-            if self.heartbeat_ms > 0 && !self.hb_stopped && now >= self.next_hb {
-                if let Ok(f) = can::heartbeat(self.node, self.nmt) {
-                    self.send(&[f]);
+    /// The heartbeat producer: its own thread, on the wall clock, so that a
+    /// busy rig does not delay it.
+    fn spawn_heartbeat(&self) -> io::Result<std::thread::JoinHandle<()>> {
+        let (hb, can, node) = (self.hb.clone(), self.can.clone(), self.node);
+        std::thread::Builder::new().name("emu-heartbeat".into()).spawn(move || {
+            let mut next = Instant::now();
+            while !hb.done.load(Ordering::Relaxed) {
+                let ms = hb.ms.load(Ordering::Relaxed);
+                if ms == 0 {
+                    std::thread::sleep(Duration::from_millis(5));
+                    next = Instant::now();
+                    continue;
                 }
-                let p = Duration::from_millis(self.heartbeat_ms as u64);
-                self.next_hb += p;
-                if self.next_hb < now {
-                    self.next_hb = now + p;
+                let now = Instant::now();
+                if now < next {
+                    std::thread::sleep((next - now).min(Duration::from_millis(5)));
+                    continue;
+                }
+                next += Duration::from_millis(ms);
+                if next < now {
+                    next = now + Duration::from_millis(ms);
+                }
+                if hb.stopped.load(Ordering::Relaxed) {
+                    continue;
+                }
+                let state = NmtState::from_code(hb.nmt.load(Ordering::Relaxed)).unwrap_or(NmtState::PreOperational);
+                if let Ok(f) = can::heartbeat(node, state) {
+                    let _ = can.lock().unwrap_or_else(|p| p.into_inner()).write(&[f]);
                 }
             }
-            let wait = if self.heartbeat_ms > 0 {
-                self.next_hb
-                    .saturating_duration_since(Instant::now())
-                    .min(Duration::from_millis(20))
-            } else {
-                Duration::from_millis(20)
-            };
-            match self.emu.events.recv_timeout(wait) {
+        })
+    }
+
+    fn publish_heartbeat(&self) {
+        self.hb.ms.store(self.heartbeat_ms as u64, Ordering::Relaxed);
+        self.hb.nmt.store(self.nmt as u8, Ordering::Relaxed);
+        self.hb.stopped.store(self.hb_stopped, Ordering::Relaxed);
+    }
+
+    fn run(mut self, stop: &AtomicBool) -> SessionReport {
+        self.publish_heartbeat();
+        let hb_thread = self.spawn_heartbeat().ok();
+        while !stop.load(Ordering::Relaxed) {
+            self.publish_heartbeat();
+            match self.emu.events.recv_timeout(Duration::from_millis(20)) {
                 Ok(Ev::Can(f)) => self.on_can(f),
                 Ok(Ev::CanClosed(why)) => {
                     tracing::info!(reason = %why, "emulator: daemon disconnected");
@@ -770,7 +809,11 @@ impl<'a> Session<'a> {
             }
         }
         self.streaming = [false; 2];
-        self.can.shutdown();
+        self.hb.done.store(true, Ordering::Relaxed);
+        if let Some(t) = hb_thread {
+            let _ = t.join();
+        }
+        self.can.lock().unwrap_or_else(|p| p.into_inner()).shutdown();
         self.report
     }
 }

@@ -119,11 +119,18 @@ pub fn run_daemon(s: &Setup, data_dir: &Path) -> Run {
     let mut statuses: Vec<Value> = Vec::new();
     let mut exited = false;
     loop {
-        assert!(
-            Instant::now() < deadline,
-            "the run did not end in time; last status {:?}",
-            statuses.last()
-        );
+        if Instant::now() > deadline {
+            let mut c = p.0.take().unwrap();
+            let _ = c.kill();
+            let out = c.wait_with_output().unwrap();
+            let log = String::from_utf8_lossy(&out.stderr);
+            let tail: Vec<&str> = log.lines().rev().take(80).collect();
+            panic!(
+                "the run did not end in time; last status {:?}\n--- daemon log (tail) ---\n{}",
+                statuses.last(),
+                tail.into_iter().rev().collect::<Vec<_>>().join("\n")
+            );
+        }
         if let Some(c) = p.0.as_mut()
             && let Ok(Some(_)) = c.try_wait()
         {

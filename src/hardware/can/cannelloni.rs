@@ -75,6 +75,8 @@ impl CannelloniTcp {
     pub fn into_halves(self) -> io::Result<(TcpReader, TcpWriter)> {
         let r = self.stream.try_clone()?;
         r.set_read_timeout(Some(Duration::from_millis(50)))?;
+        // A peer that stops reading fails the link instead of blocking.
+        self.stream.set_write_timeout(Some(Duration::from_secs(1)))?;
         Ok((
             TcpReader {
                 stream: r,
