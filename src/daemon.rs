@@ -214,13 +214,17 @@ pub fn run(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSummary, Dae
             cfg.path.display()
         )));
     }
-    if clock == ClockMode::Lockstep && c.rig.backend == BackendKind::Hardware {
+    if clock == ClockMode::Lockstep && c.rig.backend == BackendKind::Hardware && !c.hardware.lockstep {
         return Err(DaemonError::Unsupported(format!(
-            "{}: the hardware backend runs on the paced clock only (its rig runs on the wall clock)",
+            "{}: the hardware backend runs on the paced clock only (its rig runs on the wall clock; hardware.lockstep = true is for the rig emulator)",
             cfg.path.display()
         )));
     }
-    let backend = make_backend(&cfg, &profile, seed)?;
+    // The hardware backend waits for the emulator's answers only on the
+    // lockstep clock.
+    let mut backend_cfg = cfg.clone();
+    backend_cfg.config.hardware.lockstep &= clock == ClockMode::Lockstep;
+    let backend = make_backend(&backend_cfg, &profile, seed)?;
     let info = backend.info();
     if clock == ClockMode::Lockstep && !info.lockstep {
         return Err(DaemonError::Unsupported(format!(

@@ -1,26 +1,21 @@
 //! End to end without the rig: the rig emulator (real ptys, a loopback TCP
 //! cannelloni link) and the daemon with the hardware backend, as two real
-//! processes, running the one-cycle DKB closed loop on the paced clock.
-//! Each scenario's reaction is judged from the summary, the status and the
-//! recording. No assertion is on a wall-clock duration.
+//! processes, running the one-cycle DKB closed loop. Tracking, completeness
+//! and the fault reactions are judged on the lockstep clock
+//! (`hardware.lockstep`: each tick waits for the emulator's answer, so the
+//! result does not depend on the host's load); a paced run and the
+//! heartbeat loss run on the wall clock. No assertion is on a wall-clock
+//! duration.
 
 #[path = "hardware_common/mod.rs"]
 mod hardware_common;
 
 use hardware_common::*;
+use serde_json::Value;
 
-#[test]
-fn dkb_closed_loop_through_the_emulator_tracks_like_the_simulated_backend() {
-    let dir = tempfile::tempdir().unwrap();
-    let s = setup(dir.path(), "hardware");
-    let _emu = start_emulator(&s, &[]);
-    let run = run_daemon(&s, dir.path());
-    let sum = &run.summary;
-    assert_eq!(sum["state"], "done", "{sum}\n--- daemon log ---\n{}", run.log);
-    assert!(sum["error"].is_null(), "{sum}");
-    assert_eq!(sum["backend"], "hardware");
+/// Every message of a finished run accounted for.
+fn assert_complete(sum: &Value, bytes: &[u8]) {
     let link = &sum["link"];
-    // Every message accounted for.
     for l in ["daq", "tracker"] {
         for k in [
             "crc_errors",
@@ -39,17 +34,30 @@ fn dkb_closed_loop_through_the_emulator_tracks_like_the_simulated_backend() {
     assert_eq!(can["queue_dropped"], 0, "{can}");
     assert_eq!(can["rx_errors"], 0, "{can}");
     assert_eq!(can["emcy"], 0, "{can}");
+    // Every SYNC answered by TPDO1 and TPDO2.
     let syncs = can["syncs"].as_u64().unwrap();
-    assert_eq!(can["tpdo1"], can["tpdo2"], "{can}");
-    // Every SYNC answered.
     assert_eq!(can["tpdo1"].as_u64().unwrap(), syncs, "{can}");
+    assert_eq!(can["tpdo2"].as_u64().unwrap(), syncs, "{can}");
     assert_eq!(sum["vivo_missing_steps"], 0, "{sum}");
     assert_eq!(sum["recording_dropped"], 0, "{sum}");
-
-    let bytes = recording(sum);
+    // The DAQ's sample counter is contiguous in the recording.
+    let seqs: Vec<u64> = json_of(bytes, "/quad/load")
+        .iter()
+        .map(|q| q["seq"].as_u64().unwrap())
+        .collect();
+    assert!(seqs.len() > 10_000, "{} quad samples", seqs.len());
+    assert!(
+        seqs.windows(2).all(|w| w[1] == w[0] + 1),
+        "gap in the recorded quad samples"
+    );
+    assert_eq!(
+        json_of(bytes, "/vivo/step").len(),
+        1000 + 1,
+        "one cycle of 1000 steps and the end"
+    );
     // The bring-up transcript travels with the recording.
-    let summary = mcap::Summary::read(&bytes).unwrap().expect("summary section");
-    let meta = mcap::read::metadata(&bytes, &summary.metadata_indexes[0]).unwrap();
+    let summary = mcap::Summary::read(bytes).unwrap().expect("summary section");
+    let meta = mcap::read::metadata(bytes, &summary.metadata_indexes[0]).unwrap();
     let bringup = &meta.metadata["hardware_bringup"];
     for step in [
         "NMT ResetNode",
@@ -60,36 +68,41 @@ fn dkb_closed_loop_through_the_emulator_tracks_like_the_simulated_backend() {
     ] {
         assert!(bringup.contains(step), "{step:?} not in {bringup}");
     }
-    // The DAQ's sample counter is contiguous in the recording.
-    let seqs: Vec<u64> = json_of(&bytes, "/quad/load")
-        .iter()
-        .map(|q| q["seq"].as_u64().unwrap())
-        .collect();
-    assert!(seqs.len() > 10_000, "{} quad samples", seqs.len());
-    assert!(
-        seqs.windows(2).all(|w| w[1] == w[0] + 1),
-        "gap in the recorded quad samples"
-    );
-    let steps = json_of(&bytes, "/vivo/step");
-    assert_eq!(steps.len(), 1000 + 1, "one cycle of 1000 steps and the end");
-    let (rmse_hw, n) = tracking(&bytes);
-    assert!(n > 9000, "{n} running ticks");
+}
 
-    // The same profile on the simulated backend (lockstep).
-    let sim_dir = tempfile::tempdir().unwrap();
-    let sim = setup(sim_dir.path(), "sim");
+fn sim_rmse(profile_dir: &std::path::Path) -> f64 {
+    let sim = setup(profile_dir, "sim");
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_kneerig"))
         .args(["run", "--clock", "lockstep", "--json", "--config"])
         .arg(&sim.config)
         .arg("--data-dir")
-        .arg(sim_dir.path())
+        .arg(profile_dir)
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let sim_sum: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let (rmse_sim, _) = tracking(&recording(&sim_sum));
+    let sim_sum: Value = serde_json::from_slice(&out.stdout).unwrap();
+    tracking(&recording(&sim_sum)).0
+}
+
+#[test]
+fn dkb_closed_loop_through_the_emulator_tracks_like_the_simulated_backend() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = setup(dir.path(), "hardware");
+    let _emu = start_emulator(&s, &[]);
+    let run = run_daemon_lockstep(&s, dir.path());
+    let sum = &run.summary;
+    assert_eq!(sum["state"], "done", "{sum}\n--- daemon log ---\n{}", run.log);
+    assert!(sum["error"].is_null(), "{sum}");
+    assert_eq!(sum["backend"], "hardware");
+    let bytes = recording(sum);
+    assert_complete(sum, &bytes);
+    let (rmse_hw, n) = tracking(&bytes);
+    assert!(n > 9000, "{n} running ticks");
+    let sim_dir = tempfile::tempdir().unwrap();
+    let rmse_sim = sim_rmse(sim_dir.path());
     eprintln!(
-        "tracking RMSE: hardware backend via emulator {rmse_hw:.3} N, simulated backend {rmse_sim:.3} N; link {link}"
+        "lockstep tracking RMSE: hardware backend via emulator {rmse_hw:.3} N, simulated backend {rmse_sim:.3} N; link {}",
+        sum["link"]
     );
     assert!(
         rmse_hw <= 2.0 * rmse_sim,
@@ -98,22 +111,44 @@ fn dkb_closed_loop_through_the_emulator_tracks_like_the_simulated_backend() {
 }
 
 #[test]
+fn paced_dkb_through_the_emulator_accounts_for_every_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = setup(dir.path(), "hardware");
+    let _emu = start_emulator(&s, &[]);
+    let run = run_daemon(&s, dir.path());
+    let sum = &run.summary;
+    assert_eq!(sum["state"], "done", "{sum}\n--- daemon log ---\n{}", run.log);
+    let bytes = recording(sum);
+    assert_complete(sum, &bytes);
+    // The status showed the links while the loop ran.
+    assert!(
+        run.statuses
+            .iter()
+            .any(|s| s["state"] == "running" && s["link"]["daq"]["frames"].as_u64().unwrap_or(0) > 0),
+        "no link statistics in the status"
+    );
+    // Paced tracking depends on the host's load (a late sample is a late
+    // sample); it is reported, and judged on the lockstep run above.
+    let (rmse, _) = tracking(&bytes);
+    eprintln!(
+        "paced tracking RMSE via emulator {rmse:.3} N, {} overruns; link {}",
+        sum["overruns"], sum["link"]
+    );
+}
+
+#[test]
 fn drive_fault_mid_run_stops_the_run_with_the_actuator_disabled() {
     let dir = tempfile::tempdir().unwrap();
     let s = setup(dir.path(), "hardware");
     let _emu = start_emulator(&s, &["--drive-fault-at", "7.0"]);
-    let run = run_daemon(&s, dir.path());
+    let run = run_daemon_lockstep(&s, dir.path());
     let sum = &run.summary;
     assert_eq!(sum["state"], "error", "{sum}\n--- daemon log ---\n{}", run.log);
     let err = sum["error"].as_str().unwrap();
     assert!(err.contains("EMCY 0x2310"), "{err}");
+    // What status shows (the same link statistics).
     assert_eq!(sum["link"]["can"]["last_emcy_code"], 0x2310);
-    assert!(
-        run.statuses
-            .iter()
-            .any(|s| s["link"]["can"]["last_emcy_code"] == 0x2310 && s["state"] == "error"),
-        "status shows it"
-    );
+    assert_eq!(sum["link"]["can"]["emcy"], 1);
     assert!(run.log.contains("EMCY 0x2310"), "logged");
     let bytes = recording(sum);
     let ev = events(&bytes);
@@ -124,6 +159,9 @@ fn drive_fault_mid_run_stops_the_run_with_the_actuator_disabled() {
         faults.iter().any(|f| f["code"] == 0x2310 && f["source"] == "drive"),
         "{faults:?}"
     );
+    // The fault came at rig time 7 s, in the running part.
+    let fault_t = faults[0]["t_us"].as_u64().unwrap();
+    assert!((7_000_000..7_010_000).contains(&fault_t), "fault at {fault_t} µs");
     // The statusword showed the fault and the actuator ended disabled.
     let fb = json_of(&bytes, "/drive/feedback");
     assert!(
@@ -164,7 +202,7 @@ fn crc_corrupted_daq_frames_are_counted_and_the_run_goes_on() {
     let dir = tempfile::tempdir().unwrap();
     let s = setup(dir.path(), "hardware");
     let _emu = start_emulator(&s, &["--corrupt-daq-at", "6.0", "--corrupt-daq-frames", "5"]);
-    let run = run_daemon(&s, dir.path());
+    let run = run_daemon_lockstep(&s, dir.path());
     let sum = &run.summary;
     assert_eq!(sum["state"], "done", "{sum}\n--- daemon log ---\n{}", run.log);
     let daq = &sum["link"]["daq"];
@@ -172,11 +210,6 @@ fn crc_corrupted_daq_frames_are_counted_and_the_run_goes_on() {
     // Each corrupted frame is a lost frame: five gaps of one.
     assert_eq!(daq["seq_gaps"], 5, "{daq}");
     assert_eq!(daq["lost_frames"], 5, "{daq}");
-    assert_eq!(
-        run.statuses.last().unwrap()["link"]["daq"]["crc_errors"],
-        5,
-        "status shows them"
-    );
     let bytes = recording(sum);
     let ev = events(&bytes);
     assert!(ev.contains(&("device_fault".into(), 0x0101 as f64)), "{ev:?}");

@@ -74,6 +74,19 @@ pub struct HardwareBackend {
     tracker_lat: Lat,
     rtt: Lat,
     bringup: Vec<BringUpStep>,
+    lockstep: Option<Lockstep>,
+    last_quad_us: Option<u64>,
+    last_tracker_us: Option<u64>,
+}
+
+/// What a lockstep tick waits for (rig emulator only).
+#[derive(Debug, Clone, Copy)]
+struct Lockstep {
+    timeout_ns: u64,
+    /// DAQ sample period (µs), if the DAQ link is used.
+    daq_period_us: Option<u64>,
+    /// Tracker frame period (µs), if the tracker link is used.
+    tracker_period_us: Option<u64>,
 }
 
 impl std::fmt::Debug for HardwareBackend {
@@ -147,7 +160,13 @@ impl HardwareBackend {
             daq,
             tracker,
             period_us: period_us.max(1) as u64,
-            heartbeat_timeout_ns: d.heartbeat_timeout_ms * 1_000_000,
+            // On the lockstep clock (emulator) host load, not the drive, sets
+            // the pace: the heartbeat timeout is at least the lockstep bound.
+            heartbeat_timeout_ns: if cfg.lockstep {
+                d.heartbeat_timeout_ms.max(cfg.lockstep_timeout_ms) * 1_000_000
+            } else {
+                d.heartbeat_timeout_ms * 1_000_000
+            },
             sync_catch_up: d.sync_catch_up,
             syncs_sent: 0,
             want_enabled: false,
@@ -163,6 +182,18 @@ impl HardwareBackend {
             tracker_lat: Lat::default(),
             rtt: Lat::default(),
             bringup,
+            lockstep: cfg.lockstep.then(|| {
+                let period = |l: &super::config::SerialSection| {
+                    (l.enabled && l.sample_rate_hz > 0).then(|| (1_000_000 / l.sample_rate_hz as u64).max(1))
+                };
+                Lockstep {
+                    timeout_ns: cfg.lockstep_timeout_ms * 1_000_000,
+                    daq_period_us: period(&cfg.daq),
+                    tracker_period_us: period(&cfg.tracker),
+                }
+            }),
+            last_quad_us: None,
+            last_tracker_us: None,
         })
     }
 
@@ -178,10 +209,30 @@ impl HardwareBackend {
         }
     }
 
-    fn drain_serial(link: &Option<SerialLink>, lat: &mut Lat, t_us: u64, now: u64, sink: &mut dyn FnMut(RigEvent)) {
+    fn drain_serial(
+        link: &Option<SerialLink>,
+        lat: &mut Lat,
+        last: &mut Option<u64>,
+        t_us: u64,
+        now: u64,
+        sink: &mut dyn FnMut(RigEvent),
+    ) {
         let Some(l) = link else { return };
         while let Ok(SerialItem { mut event, at_ns }) = l.rx.try_recv() {
             lat.add(now.saturating_sub(at_ns));
+            // The newest rig time the link has reached (any sample: one
+            // lost frame must not stall a lockstep tick).
+            let t = match &event {
+                RigEvent::Quad(q) => Some(q.t_us),
+                RigEvent::Pf(p) => Some(p.t_us),
+                RigEvent::Step(s) => Some(s.t_us),
+                RigEvent::Vivo(v) => Some(v.t_us),
+                RigEvent::Tracker(f) => Some(f.t_us),
+                _ => None,
+            };
+            if let Some(t) = t {
+                *last = Some(last.map_or(t, |l| l.max(t)));
+            }
             if let RigEvent::Fault(f) = &mut event
                 && f.t_us == 0
             {
@@ -196,14 +247,96 @@ impl RigBackend for HardwareBackend {
     fn info(&self) -> BackendInfo {
         BackendInfo {
             name: "hardware",
-            lockstep: false,
+            lockstep: self.lockstep.is_some(),
         }
     }
 
     fn sync(&mut self, t_us: u64, sink: &mut dyn FnMut(RigEvent)) -> Result<(), BackendError> {
+        let Some(ls) = self.lockstep else {
+            return self.sync_once(t_us, sink);
+        };
+        // Lockstep (emulator only): wait for the answer to the last SYNC,
+        // also after a failure (shorter), so that the recording shows the
+        // drive's answer to it.
+        let start = monotonic_ns();
+        let mut result = Ok(());
+        loop {
+            if let Err(e) = self.sync_once(t_us, sink) {
+                result = Err(e);
+            }
+            if self.syncs_sent == 0 {
+                return result;
+            }
+            let fresh = |last: Option<u64>, period: Option<u64>| match period {
+                None => true,
+                Some(p) => last.is_some_and(|l| l + p > t_us),
+            };
+            let b = &self.bus_state;
+            if b.tpdo1_count.min(b.tpdo2_count) >= self.syncs_sent
+                && self.pending_tpdo1.is_none()
+                && fresh(self.last_quad_us, ls.daq_period_us)
+                && fresh(self.last_tracker_us, ls.tracker_period_us)
+            {
+                return result;
+            }
+            let waited = monotonic_ns().saturating_sub(start);
+            if self.failed && waited > 200_000_000 {
+                return result;
+            }
+            if waited > ls.timeout_ns {
+                self.failed = true;
+                return Err(BackendError::Link {
+                    device: "emulator",
+                    reason: format!(
+                        "lockstep: no answer to SYNC {} within {} ms",
+                        self.syncs_sent,
+                        ls.timeout_ns / 1_000_000
+                    ),
+                });
+            }
+            std::thread::sleep(Duration::from_micros(20));
+        }
+    }
+
+    fn command(&mut self, cmd: &ActuatorCommand) -> Result<(), BackendError> {
+        self.command_inner(cmd)
+    }
+
+    fn set_enabled(&mut self, enabled: bool) -> Result<(), BackendError> {
+        self.want_enabled = enabled;
+        Ok(())
+    }
+
+    fn startup_log(&self) -> Option<String> {
+        let mut s = String::new();
+        for step in &self.bringup {
+            s.push_str(&step.what);
+            s.push('\n');
+        }
+        Some(s)
+    }
+
+    fn link_stats(&self) -> Option<LinkStats> {
+        self.link_stats_inner()
+    }
+
+    fn shutdown(&mut self) -> Result<(), BackendError> {
+        self.shutdown_inner()
+    }
+}
+
+impl HardwareBackend {
+    fn sync_once(&mut self, t_us: u64, sink: &mut dyn FnMut(RigEvent)) -> Result<(), BackendError> {
         let now = monotonic_ns();
-        Self::drain_serial(&self.daq, &mut self.daq_lat, t_us, now, sink);
-        Self::drain_serial(&self.tracker, &mut self.tracker_lat, t_us, now, sink);
+        Self::drain_serial(&self.daq, &mut self.daq_lat, &mut self.last_quad_us, t_us, now, sink);
+        Self::drain_serial(
+            &self.tracker,
+            &mut self.tracker_lat,
+            &mut self.last_tracker_us,
+            t_us,
+            now,
+            sink,
+        );
         let last_sync_ns = self.bus.counters.last_sync_ns.load(Ordering::Relaxed);
         while let Some(rx) = self.bus.try_recv() {
             match self.bus_state.observe(&rx) {
@@ -310,7 +443,7 @@ impl RigBackend for HardwareBackend {
         }
     }
 
-    fn command(&mut self, cmd: &ActuatorCommand) -> Result<(), BackendError> {
+    fn command_inner(&mut self, cmd: &ActuatorCommand) -> Result<(), BackendError> {
         let state = self.bus_state.cia402();
         let cw = if self.quick_stop {
             self.quick_stop = false;
@@ -342,21 +475,7 @@ impl RigBackend for HardwareBackend {
         Ok(())
     }
 
-    fn set_enabled(&mut self, enabled: bool) -> Result<(), BackendError> {
-        self.want_enabled = enabled;
-        Ok(())
-    }
-
-    fn startup_log(&self) -> Option<String> {
-        let mut s = String::new();
-        for step in &self.bringup {
-            s.push_str(&step.what);
-            s.push('\n');
-        }
-        Some(s)
-    }
-
-    fn link_stats(&self) -> Option<LinkStats> {
+    fn link_stats_inner(&self) -> Option<LinkStats> {
         let c = &self.bus.counters;
         let serial = |l: &Option<SerialLink>, lat: &Lat| match l {
             Some(l) => SerialLinkStats {
@@ -390,7 +509,7 @@ impl RigBackend for HardwareBackend {
         })
     }
 
-    fn shutdown(&mut self) -> Result<(), BackendError> {
+    fn shutdown_inner(&mut self) -> Result<(), BackendError> {
         // Disable the drive and wait (bounded) for the statusword to say so.
         self.want_enabled = false;
         let node = self.bus_state.node;

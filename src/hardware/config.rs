@@ -216,6 +216,13 @@ pub struct HardwareSection {
     pub tracker: SerialSection,
     /// Calibration.
     pub calibration: CalibrationSection,
+    /// Rig emulator only: allow the lockstep clock. Each tick's `sync` then
+    /// waits (up to `lockstep_timeout_ms`) for the answer to the previous
+    /// SYNC: its TPDOs and the serial samples up to the tick's rig time. Never
+    /// for the real rig, whose time is the wall clock.
+    pub lockstep: bool,
+    /// Bound of that wait (ms).
+    pub lockstep_timeout_ms: u64,
 }
 
 impl Default for HardwareSection {
@@ -226,6 +233,8 @@ impl Default for HardwareSection {
             daq: SerialSection::with_port("/dev/ttyACM0"),
             tracker: SerialSection::with_port("/dev/ttyUSB0"),
             calibration: CalibrationSection::default(),
+            lockstep: false,
+            lockstep_timeout_ms: 5000,
         }
     }
 }

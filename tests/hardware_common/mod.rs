@@ -80,14 +80,25 @@ pub fn start_emulator(s: &Setup, extra: &[&str]) -> Proc {
         .spawn()
         .expect("emulator starts");
     let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
+    let mut out = BufReader::new(child.stdout.take().unwrap());
+    out.read_line(&mut line).unwrap();
+    // Keep reading, so that the emulator's last report has somewhere to go.
+    drain(out);
     let v: Value = serde_json::from_str(line.trim()).unwrap_or_else(|e| panic!("ready line {line:?}: {e}"));
     assert_eq!(v["ready"], true, "{line}");
     let gateway = v["gateway"].as_str().unwrap();
     std::fs::write(&s.config, s.template.replace("@GATEWAY@", gateway)).unwrap();
     Proc(Some(child))
+}
+
+/// Read a child's pipe on a thread (a full pipe would block the child's
+/// logging, and with it the child).
+fn drain(mut r: impl std::io::Read + Send + 'static) -> std::thread::JoinHandle<String> {
+    std::thread::spawn(move || {
+        let mut b = Vec::new();
+        let _ = r.read_to_end(&mut b);
+        String::from_utf8_lossy(&b).to_string()
+    })
 }
 
 /// The outcome of a daemon run.
@@ -104,7 +115,7 @@ pub struct Run {
 /// then SIGTERM it (a run ended by an error exits by itself) and collect the
 /// summary.
 pub fn run_daemon(s: &Setup, data_dir: &Path) -> Run {
-    let child = Command::new(env!("CARGO_BIN_EXE_kneerig"))
+    let mut child = Command::new(env!("CARGO_BIN_EXE_kneerig"))
         .args(["run", "--json", "--config"])
         .arg(&s.config)
         .arg("--data-dir")
@@ -113,6 +124,8 @@ pub fn run_daemon(s: &Setup, data_dir: &Path) -> Run {
         .stderr(Stdio::piped())
         .spawn()
         .expect("daemon starts");
+    let out_t = drain(child.stdout.take().unwrap());
+    let err_t = drain(child.stderr.take().unwrap());
     let mut p = Proc(Some(child));
     let url = format!("http://127.0.0.1:{}/api/v1/status", s.http);
     let deadline = Instant::now() + Duration::from_secs(240);
@@ -122,8 +135,8 @@ pub fn run_daemon(s: &Setup, data_dir: &Path) -> Run {
         if Instant::now() > deadline {
             let mut c = p.0.take().unwrap();
             let _ = c.kill();
-            let out = c.wait_with_output().unwrap();
-            let log = String::from_utf8_lossy(&out.stderr);
+            let _ = c.wait();
+            let log = err_t.join().unwrap();
             let tail: Vec<&str> = log.lines().rev().take(80).collect();
             panic!(
                 "the run did not end in time; last status {:?}\n--- daemon log (tail) ---\n{}",
@@ -154,12 +167,45 @@ pub fn run_daemon(s: &Setup, data_dir: &Path) -> Run {
         let pid = child.id().to_string();
         assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
     }
-    let out = child.wait_with_output().unwrap();
-    let log = String::from_utf8_lossy(&out.stderr).to_string();
-    let stdout = String::from_utf8_lossy(&out.stdout);
+    let mut child = child;
+    let _ = child.wait();
+    let log = err_t.join().unwrap();
+    let stdout = out_t.join().unwrap();
     let summary: Value = serde_json::from_str(stdout.trim())
         .unwrap_or_else(|e| panic!("summary is not JSON ({e}): {stdout}\n--- daemon log ---\n{log}"));
     Run { summary, statuses, log }
+}
+
+/// Run the daemon on the lockstep clock (`hardware.lockstep`): it runs the
+/// profile to its end as fast as the emulator answers and exits.
+pub fn run_daemon_lockstep(s: &Setup, data_dir: &Path) -> Run {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_kneerig"))
+        .args(["run", "--json", "--clock", "lockstep", "--config"])
+        .arg(&s.config)
+        .arg("--data-dir")
+        .arg(data_dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("daemon starts");
+    let out_t = drain(child.stdout.take().unwrap());
+    let err_t = drain(child.stderr.take().unwrap());
+    let mut p = Proc(Some(child));
+    let deadline = Instant::now() + Duration::from_secs(400);
+    while p.0.as_mut().unwrap().try_wait().unwrap().is_none() {
+        assert!(Instant::now() < deadline, "the lockstep run did not end in time");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let _ = p.0.take().unwrap().wait();
+    let log = err_t.join().unwrap();
+    let stdout = out_t.join().unwrap();
+    let summary: Value = serde_json::from_str(stdout.trim())
+        .unwrap_or_else(|e| panic!("summary is not JSON ({e}): {stdout}\n--- daemon log ---\n{log}"));
+    Run {
+        summary,
+        statuses: Vec::new(),
+        log,
+    }
 }
 
 /// Every message of a recording on `topic`, as JSON.
