@@ -19,6 +19,15 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
+/// Timeouts for a loaded CI machine (nothing here asserts on durations).
+fn generous(hw: &mut HardwareSection) {
+    hw.drive.sdo_timeout_ms = 10_000;
+    hw.drive.step_timeout_ms = 10_000;
+    hw.drive.heartbeat_timeout_ms = 10_000;
+    hw.daq.timeout_ms = 10_000;
+    hw.tracker.timeout_ms = 10_000;
+}
+
 fn emulator(
     dir: &std::path::Path,
     faults: FaultPlan,
@@ -28,6 +37,7 @@ fn emulator(
     std::thread::JoinHandle<Vec<kneerig::hardware::emulator::SessionReport>>,
 ) {
     let mut hw = HardwareSection::default();
+    generous(&mut hw);
     hw.can.gateway = "127.0.0.1:0".parse().unwrap();
     hw.daq.port = dir.join("daq");
     hw.tracker.port = dir.join("tracker");
@@ -124,8 +134,8 @@ fn sdo_aborts_are_readable_errors() {
         &bus,
         1,
         MasterTimeouts {
-            sdo: Duration::from_secs(2),
-            step: Duration::from_secs(2),
+            sdo: Duration::from_secs(10),
+            step: Duration::from_secs(10),
         },
     );
     let e = m.sdo_write(0x6041, 0, SdoData::u16(1)).unwrap_err();
@@ -246,6 +256,7 @@ fn the_emulator_streams_the_tracker_over_udp() {
         .unwrap()
         .port();
     let mut hw = HardwareSection::default();
+    generous(&mut hw);
     hw.can.gateway = "127.0.0.1:0".parse().unwrap();
     hw.daq.port = dir.path().join("daq");
     hw.tracker.udp = Some(format!("127.0.0.1:{port}").parse().unwrap());
