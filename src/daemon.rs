@@ -42,7 +42,7 @@ pub enum DaemonError {
     #[error("{0}")]
     Unsupported(String),
     /// The hardware could not be brought up.
-    #[error("{file}: hardware bring-up failed: {source}")]
+    #[error("{file}: hardware bring-up failed")]
     Hardware {
         /// The config file.
         file: PathBuf,
@@ -267,8 +267,18 @@ pub fn prepare(
             cfg.path.display()
         )));
     }
+    if clock == ClockMode::Lockstep && c.rig.backend == BackendKind::Hardware && !c.hardware.lockstep {
+        return Err(DaemonError::Unsupported(format!(
+            "{}: the hardware backend runs on the paced clock only (its rig runs on the wall clock; hardware.lockstep = true is for the rig emulator)",
+            cfg.path.display()
+        )));
+    }
     let gains = resolve_gains(cfg)?;
-    let backend = make_backend(cfg, profile, seed)?;
+    // The hardware backend waits for the emulator's answers only on the
+    // lockstep clock.
+    let mut backend_cfg = cfg.clone();
+    backend_cfg.config.hardware.lockstep &= clock == ClockMode::Lockstep;
+    let backend = make_backend(&backend_cfg, profile, seed)?;
     let info = backend.info();
     if clock == ClockMode::Lockstep && !info.lockstep {
         return Err(DaemonError::Unsupported(format!(
@@ -283,7 +293,10 @@ pub fn prepare(
         chrono::Utc::now().format("%Y%m%dT%H%M%SZ")
     );
     let path = recording_path(&data_dir, &run_id);
-    let meta = metadata(cfg, profile, &run_id, clock, seed, &gains);
+    let mut meta = metadata(cfg, profile, &run_id, clock, seed, &gains);
+    if let Some(log) = backend.startup_log() {
+        meta.fields.insert("hardware_bringup".into(), log);
+    }
     let opts = RecorderOptions {
         capacity: c.recording.queue_capacity,
         zstd_level: c.recording.zstd_level,

@@ -151,6 +151,9 @@ pub struct SerialSection {
     pub tare_on_start: bool,
     /// Capacity of the queue to the loop (messages).
     pub queue_capacity: usize,
+    /// Tracker only: receive the frames as UDP datagrams on this address
+    /// instead of the serial port (no handshake).
+    pub udp: Option<SocketAddr>,
 }
 
 impl Default for SerialSection {
@@ -169,6 +172,7 @@ impl SerialSection {
             sample_rate_hz: 0,
             tare_on_start: false,
             queue_capacity: 16_384,
+            udp: None,
         }
     }
 }
@@ -212,6 +216,13 @@ pub struct HardwareSection {
     pub tracker: SerialSection,
     /// Calibration.
     pub calibration: CalibrationSection,
+    /// Rig emulator only: allow the lockstep clock. Each tick's `sync` then
+    /// waits (up to `lockstep_timeout_ms`) for the answer to the previous
+    /// SYNC: its TPDOs and the serial samples up to the tick's rig time. Never
+    /// for the real rig, whose time is the wall clock.
+    pub lockstep: bool,
+    /// Bound of that wait (ms).
+    pub lockstep_timeout_ms: u64,
 }
 
 impl Default for HardwareSection {
@@ -222,6 +233,8 @@ impl Default for HardwareSection {
             daq: SerialSection::with_port("/dev/ttyACM0"),
             tracker: SerialSection::with_port("/dev/ttyUSB0"),
             calibration: CalibrationSection::default(),
+            lockstep: false,
+            lockstep_timeout_ms: 5000,
         }
     }
 }
@@ -297,6 +310,13 @@ impl HardwareSection {
                 );
             }
         }
+        if self.daq.udp.is_some() {
+            return bad(
+                "daq.udp",
+                &format!("{:?}", self.daq.udp),
+                "only the tracker bridge can stream over UDP",
+            );
+        }
         let cal = &self.calibration;
         let gains = [cal.quad_gain, cal.pf_gain[0], cal.pf_gain[1], cal.pf_gain[2]];
         if gains.iter().any(|g| !(g.is_finite() && *g != 0.0)) {
@@ -307,5 +327,63 @@ impl HardwareSection {
             );
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::config::{BackendKind, LoadedConfig};
+    use std::path::Path;
+
+    fn load_str(text: &str) -> Result<LoadedConfig, crate::config::ConfigError> {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("hw.toml");
+        std::fs::write(&p, text).unwrap();
+        LoadedConfig::load(&p)
+    }
+
+    #[test]
+    fn shipped_hardware_configs_load() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        for f in ["configs/rig.toml", "configs/emulated-rig.toml"] {
+            let c = LoadedConfig::load(&root.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+            assert_eq!(c.config.rig.backend, BackendKind::Hardware);
+            assert!(c.profile_path().exists(), "{f}");
+        }
+    }
+
+    #[test]
+    fn defaults_are_valid_and_documented_values() {
+        let c = load_str("[rig]\nbackend = \"hardware\"\n").unwrap();
+        let h = &c.config.hardware;
+        assert_eq!(h.can.bitrate, 1_000_000);
+        assert_eq!(h.drive.node, 1);
+        assert_eq!(h.drive.mode, firmware_protocol::DriveMode::CyclicSyncVelocity);
+    }
+
+    #[test]
+    fn errors_name_file_key_and_value() {
+        let e = load_str("[hardware.drive]\nnod = 1\n").unwrap_err().to_string();
+        assert!(
+            e.contains("hw.toml") && e.contains("hardware.drive") && e.contains("nod"),
+            "{e}"
+        );
+        let e = load_str("[hardware.drive]\nnode = 200\n").unwrap_err().to_string();
+        assert!(e.contains("hardware.drive.node") && e.contains("= 200"), "{e}");
+        let e = load_str("[hardware.drive]\nmode = \"profile_torque\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("hardware.drive.mode") && e.contains("not supported"), "{e}");
+        let e = load_str("[hardware.can]\ntransport = \"usb\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("hardware.can.transport") && e.contains("usb"), "{e}");
+        let e = load_str("[hardware.drive]\nheartbeat_ms = 100\nheartbeat_timeout_ms = 50\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("hardware.drive.heartbeat_timeout_ms") && e.contains("= 50"),
+            "{e}"
+        );
     }
 }

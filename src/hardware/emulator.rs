@@ -23,8 +23,9 @@
 //! sends missed SYNCs after an overrun).
 //!
 //! **Fault injection** (for tests): a drive fault at a rig time (EMCY 0x2310
-//! + statusword fault), heartbeat loss from a rig time, CRC-corrupted DAQ
-//! frames from a rig time, and a drive that starts in fault.
+//! and the statusword's fault bit), heartbeat loss from a rig time,
+//! CRC-corrupted DAQ frames from a rig time, and a drive that starts in
+//! fault.
 
 use super::can::CanReader;
 use super::can::cannelloni::{CannelloniTcp, TcpWriter};
@@ -127,6 +128,7 @@ pub struct Emulator {
     ptys: [Option<Pty>; 2],
     events: crossbeam_channel::Receiver<Ev>,
     events_tx: crossbeam_channel::Sender<Ev>,
+    tracker_udp: Option<(std::net::UdpSocket, SocketAddr)>,
 }
 
 impl std::fmt::Debug for Emulator {
@@ -161,7 +163,7 @@ impl Emulator {
         let (events_tx, events) = crossbeam_channel::unbounded();
         let mut ptys: [Option<Pty>; 2] = [None, None];
         for (i, l) in [&setup.hardware.daq, &setup.hardware.tracker].into_iter().enumerate() {
-            if !l.enabled {
+            if !l.enabled || l.udp.is_some() {
                 continue;
             }
             let (mut master, slave) = TTYPort::pair().map_err(io::Error::other)?;
@@ -200,12 +202,17 @@ impl Emulator {
                 link: l.port.clone(),
             });
         }
+        let tracker_udp = match (setup.hardware.tracker.enabled, setup.hardware.tracker.udp) {
+            (true, Some(to)) => Some((std::net::UdpSocket::bind("127.0.0.1:0")?, to)),
+            _ => None,
+        };
         Ok(Emulator {
             setup,
             listener,
             ptys,
             events,
             events_tx,
+            tracker_udp,
         })
     }
 
@@ -281,9 +288,19 @@ impl Emulator {
     }
 }
 
+/// What the heartbeat thread needs to know.
+#[derive(Debug, Default)]
+struct Heartbeat {
+    ms: std::sync::atomic::AtomicU64,
+    nmt: std::sync::atomic::AtomicU8,
+    stopped: AtomicBool,
+    done: AtomicBool,
+}
+
 struct Session<'a> {
     emu: &'a mut Emulator,
-    can: TcpWriter,
+    can: Arc<std::sync::Mutex<TcpWriter>>,
+    hb: Arc<Heartbeat>,
     node: u8,
     scaling: DriveScaling,
     period_us: u64,
@@ -327,7 +344,8 @@ impl<'a> Session<'a> {
             corrupt_left: s.faults.corrupt_daq_frames,
             latched_fault: s.faults.start_in_fault,
             rig,
-            can,
+            can: Arc::new(std::sync::Mutex::new(can)),
+            hb: Arc::new(Heartbeat::default()),
             nmt: NmtState::BootUp,
             od: BTreeMap::new(),
             cia: State::SwitchOnDisabled,
@@ -383,7 +401,8 @@ impl<'a> Session<'a> {
     }
 
     fn send(&mut self, frames: &[CanFrame]) {
-        if let Err(e) = self.can.write(frames) {
+        let r = self.can.lock().unwrap_or_else(|p| p.into_inner()).write(frames);
+        if let Err(e) = r {
             tracing::debug!(error = %e, "emulator: CAN write failed");
         }
     }
@@ -499,11 +518,7 @@ impl<'a> Session<'a> {
                     self.set_enabled(false);
                 }
             }
-            CobKind::Sync => {
-                if self.nmt == NmtState::Operational {
-                    self.on_sync();
-                }
-            }
+            CobKind::Sync if self.nmt == NmtState::Operational => self.on_sync(),
             CobKind::Rpdo(1, n) if n == self.node => {
                 if self.nmt == NmtState::Operational
                     && let Ok((_, r)) = DriveRpdo1::decode(&f)
@@ -572,6 +587,16 @@ impl<'a> Session<'a> {
     }
 
     fn write_serial(&mut self, i: usize, msg: &Message, corrupt: bool) {
+        if i == 1
+            && let Some((sock, to)) = &self.emu.tracker_udp
+        {
+            let mut buf = [0u8; firmware_protocol::serial::MAX_WIRE_FRAME];
+            if let Ok(n) = firmware_protocol::serial::encode_frame(self.tx_seq[i], msg, &mut buf) {
+                self.tx_seq[i] = self.tx_seq[i].wrapping_add(1);
+                let _ = sock.send_to(&buf[..n], to);
+            }
+            return;
+        }
         let Some(pty) = self.emu.ptys[i].as_mut() else { return };
         let mut raw = [0u8; MAX_RAW_FRAME];
         let Ok(n) = encode_raw(self.tx_seq[i], msg, &mut raw) else {
@@ -587,7 +612,10 @@ impl<'a> Session<'a> {
         };
         out[k] = 0;
         if let Err(e) = pty.master.write_all(&out[..=k]) {
-            tracing::debug!(error = %e, "emulator: pty write failed");
+            // The host stopped reading (or went away): stop this stream
+            // rather than stall the rig on a full pty.
+            tracing::warn!(error = %e, link = i, "emulator: pty write failed; streaming stopped");
+            self.streaming[i] = false;
         }
     }
 
@@ -626,7 +654,9 @@ impl<'a> Session<'a> {
                     continue;
                 }
             };
-            if !self.streaming[i] {
+            // A UDP tracker streams without a handshake.
+            let udp_tracker = i == 1 && self.emu.tracker_udp.is_some();
+            if !(self.streaming[i] || udp_tracker) {
                 continue;
             }
             let mut corrupt = false;
@@ -720,27 +750,51 @@ impl<'a> Session<'a> {
         self.write_serial(i, &ack, false);
     }
 
-    fn run(mut self, stop: &AtomicBool) -> SessionReport {
-        while !stop.load(Ordering::Relaxed) {
-            let now = Instant::now();
-            if self.heartbeat_ms > 0 && !self.hb_stopped && now >= self.next_hb {
-                if let Ok(f) = can::heartbeat(self.node, self.nmt) {
-                    self.send(&[f]);
+    /// The heartbeat producer: its own thread, on the wall clock, so that a
+    /// busy rig does not delay it.
+    fn spawn_heartbeat(&self) -> io::Result<std::thread::JoinHandle<()>> {
+        let (hb, can, node) = (self.hb.clone(), self.can.clone(), self.node);
+        std::thread::Builder::new().name("emu-heartbeat".into()).spawn(move || {
+            let mut next = Instant::now();
+            while !hb.done.load(Ordering::Relaxed) {
+                let ms = hb.ms.load(Ordering::Relaxed);
+                if ms == 0 {
+                    std::thread::sleep(Duration::from_millis(5));
+                    next = Instant::now();
+                    continue;
                 }
-                let p = Duration::from_millis(self.heartbeat_ms as u64);
-                self.next_hb += p;
-                if self.next_hb < now {
-                    self.next_hb = now + p;
+                let now = Instant::now();
+                if now < next {
+                    std::thread::sleep((next - now).min(Duration::from_millis(5)));
+                    continue;
+                }
+                next += Duration::from_millis(ms);
+                if next < now {
+                    next = now + Duration::from_millis(ms);
+                }
+                if hb.stopped.load(Ordering::Relaxed) {
+                    continue;
+                }
+                let state = NmtState::from_code(hb.nmt.load(Ordering::Relaxed)).unwrap_or(NmtState::PreOperational);
+                if let Ok(f) = can::heartbeat(node, state) {
+                    let _ = can.lock().unwrap_or_else(|p| p.into_inner()).write(&[f]);
                 }
             }
-            let wait = if self.heartbeat_ms > 0 {
-                self.next_hb
-                    .saturating_duration_since(Instant::now())
-                    .min(Duration::from_millis(20))
-            } else {
-                Duration::from_millis(20)
-            };
-            match self.emu.events.recv_timeout(wait) {
+        })
+    }
+
+    fn publish_heartbeat(&self) {
+        self.hb.ms.store(self.heartbeat_ms as u64, Ordering::Relaxed);
+        self.hb.nmt.store(self.nmt as u8, Ordering::Relaxed);
+        self.hb.stopped.store(self.hb_stopped, Ordering::Relaxed);
+    }
+
+    fn run(mut self, stop: &AtomicBool) -> SessionReport {
+        self.publish_heartbeat();
+        let hb_thread = self.spawn_heartbeat().ok();
+        while !stop.load(Ordering::Relaxed) {
+            self.publish_heartbeat();
+            match self.emu.events.recv_timeout(Duration::from_millis(20)) {
                 Ok(Ev::Can(f)) => self.on_can(f),
                 Ok(Ev::CanClosed(why)) => {
                     tracing::info!(reason = %why, "emulator: daemon disconnected");
@@ -755,7 +809,11 @@ impl<'a> Session<'a> {
             }
         }
         self.streaming = [false; 2];
-        self.can.shutdown();
+        self.hb.done.store(true, Ordering::Relaxed);
+        if let Some(t) = hb_thread {
+            let _ = t.join();
+        }
+        self.can.lock().unwrap_or_else(|p| p.into_inner()).shutdown();
         self.report
     }
 }

@@ -30,25 +30,30 @@ pub struct Setup {
     pub config: PathBuf,
     /// HTTP port of the daemon.
     pub http: u16,
-    /// Gateway port of the emulator.
-    pub gateway: u16,
+    /// The config text, with `@GATEWAY@` where the gateway address goes.
+    pub template: String,
 }
 
 /// Write the config.
 pub fn setup(dir: &Path, backend: &str) -> Setup {
     let text = std::fs::read_to_string(root().join("configs/emulated-rig.toml")).unwrap();
-    let (http, gateway) = (free_port(), free_port());
+    let http = free_port();
     let profile = root().join("configs/profiles/dkb-500-short.toml");
     let text = text
         .replace("backend = \"hardware\"", &format!("backend = \"{backend}\""))
         .replace("profiles/dkb-500-short.toml", &profile.display().to_string())
         .replace("127.0.0.1:8080", &format!("127.0.0.1:{http}"))
-        .replace("127.0.0.1:20000", &format!("127.0.0.1:{gateway}"))
+        .replace("127.0.0.1:20000", "@GATEWAY@")
         .replace("/tmp/kneerig-daq", &dir.join("daq").display().to_string())
         .replace("/tmp/kneerig-tracker", &dir.join("tracker").display().to_string());
     let config = dir.join("rig.toml");
-    std::fs::write(&config, text).unwrap();
-    Setup { config, http, gateway }
+    // The emulator binds port 0; start_emulator writes the port it got.
+    std::fs::write(&config, text.replace("@GATEWAY@", "127.0.0.1:0")).unwrap();
+    Setup {
+        config,
+        http,
+        template: text,
+    }
 }
 
 /// A child process that is killed if the test panics.
@@ -75,28 +80,42 @@ pub fn start_emulator(s: &Setup, extra: &[&str]) -> Proc {
         .spawn()
         .expect("emulator starts");
     let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
+    let mut out = BufReader::new(child.stdout.take().unwrap());
+    out.read_line(&mut line).unwrap();
+    // Keep reading, so that the emulator's last report has somewhere to go.
+    drain(out);
     let v: Value = serde_json::from_str(line.trim()).unwrap_or_else(|e| panic!("ready line {line:?}: {e}"));
     assert_eq!(v["ready"], true, "{line}");
+    let gateway = v["gateway"].as_str().unwrap();
+    std::fs::write(&s.config, s.template.replace("@GATEWAY@", gateway)).unwrap();
     Proc(Some(child))
+}
+
+/// Read a child's pipe on a thread (a full pipe would block the child's
+/// logging, and with it the child).
+fn drain(mut r: impl std::io::Read + Send + 'static) -> std::thread::JoinHandle<String> {
+    std::thread::spawn(move || {
+        let mut b = Vec::new();
+        let _ = r.read_to_end(&mut b);
+        String::from_utf8_lossy(&b).to_string()
+    })
 }
 
 /// The outcome of a daemon run.
 pub struct Run {
     /// The summary JSON.
     pub summary: Value,
-    /// The last status seen over HTTP.
-    pub status: Value,
+    /// Every status seen over HTTP (polled every 20 ms), in order.
+    pub statuses: Vec<Value>,
     /// The daemon's log.
     pub log: String,
 }
 
 /// Run the daemon on `s` until its run is over (done, error or stopped),
-/// then SIGTERM it and collect the summary.
+/// then SIGTERM it (a run ended by an error exits by itself) and collect the
+/// summary.
 pub fn run_daemon(s: &Setup, data_dir: &Path) -> Run {
-    let child = Command::new(env!("CARGO_BIN_EXE_kneerig"))
+    let mut child = Command::new(env!("CARGO_BIN_EXE_kneerig"))
         .args(["run", "--json", "--config"])
         .arg(&s.config)
         .arg("--data-dir")
@@ -105,40 +124,88 @@ pub fn run_daemon(s: &Setup, data_dir: &Path) -> Run {
         .stderr(Stdio::piped())
         .spawn()
         .expect("daemon starts");
+    let out_t = drain(child.stdout.take().unwrap());
+    let err_t = drain(child.stderr.take().unwrap());
     let mut p = Proc(Some(child));
     let url = format!("http://127.0.0.1:{}/api/v1/status", s.http);
     let deadline = Instant::now() + Duration::from_secs(240);
-    let mut status = Value::Null;
+    let mut statuses: Vec<Value> = Vec::new();
+    let mut exited = false;
     loop {
-        assert!(
-            Instant::now() < deadline,
-            "the run did not end in time; last status {status}"
-        );
+        if Instant::now() > deadline {
+            let mut c = p.0.take().unwrap();
+            let _ = c.kill();
+            let _ = c.wait();
+            let log = err_t.join().unwrap();
+            let tail: Vec<&str> = log.lines().rev().take(80).collect();
+            panic!(
+                "the run did not end in time; last status {:?}\n--- daemon log (tail) ---\n{}",
+                statuses.last(),
+                tail.into_iter().rev().collect::<Vec<_>>().join("\n")
+            );
+        }
         if let Some(c) = p.0.as_mut()
-            && let Ok(Some(st)) = c.try_wait()
+            && let Ok(Some(_)) = c.try_wait()
         {
-            panic!("daemon exited early with {st}");
+            exited = true;
+            break;
         }
         if let Ok(r) = ureq::get(&url).timeout(Duration::from_secs(5)).call()
             && let Ok(v) = r.into_json::<Value>()
         {
-            status = v;
-            let st = status["state"].as_str().unwrap_or("");
-            if matches!(st, "done" | "error" | "stopped") && status["quad"]["enabled"] == false {
+            let st = v["state"].as_str().unwrap_or("").to_string();
+            let off = v["quad"]["enabled"] == false;
+            statuses.push(v);
+            if matches!(st.as_str(), "done" | "stopped") && off {
                 break;
             }
         }
-        std::thread::sleep(Duration::from_millis(200));
+        std::thread::sleep(Duration::from_millis(20));
     }
     let child = p.0.take().unwrap();
-    let pid = child.id().to_string();
-    assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
-    let out = child.wait_with_output().unwrap();
-    let log = String::from_utf8_lossy(&out.stderr).to_string();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let summary: Value =
-        serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("summary is not JSON ({e}): {stdout}\n{log}"));
-    Run { summary, status, log }
+    if !exited {
+        let pid = child.id().to_string();
+        assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
+    }
+    let mut child = child;
+    let _ = child.wait();
+    let log = err_t.join().unwrap();
+    let stdout = out_t.join().unwrap();
+    let summary: Value = serde_json::from_str(stdout.trim())
+        .unwrap_or_else(|e| panic!("summary is not JSON ({e}): {stdout}\n--- daemon log ---\n{log}"));
+    Run { summary, statuses, log }
+}
+
+/// Run the daemon on the lockstep clock (`hardware.lockstep`): it runs the
+/// profile to its end as fast as the emulator answers and exits.
+pub fn run_daemon_lockstep(s: &Setup, data_dir: &Path) -> Run {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_kneerig"))
+        .args(["run", "--json", "--clock", "lockstep", "--config"])
+        .arg(&s.config)
+        .arg("--data-dir")
+        .arg(data_dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("daemon starts");
+    let out_t = drain(child.stdout.take().unwrap());
+    let err_t = drain(child.stderr.take().unwrap());
+    let mut p = Proc(Some(child));
+    let deadline = Instant::now() + Duration::from_secs(400);
+    while p.0.as_mut().unwrap().try_wait().unwrap().is_none() {
+        assert!(Instant::now() < deadline, "the lockstep run did not end in time");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let _ = p.0.take().unwrap().wait();
+    let log = err_t.join().unwrap();
+    let stdout = out_t.join().unwrap();
+    let summary: Value = serde_json::from_str(stdout.trim())
+        .unwrap_or_else(|e| panic!("summary is not JSON ({e}): {stdout}\n--- daemon log ---\n{log}"));
+    Run {
+        summary,
+        statuses: Vec::new(),
+        log,
+    }
 }
 
 /// Every message of a recording on `topic`, as JSON.

@@ -90,7 +90,7 @@ struct SocketCanHalf(Arc<CanSocket>);
 impl CanReader for SocketCanHalf {
     fn read(&mut self, out: &mut dyn FnMut(CanFrame)) -> io::Result<usize> {
         match self.0.read_frame() {
-            Ok(f) => Ok(from_socketcan(&f).map(|f| out(f)).map_or(0, |_| 1)),
+            Ok(f) => Ok(from_socketcan(&f).map(out).map_or(0, |_| 1)),
             Err(e)
                 if matches!(
                     e.kind(),
