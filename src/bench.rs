@@ -76,6 +76,12 @@ pub fn bench_loop(args: &crate::cli::BenchLoopArgs) -> Result<LoopBench, DaemonE
         phase: PhaseTracker::new(0.05, 1000, 0, 2.0),
         max_ticks: Some(ticks),
         stay_after_done: true,
+        supervisor: crate::safety::Supervisor::for_program(
+            crate::safety::SafetySection::default(),
+            &VivoProgram::hold(30.0, 0.05, 0),
+            2.0,
+        ),
+        stay_after_fault: true,
     };
     let (status_in, _status_out) = triple_buffer::triple_buffer(&LoopStatus::default());
     let (_tx, rx) = crossbeam_channel::bounded::<LoopCommand>(1);

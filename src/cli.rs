@@ -1,4 +1,4 @@
-//! The command line (clap): `run`, `bench loop`, `check`.
+//! The command line (clap): `run`, `bench loop`, `faults`, `check`.
 
 use crate::config::ClockMode;
 use clap::{Args, Parser, Subcommand};
@@ -25,6 +25,13 @@ pub enum Command {
     /// The rig emulator: the simulated rig behind the real wire protocols
     /// (cannelloni drive node, DAQ board and tracker bridge on ptys).
     Emulate(EmulateArgs),
+    /// List the faults the simulated rig can inject, or print the whole
+    /// fault matrix (`docs/faults.md`).
+    Faults {
+        /// Print the fault matrix as Markdown (the content of docs/faults.md).
+        #[arg(long)]
+        markdown: bool,
+    },
     /// Check a config and its profile without running anything.
     Check {
         /// Config file.
@@ -80,6 +87,10 @@ pub struct RunArgs {
     /// Noise seed of the simulated rig, overriding `rig.seed`.
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Inject a fault into the simulated rig: KIND@SECONDS[+DURATION][*MAGNITUDE]
+    /// (repeatable; `kneerig faults` lists the kinds).
+    #[arg(long, value_name = "KIND@SECONDS", value_parser = sim_backend::FaultSpec::parse)]
+    pub inject: Vec<sim_backend::FaultSpec>,
 }
 
 /// `kneerig emulate`

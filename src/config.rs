@@ -296,6 +296,8 @@ pub struct Config {
     pub sim: RigParams,
     /// `[hardware]`: the physical rig's links (hardware backend, emulator).
     pub hardware: crate::hardware::config::HardwareSection,
+    /// `[safety]`: the supervisor's limits, deadlines and reactions.
+    pub safety: crate::safety::SafetySection,
 }
 
 /// A configuration with where it came from.
@@ -408,6 +410,26 @@ impl LoadedConfig {
         }
         if let Err((key, value, reason)) = c.hardware.validate() {
             return Err(self.invalid(&key, value, reason));
+        }
+        if let Err((key, value, reason)) = c.safety.validate() {
+            return Err(self.invalid(&key, value, reason));
+        }
+        if c.safety.quad_max_n <= lim.quad_max_n {
+            return Err(self.invalid(
+                "safety.quad_max_n",
+                c.safety.quad_max_n,
+                format!(
+                    "must exceed limits.quad_max_n = {} (the highest setpoint accepted)",
+                    lim.quad_max_n
+                ),
+            ));
+        }
+        if !c.sim.faults.is_empty() && c.rig.backend != BackendKind::Sim {
+            return Err(self.invalid(
+                "sim.faults",
+                format!("{} faults", c.sim.faults.len()),
+                "fault injection needs rig.backend = \"sim\"",
+            ));
         }
         Ok(())
     }

@@ -74,6 +74,73 @@ pub struct RunOverrides {
     pub data_dir: Option<PathBuf>,
     /// Noise seed.
     pub seed: Option<u64>,
+    /// Faults to inject into the simulated rig (`--inject`), on top of the
+    /// config's `[[sim.faults]]`.
+    pub inject: Vec<sim_backend::FaultSpec>,
+}
+
+/// One fault of a run, as the summary lists it: an injected fault matched
+/// with the first detection at or after its start, or a detection nothing
+/// injected.
+#[derive(Debug, Clone, Serialize)]
+pub struct FaultSummary {
+    /// The injected fault's kind, or the detected cause when nothing was
+    /// injected.
+    pub kind: String,
+    /// When it was injected (s), if it was.
+    pub injected_at_s: Option<f64>,
+    /// When the supervisor detected it (s), if it did.
+    pub detected_at_s: Option<f64>,
+    /// The cause the supervisor saw.
+    pub cause: Option<&'static str>,
+    /// The reaction (`ramp_down`, `disable`).
+    pub reaction: Option<&'static str>,
+    /// When the rig was safe: force at the hold, or the drive confirmed
+    /// disabled (s).
+    pub safe_at_s: Option<f64>,
+    /// The supervisor's final state.
+    pub state: &'static str,
+}
+
+/// Pair injected faults with the supervisor's detections.
+pub fn fault_summaries(report: &LoopReport) -> Vec<FaultSummary> {
+    let s = |us: u64| us as f64 * 1e-6;
+    let state = report.supervisor_state.name();
+    let mut used = vec![false; report.faults.len()];
+    let mut out = Vec::new();
+    for inj in &report.injected {
+        let start = inj.start_us();
+        let hit = report
+            .faults
+            .iter()
+            .enumerate()
+            .find(|(i, f)| !used[*i] && f.detected_at_us >= start);
+        if let Some((i, _)) = hit {
+            used[i] = true;
+        }
+        let f = hit.map(|(_, f)| f);
+        out.push(FaultSummary {
+            kind: inj.kind.name().to_string(),
+            injected_at_s: Some(inj.at_s),
+            detected_at_s: f.map(|f| s(f.detected_at_us)),
+            cause: f.map(|f| f.cause.name()),
+            reaction: f.map(|f| f.reaction.name()),
+            safe_at_s: f.and_then(|f| f.safe_at_us).map(s),
+            state,
+        });
+    }
+    for (f, _) in report.faults.iter().zip(&used).filter(|(_, u)| !**u) {
+        out.push(FaultSummary {
+            kind: f.cause.name().to_string(),
+            injected_at_s: None,
+            detected_at_s: Some(s(f.detected_at_us)),
+            cause: Some(f.cause.name()),
+            reaction: Some(f.reaction.name()),
+            safe_at_s: f.safe_at_us.map(s),
+            state,
+        });
+    }
+    out
 }
 
 /// The summary of a run (the `--json` output).
@@ -117,25 +184,37 @@ pub struct RunSummary {
     pub error: Option<String>,
     /// Link statistics at the end (hardware backend).
     pub link: Option<crate::backend::LinkStats>,
+    /// The safety supervisor's final state.
+    pub supervisor_state: &'static str,
+    /// Every fault of the run: injected, detected, reacted to.
+    pub faults: Vec<FaultSummary>,
 }
 
-/// A backend per the config.
+/// A backend per the config, with `inject` added to the simulated rig's
+/// faults.
 pub fn make_backend(
     cfg: &LoadedConfig,
     profile: &LoadedProfile,
     seed: u64,
+    inject: &[sim_backend::FaultSpec],
 ) -> Result<Box<dyn RigBackend>, DaemonError> {
     match cfg.config.rig.backend {
         BackendKind::Sim => {
-            let b = SimBackend::new(cfg.config.sim.clone(), profile.profile.vivo, seed).map_err(|source| {
-                DaemonError::SimParams {
-                    file: cfg.path.clone(),
-                    source,
-                }
+            let mut params = cfg.config.sim.clone();
+            params.faults.extend_from_slice(inject);
+            let b = SimBackend::new(params, profile.profile.vivo, seed).map_err(|source| DaemonError::SimParams {
+                file: cfg.path.clone(),
+                source,
             })?;
             Ok(Box::new(b))
         }
         BackendKind::Hardware => {
+            if !inject.is_empty() {
+                return Err(DaemonError::Unsupported(format!(
+                    "{}: --inject needs the simulated rig (rig.backend = \"sim\")",
+                    cfg.path.display()
+                )));
+            }
             let b =
                 crate::hardware::backend::HardwareBackend::connect(&cfg.config.hardware, cfg.config.loop_.period_us)
                     .map_err(|source| DaemonError::Hardware {
@@ -246,7 +325,7 @@ pub fn prepare(
             cfg.path.display()
         )));
     }
-    let backend = make_backend(cfg, profile, seed)?;
+    let backend = make_backend(cfg, profile, seed, &overrides.inject)?;
     let info = backend.info();
     if clock == ClockMode::Lockstep && !info.lockstep {
         return Err(DaemonError::Unsupported(format!(
@@ -290,6 +369,8 @@ pub fn prepare(
         ),
         max_ticks: None,
         stay_after_done: false,
+        supervisor: crate::safety::Supervisor::for_program(c.safety, vivo, c.loop_.late_step_factor),
+        stay_after_fault: false,
     };
     let info = Arc::new(StaticStatus {
         backend: info.name,
@@ -347,6 +428,8 @@ pub fn summarize(
         recording: Some(rec.path),
         error: report.error.as_ref().map(|e| e.to_string()),
         link: report.link,
+        supervisor_state: report.supervisor_state.name(),
+        faults: fault_summaries(report),
     })
 }
 

@@ -10,6 +10,7 @@
 //! [`control`] (PID, phase lock, sequencer, the real-time loop), [`rt`]
 //! (scheduling, clocks, latency), [`hardware`] (the physical rig's links
 //! and the rig emulator), [`record`] and [`recorder`] (MCAP),
+//! [`safety`] (the supervisor: limits, watchdogs, reactions),
 //! [`status`] and [`http`] (the API), [`daemon`] (wiring), [`bench`], and
 //! [`cli`].
 
@@ -31,5 +32,6 @@ pub mod record;
 pub mod recorder;
 pub mod rt;
 pub mod runs;
+pub mod safety;
 pub mod serve;
 pub mod status;

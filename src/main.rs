@@ -34,6 +34,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 http: args.http,
                 data_dir: args.data_dir,
                 seed: args.seed,
+                inject: args.inject,
             };
             let summary = daemon::run(cfg, overrides).context("run failed")?;
             if args.json {
@@ -52,6 +53,18 @@ fn real_main() -> anyhow::Result<ExitCode> {
                     "VIVO steps {} (missing {}, late {})",
                     summary.vivo_steps, summary.vivo_missing_steps, summary.vivo_late_steps
                 );
+                println!("supervisor: {}", summary.supervisor_state);
+                for f in &summary.faults {
+                    println!(
+                        "fault {}: injected {:?} s, detected {:?} s ({}), reaction {}, safe {:?} s",
+                        f.kind,
+                        f.injected_at_s,
+                        f.detected_at_s,
+                        f.cause.unwrap_or("-"),
+                        f.reaction.unwrap_or("-"),
+                        f.safe_at_s
+                    );
+                }
                 if let Some(p) = &summary.recording {
                     println!(
                         "recording: {} ({} messages, {} dropped)",
@@ -63,6 +76,10 @@ fn real_main() -> anyhow::Result<ExitCode> {
             }
             Ok(if summary.error.is_some() {
                 ExitCode::from(1)
+            } else if summary.supervisor_state == "faulted" || summary.supervisor_state == "estopped" {
+                // The run ended on a fault: its recording and summary are
+                // complete, but a script must not take it for a clean run.
+                ExitCode::from(3)
             } else {
                 ExitCode::SUCCESS
             })
@@ -169,6 +186,19 @@ fn real_main() -> anyhow::Result<ExitCode> {
         }
         Command::Emulate(args) => {
             kneerig::hardware::emulator::run_cli(&args)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Faults { markdown } => {
+            if markdown {
+                print!(
+                    "{}",
+                    kneerig::safety::matrix::markdown(&kneerig::safety::SafetySection::default())
+                );
+            } else {
+                for k in sim_backend::FaultKind::ALL {
+                    println!("{:<18} {}", k.name(), k.description());
+                }
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Check { config } => {

@@ -4,6 +4,7 @@
 
 use crate::backend::{RigEvent, Truth};
 use crate::control::sequencer::RunState;
+use crate::safety::{SupervisorRecord, SupervisorState};
 use serde::Serialize;
 
 /// One control tick.
@@ -73,6 +74,8 @@ pub enum EventKind {
     Overrun,
     /// The loop stopped.
     LoopStopped,
+    /// A fault was injected into the simulated rig (`value` = start, s).
+    FaultInjected,
 }
 
 impl EventKind {
@@ -137,7 +140,19 @@ pub enum Record {
     Timing(TimingRecord),
     /// Model-only truths (simulated backend).
     Truth(Truth),
+    /// A supervisor state transition.
+    Supervisor(SupervisorRecord),
 }
+
+/// Names of the supervisor's states, in schema order.
+pub const SUPERVISOR_STATES: [&str; 6] = [
+    SupervisorState::Idle.name_const(),
+    SupervisorState::Armed.name_const(),
+    SupervisorState::Running.name_const(),
+    SupervisorState::Holding.name_const(),
+    SupervisorState::Faulted.name_const(),
+    SupervisorState::Estopped.name_const(),
+];
 
 /// Every channel of a recording: topic and JSON schema name.
 pub const CHANNELS: &[(&str, &str)] = &[
@@ -160,6 +175,8 @@ pub const CHANNELS: &[(&str, &str)] = &[
     ("/kinematics/tibiofemoral", "kneerig.JointKinematics"),
     ("/kinematics/patellofemoral", "kneerig.JointKinematics"),
     ("/kinematics/lowest_points", "kneerig.LowestPoints"),
+    // Supervisor state transitions, with their causes.
+    ("/supervisor", "kneerig.SupervisorTransition"),
 ];
 
 /// Index of `/tf` in [`CHANNELS`].
@@ -172,6 +189,8 @@ pub const CH_TF_KIN: usize = 15;
 pub const CH_PF_KIN: usize = 16;
 /// Index of `/kinematics/lowest_points`.
 pub const CH_LOWEST: usize = 17;
+/// Index of `/supervisor`.
+pub const CH_SUPERVISOR: usize = 18;
 
 impl Record {
     /// Index into [`CHANNELS`] and the record's rig time (µs).
@@ -190,6 +209,7 @@ impl Record {
             Record::Event(e) => (10, e.t_us),
             Record::Timing(t) => (11, t.t_us),
             Record::Truth(t) => (12, t.t_us),
+            Record::Supervisor(s) => (CH_SUPERVISOR, s.t_us),
         }
     }
 
@@ -210,6 +230,7 @@ impl Record {
             Record::Event(e) => serde_json::to_writer(buf, e),
             Record::Timing(t) => serde_json::to_writer(buf, t),
             Record::Truth(t) => serde_json::to_writer(buf, t),
+            Record::Supervisor(s) => serde_json::to_writer(buf, s),
         }
     }
 }
@@ -243,7 +264,8 @@ pub fn json_schema(name: &str) -> serde_json::Value {
         ("si_mm", num.clone()),
     ]);
     let body = json!({"type": "string", "enum": ["femur", "tibia", "patella"]});
-    let state = json!({"type": "string", "enum": ["preload", "running", "unloading", "done", "manual", "stopped", "error", "estopped"]});
+    let state = json!({"type": "string", "enum": RunState::ALL.map(|s| s.name())});
+    let sup_state = json!({"type": "string", "enum": SUPERVISOR_STATES});
     let mut schema = match name {
         "kneerig.QuadLoadSample" => obj(&[("seq", int.clone()), ("t_us", int.clone()), ("force_n", num.clone())]),
         "kneerig.PfLoadSample" => obj(&[
@@ -321,6 +343,20 @@ pub fn json_schema(name: &str) -> serde_json::Value {
             ("kind", json!({"type": "string"})),
             ("state", state),
             ("value", num.clone()),
+        ]),
+        "kneerig.SupervisorTransition" => obj(&[
+            ("t_us", int.clone()),
+            ("from", sup_state.clone()),
+            ("to", sup_state),
+            (
+                "cause",
+                json!({"type": "string", "description": "a fault cause (see docs/faults.md) or run_started, vivo_started, run_ended, stopped, hold_complete, reset, reset_refused"}),
+            ),
+            (
+                "reaction",
+                json!({"type": "string", "enum": ["none", "ramp_down", "disable"]}),
+            ),
+            ("value", json!({"type": ["number", "null"]})),
         ]),
         "kneerig.LoopTiming" => obj(&[
             ("t_us", int.clone()),

@@ -263,6 +263,9 @@ pub fn start(path: &Path, meta: RunMetadata, opts: RecorderOptions) -> Result<(R
                     if let Record::Event(e) = &r {
                         log_event(e);
                     }
+                    if let Record::Supervisor(t) = &r {
+                        log_transition(t);
+                    }
                     match r.write_json(&mut buf) {
                         Ok(()) => out.write(&mut w, ch, t_us, &buf),
                         Err(e) => out.fail(mcap::McapError::Io(std::io::Error::other(e))),
@@ -366,6 +369,33 @@ impl Out {
             tracing::error!(error = %e, "recording write failed; later records may be lost");
             self.first_error = Some(e);
         }
+    }
+}
+
+/// Supervisor transitions reach the log here too.
+fn log_transition(t: &crate::safety::SupervisorRecord) {
+    let t_s = t.t_us as f64 * 1e-6;
+    let (from, to, reaction) = (t.from.name(), t.to.name(), t.reaction.name());
+    if t.to.latched() || t.cause == "reset_refused" {
+        tracing::warn!(
+            rig_time_s = t_s,
+            from,
+            to,
+            cause = t.cause,
+            reaction,
+            value = t.value,
+            "supervisor"
+        );
+    } else {
+        tracing::info!(
+            rig_time_s = t_s,
+            from,
+            to,
+            cause = t.cause,
+            reaction,
+            value = t.value,
+            "supervisor"
+        );
     }
 }
 

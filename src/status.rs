@@ -57,6 +57,8 @@ pub struct LoopStatus {
     pub records_dropped: u64,
     /// Link statistics of a hardware backend.
     pub link: Option<crate::backend::LinkStats>,
+    /// The safety supervisor.
+    pub supervisor: crate::safety::SupervisorStatus,
 }
 
 /// Facts fixed when the daemon starts.

@@ -15,6 +15,7 @@ use kneerig::control::sequencer::{RunState, Sequencer};
 use kneerig::profile::QuadProfile;
 use kneerig::recorder::{self, RunMetadata};
 use kneerig::rt::RtRequest;
+use kneerig::safety::{SafetySection, Supervisor, SupervisorSetup};
 use kneerig::status::LoopStatus;
 use sim_backend::{RigParams, VivoProgram};
 use std::sync::atomic::AtomicBool;
@@ -86,6 +87,19 @@ fn missing_and_late_steps_are_detected_and_recorded() {
         phase: PhaseTracker::new(program.frequency_hz, program.steps_per_cycle, program.cycles, 2.0),
         max_ticks: Some(60_000),
         stay_after_done: false,
+        // This test is about the phase lock itself: the supervisor lets the
+        // dropped steps and the stall pass (tests/safety_*.rs fault them).
+        supervisor: Supervisor::new(
+            SafetySection {
+                max_missing_steps: 10,
+                ..Default::default()
+            },
+            SupervisorSetup {
+                flexion_range_deg: program.flexion_range_deg(),
+                step_deadline_us: 10_000_000,
+            },
+        ),
+        stay_after_fault: false,
     };
     let io = LoopIo {
         sink,

@@ -10,6 +10,7 @@
 pub mod chain;
 pub mod delay;
 pub mod drive;
+pub mod faults;
 pub mod knee;
 pub mod noise;
 pub mod params;
@@ -17,6 +18,7 @@ pub mod rig;
 pub mod sensors;
 pub mod vivo;
 
+pub use faults::{FaultKind, FaultSpec};
 pub use params::{ParamError, RigParams};
 pub use rig::{SimRig, SimSamples};
 pub use vivo::{VivoProgram, VivoProgramKind};

@@ -4,6 +4,7 @@
 
 use crate::chain::ChainParams;
 use crate::drive::DriveParams;
+use crate::faults::FaultSpec;
 use crate::knee::reduced::ReducedKneeParams;
 use crate::sensors::{LoadCellParams, TrackerParams};
 use serde::{Deserialize, Serialize};
@@ -75,6 +76,8 @@ pub struct RigParams {
     pub knee_model: KneeKind,
     /// Parameters of the reduced knee.
     pub reduced_knee: ReducedKneeParams,
+    /// Faults to inject (`[[sim.faults]]`), see [`crate::faults`].
+    pub faults: Vec<FaultSpec>,
 }
 
 impl Default for RigParams {
@@ -102,6 +105,7 @@ impl Default for RigParams {
             tracker: TrackerParams::default(),
             knee_model: KneeKind::default(),
             reduced_knee: ReducedKneeParams::default(),
+            faults: Vec::new(),
         }
     }
 }
@@ -139,6 +143,15 @@ impl RigParams {
                 rate.is_finite() && rate > 0.0 && rate <= 100_000.0,
                 "must be 0–100 kHz",
             )?;
+        }
+        ParamError::require(
+            "sim.faults",
+            self.faults.len() as f64,
+            self.faults.len() <= crate::faults::MAX_FAULTS,
+            "at most 32 faults",
+        )?;
+        for f in &self.faults {
+            f.validate()?;
         }
         self.drive.validate(dt as f64 * 1e-6)?;
         self.chain.validate()?;

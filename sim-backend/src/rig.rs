@@ -9,6 +9,7 @@
 use crate::chain::ChainParams;
 use crate::delay::DelayLine;
 use crate::drive::{self, DriveState};
+use crate::faults::{FaultInjector, FaultKind, FaultSpec};
 use crate::knee::reduced::ReducedKnee;
 use crate::knee::{KneeModel, KneeOutputs};
 use crate::noise::{Gaussian, stream};
@@ -16,8 +17,8 @@ use crate::params::{KneeKind, ParamError, RigParams};
 use crate::sensors::{LoadCell, LoadCellParams, TrackedBody};
 use crate::vivo::{VivoProgram, VivoRunner};
 use firmware_protocol::{
-    ActuatorCommand, DriveFeedback, JointCoords, PfLoadSample, Pose, QuadLoadSample, RigidBody, TrackerFrame,
-    VivoState, VivoStep, Wrench,
+    ActuatorCommand, DeviceFault, DriveFeedback, FaultSource, JointCoords, PfLoadSample, Pose, QuadLoadSample,
+    RigidBody, TrackerFrame, VivoState, VivoStep, Wrench, statusword,
 };
 use nalgebra::Isometry3;
 
@@ -118,7 +119,23 @@ pub struct SimRig {
     vivo_clock: SampleClock,
     seq: u32,
     latest: SimSamples,
+    faults: FaultInjector,
+    /// An EMCY the drive raised, not yet collected.
+    pending_fault: Option<DeviceFault>,
+    /// The reading a stuck quadriceps cell repeats, once it has stuck.
+    stuck_quad_n: Option<f32>,
+    /// Since when every link has been quiet (µs).
+    link_down_since: Option<u64>,
+    /// Whether the drive is in fault (power stage held off).
+    drive_fault: bool,
 }
+
+/// How long a slipping strap clamp takes to slip by the fault's magnitude (µs).
+pub const STRAP_SLIP_US: u64 = 100_000;
+
+/// How long the drive's heartbeat guarding waits without commands before it
+/// disables itself (µs).
+pub const DRIVE_GUARD_US: u64 = 20_000;
 
 impl std::fmt::Debug for SimRig {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -186,6 +203,11 @@ impl SimRig {
             vivo_clock: SampleClock::new(params.vivo_state_rate_hz),
             seq: 0,
             latest: SimSamples::default(),
+            faults: FaultInjector::new(&params.faults),
+            pending_fault: None,
+            stuck_quad_n: None,
+            link_down_since: None,
+            drive_fault: false,
             knee,
             p: params,
         })
@@ -227,6 +249,22 @@ impl SimRig {
         self.vivo.stall(dt_us);
     }
 
+    /// Inject a fault (see [`crate::faults`]); refused when the rig holds
+    /// its maximum.
+    pub fn inject(&mut self, spec: FaultSpec) -> Result<(), &'static str> {
+        self.faults.push(spec)
+    }
+
+    /// The faults the rig holds.
+    pub fn faults(&self) -> &[FaultSpec] {
+        self.faults.specs()
+    }
+
+    /// The EMCY the drive raised since the last call, if any.
+    pub fn take_device_fault(&mut self) -> Option<DeviceFault> {
+        self.pending_fault.take()
+    }
+
     /// Latest sample of each device.
     pub fn latest(&self) -> &SimSamples {
         &self.latest
@@ -249,26 +287,65 @@ impl SimRig {
         while self.t_us + dt_us <= t_us {
             self.substep(dt_us, out);
         }
+        let fault_bit = if self.drive_fault { statusword::FAULT } else { 0 };
         let fb = DriveFeedback {
             t_us: self.t_us,
             position_mm: self.drive.position_mm(&self.p.drive) as f32,
             velocity_mm_s: self.drive.velocity_mm_s(&self.p.drive) as f32,
             torque_nm: self.drive.torque_nm as f32,
-            statusword: self.drive.statusword(),
+            statusword: self.drive.statusword() | fault_bit,
         };
         self.latest.drive = fb;
-        out(SimMessage::Drive(fb));
+        if self.link_down_since.is_none() {
+            out(SimMessage::Drive(fb));
+        }
+    }
+
+    /// One-shot and continuous effects of the injected faults at `now`,
+    /// before the physics step.
+    fn apply_faults(&mut self, now: u64, dt_us: u64) {
+        while let Some(s) = self.faults.take_starting(now) {
+            if s.kind == FaultKind::DriveFault {
+                self.pending_fault = Some(DeviceFault {
+                    t_us: now,
+                    source: FaultSource::Drive,
+                    code: 0x2310,
+                    register: 0x03,
+                });
+            }
+        }
+        self.drive_fault = self.faults.active(FaultKind::DriveFault, now).is_some();
+        if self.drive_fault {
+            self.drive.enabled = false;
+        }
+        if self.faults.active(FaultKind::LinkLoss, now).is_some() {
+            let since = *self.link_down_since.get_or_insert(now);
+            if now.saturating_sub(since) >= DRIVE_GUARD_US {
+                self.drive.enabled = false;
+            }
+        } else {
+            self.link_down_since = None;
+        }
+        if self.faults.active(FaultKind::VivoStall, now).is_some() {
+            self.vivo.stall(dt_us);
+        }
     }
 
     fn substep(&mut self, dt_us: u64, out: &mut dyn FnMut(SimMessage)) {
         let dt = dt_us as f64 * 1e-6;
         let now = self.t_us;
-        if let Some(on) = self.enables.pop_due(now) {
+        let link_down = self.link_down_since.is_some();
+        if let Some(on) = self.enables.pop_due(now)
+            && !link_down
+        {
             self.drive.enabled = on;
         }
-        if let Some(v) = self.commands.pop_due(now) {
+        if let Some(v) = self.commands.pop_due(now)
+            && !link_down
+        {
             self.velocity_cmd_mm_s = v as f64;
         }
+        self.apply_faults(now, dt_us);
         if now >= self.knee_due_us {
             let kdt = self.p.knee_dt_us as f64 * 1e-6;
             let targets = self.vivo.program().targets(self.vivo.phase(now));
@@ -279,9 +356,17 @@ impl SimRig {
         }
         let chain: &ChainParams = &self.p.chain;
         let x = self.drive.position_mm(&self.p.drive);
-        self.stretch_mm = x + self.path_mm - self.taut_path_mm;
+        // A clamp slips by the fault's magnitude over STRAP_SLIP_US.
+        let slip_mm = self.faults.active(FaultKind::StrapSlack, now).map_or(0.0, |s| {
+            s.magnitude() * (now.saturating_sub(s.start_us()) as f64 / STRAP_SLIP_US as f64).min(1.0)
+        });
+        self.stretch_mm = x + self.path_mm - self.taut_path_mm - slip_mm;
         let rate = self.drive.velocity_mm_s(&self.p.drive) + self.path_rate_mm_s;
-        self.tension_n = chain.tension_n(self.stretch_mm, rate);
+        self.tension_n = if self.faults.active(FaultKind::StrapBreak, now).is_some() {
+            0.0
+        } else {
+            chain.tension_n(self.stretch_mm, rate)
+        };
         drive::step(
             &self.p.drive,
             &mut self.drive,
@@ -292,30 +377,57 @@ impl SimRig {
 
         let k = *self.knee.outputs();
         self.quad_cell.update(self.tension_n, dt);
-        for (c, v) in self.pf_cells.iter_mut().zip(k.pf_force_n) {
+        let mut pf = k.pf_force_n;
+        if let Some(s) = self.faults.active(FaultKind::PfOverload, now) {
+            pf[1] += s.magnitude();
+        }
+        for (c, v) in self.pf_cells.iter_mut().zip(pf) {
             c.update(v, dt);
         }
         for (c, v) in self.tibial_cells.iter_mut().zip(k.tibial_load) {
             c.update(v, dt);
         }
         self.t_us += dt_us;
-        self.emit(out);
+        let link_down = self.link_down_since.is_some();
+        self.emit(&mut |m| {
+            if !link_down {
+                out(m)
+            }
+        });
     }
 
     fn emit(&mut self, out: &mut dyn FnMut(SimMessage)) {
         let t = self.t_us;
+        let since = |s: &FaultSpec| t.saturating_sub(s.start_us()) as f64 * 1e-6;
         if let Some(step) = self.vivo.poll_step(t) {
             self.latest.step = Some(step);
             out(SimMessage::Step(step));
         }
         while self.daq_clock.due(t) {
             self.seq = self.seq.wrapping_add(1);
+            let mut force_n = self.quad_cell.sample() as f32;
+            if self.faults.active(FaultKind::QuadStuck, t).is_some() {
+                force_n = *self.stuck_quad_n.get_or_insert(force_n);
+            } else {
+                self.stuck_quad_n = None;
+            }
+            if let Some(s) = self.faults.active(FaultKind::QuadSpike, t)
+                && t.saturating_sub(s.start_us()) % 100_000 < 1000
+            {
+                force_n += s.magnitude() as f32;
+            }
+            if self.faults.active(FaultKind::QuadNan, t).is_some() {
+                force_n = f32::NAN;
+            }
             let quad = QuadLoadSample {
                 seq: self.seq,
                 t_us: t,
-                force_n: self.quad_cell.sample() as f32,
+                force_n,
             };
-            let [ml, ap, si] = self.pf_cells.each_mut().map(|c| c.sample() as f32);
+            let [ml, mut ap, si] = self.pf_cells.each_mut().map(|c| c.sample() as f32);
+            if let Some(s) = self.faults.active(FaultKind::PfDrift, t) {
+                ap += (s.magnitude() * since(s)) as f32;
+            }
             let pf = PfLoadSample {
                 seq: self.seq,
                 t_us: t,
@@ -325,12 +437,19 @@ impl SimRig {
             };
             self.latest.quad = quad;
             self.latest.pf = pf;
-            out(SimMessage::Quad(quad));
-            out(SimMessage::Pf(pf));
+            if self.faults.active(FaultKind::QuadDropout, t).is_none() {
+                out(SimMessage::Quad(quad));
+            }
+            if self.faults.active(FaultKind::PfDropout, t).is_none() {
+                out(SimMessage::Pf(pf));
+            }
         }
         while self.vivo_clock.due(t) {
             let [fx, fy, fz, mx, my, mz] = self.tibial_cells.each_mut().map(|c| c.sample() as f32);
-            let k = self.knee.outputs().tf_kinematics.map(|v| v as f32);
+            let mut k = self.knee.outputs().tf_kinematics.map(|v| v as f32);
+            if let Some(s) = self.faults.active(FaultKind::FlexionDrift, t) {
+                k[0] += (s.magnitude() * since(s)) as f32;
+            }
             let state = VivoState {
                 seq: self.vivo_clock.k as u32,
                 t_us: t,
@@ -357,19 +476,24 @@ impl SimRig {
         while self.tracker_clock.due(t) {
             let frame = self.tracker_clock.k as u32;
             let poses = self.knee.outputs().poses;
+            let occluded = self.faults.active(FaultKind::TrackerOcclusion, t).is_some();
+            let dropout = self.faults.active(FaultKind::TrackerDropout, t).is_some();
             for body in RigidBody::ALL {
                 let i = body.index();
                 let (m, rms) = self.tracker[i].measure(&poses[i]);
+                let hidden = occluded && body == RigidBody::Patella;
                 let f = TrackerFrame {
                     frame,
                     t_us: t,
                     body,
-                    visible: true,
-                    pose: pose_of(&m),
-                    rms_mm: rms as f32,
+                    visible: !hidden,
+                    pose: if hidden { Pose::default() } else { pose_of(&m) },
+                    rms_mm: if hidden { 0.0 } else { rms as f32 },
                 };
                 self.latest.tracker[i] = f;
-                out(SimMessage::Tracker(f));
+                if !dropout {
+                    out(SimMessage::Tracker(f));
+                }
             }
         }
     }

@@ -119,6 +119,21 @@ pub trait RigBackend: Send {
         None
     }
 
+    /// Inject a fault (simulated backends only).
+    fn inject_fault(&mut self, spec: &sim_backend::FaultSpec) -> Result<(), BackendError> {
+        let _ = spec;
+        Err(BackendError::Unsupported {
+            backend: self.info().name,
+            what: "fault injection",
+        })
+    }
+
+    /// The faults injected so far (simulated backends); called once a run
+    /// has ended, so it may allocate.
+    fn injected_faults(&self) -> Vec<sim_backend::FaultSpec> {
+        Vec::new()
+    }
+
     /// Stop the rig's devices (drive disabled, streams stopped).
     fn shutdown(&mut self) -> Result<(), BackendError> {
         self.set_enabled(false)

@@ -5,7 +5,7 @@
 use super::{BackendError, BackendInfo, RigBackend, RigEvent, Truth};
 use firmware_protocol::ActuatorCommand;
 use sim_backend::rig::SimMessage;
-use sim_backend::{ParamError, RigParams, SimRig, VivoProgram};
+use sim_backend::{FaultSpec, ParamError, RigParams, SimRig, VivoProgram};
 
 /// The simulated backend.
 #[derive(Debug)]
@@ -55,7 +55,21 @@ impl RigBackend for SimBackend {
 
     fn sync(&mut self, t_us: u64, sink: &mut dyn FnMut(RigEvent)) -> Result<(), BackendError> {
         self.rig.advance_to(t_us, &mut |m| sink(m.into()));
+        if let Some(f) = self.rig.take_device_fault() {
+            sink(RigEvent::Fault(f));
+        }
         Ok(())
+    }
+
+    fn inject_fault(&mut self, spec: &FaultSpec) -> Result<(), BackendError> {
+        self.rig.inject(*spec).map_err(|reason| BackendError::Link {
+            device: "sim",
+            reason: reason.to_string(),
+        })
+    }
+
+    fn injected_faults(&self) -> Vec<FaultSpec> {
+        self.rig.faults().to_vec()
     }
 
     fn command(&mut self, cmd: &ActuatorCommand) -> Result<(), BackendError> {

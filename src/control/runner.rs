@@ -16,8 +16,10 @@ use crate::recorder::RecordSink;
 use crate::rt::clock::{TickClock, monotonic_ns};
 use crate::rt::histogram::LatencyHistogram;
 use crate::rt::{self, RtReport, RtRequest};
+use crate::safety::{Action, FaultLogEntry, Supervisor, SupervisorState, TickInput};
 use crate::status::LoopStatus;
 use firmware_protocol::{ActuatorCommand, statusword};
+use sim_backend::FaultSpec;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, OnceLock};
 use std::thread::JoinHandle;
@@ -36,6 +38,11 @@ pub enum LoopCommand {
     Stop,
     /// E-stop: actuator off now, the run ends e-stopped.
     EStop,
+    /// Reset a latched fault (refused while its cause persists); the run
+    /// then ends.
+    ResetFaults,
+    /// Inject a fault into a simulated rig.
+    Inject(FaultSpec),
 }
 
 /// Everything that shapes the loop.
@@ -59,6 +66,12 @@ pub struct LoopSetup {
     pub max_ticks: Option<u64>,
     /// Keep ticking after the profile is done (a paced daemon stays up).
     pub stay_after_done: bool,
+    /// The safety supervisor.
+    pub supervisor: Supervisor,
+    /// Keep ticking after a fault, drive disabled, until a reset or a stop
+    /// (a paced daemon: the reset needs the supervisor to see the cause
+    /// clear).
+    pub stay_after_fault: bool,
 }
 
 /// The loop's ends of its channels.
@@ -107,6 +120,12 @@ pub struct LoopReport {
     pub latency_log: Option<Vec<u32>>,
     /// Link statistics at the end (hardware backend).
     pub link: Option<crate::backend::LinkStats>,
+    /// The supervisor's final state.
+    pub supervisor_state: SupervisorState,
+    /// The faults the supervisor detected.
+    pub faults: Vec<FaultLogEntry>,
+    /// The faults injected into a simulated rig.
+    pub injected: Vec<FaultSpec>,
 }
 
 /// Start the loop on its own thread.
@@ -155,6 +174,9 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
     };
     let mut seq = setup.sequencer;
     let mut phase = setup.phase;
+    let mut sup = setup.supervisor;
+    let mut last_sp = 0.0f64;
+    let mut reset_done = false;
     let pid_params = setup.pid;
     let mut pid = Pid::default();
     let mut tracking = TrackingStats::default();
@@ -213,13 +235,29 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
         let state_now = seq.state();
         let result = backend.sync(t_us, &mut |ev| {
             match ev {
-                RigEvent::Quad(s) => latest.quad_n = s.force_n as f64,
-                RigEvent::Pf(s) => latest.pf = [s.ml_n as f64, s.ap_n as f64, s.si_n as f64],
-                RigEvent::Vivo(s) => latest.flexion_deg = s.kinematics.flexion_deg as f64,
+                RigEvent::Quad(s) => {
+                    sup.on_quad(t_us, &s);
+                    // The PID only ever sees finite forces.
+                    if s.force_n.is_finite() {
+                        latest.quad_n = s.force_n as f64;
+                    }
+                }
+                RigEvent::Pf(s) => {
+                    sup.on_pf(t_us, &s);
+                    latest.pf = [s.ml_n as f64, s.ap_n as f64, s.si_n as f64];
+                }
+                RigEvent::Vivo(s) => {
+                    sup.on_vivo(t_us, &s);
+                    latest.flexion_deg = s.kinematics.flexion_deg as f64;
+                }
                 RigEvent::Step(s) => {
+                    sup.on_step(t_us);
                     let kind = match phase.on_step(&s) {
                         Some(StepEvent::Started) => Some((EventKind::VivoStarted, s.cycle as f64)),
-                        Some(StepEvent::Missing { count }) => Some((EventKind::StepsMissing, count as f64)),
+                        Some(StepEvent::Missing { count }) => {
+                            sup.on_steps_missing(count);
+                            Some((EventKind::StepsMissing, count as f64))
+                        }
                         Some(StepEvent::OutOfOrder) => Some((EventKind::StepOutOfOrder, s.step as f64)),
                         Some(StepEvent::Finished) => Some((EventKind::VivoFinished, s.cycle as f64)),
                         Some(StepEvent::Late) | None => None,
@@ -230,13 +268,20 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
                     }
                     return;
                 }
-                RigEvent::Fault(f) => event(sink, t_us, EventKind::DeviceFault, state_now, f.code as f64),
-                RigEvent::Drive(d) => drive_enabled = d.statusword & statusword::OPERATION_ENABLED != 0,
-                RigEvent::Tracker(_) => {}
+                RigEvent::Fault(f) => {
+                    sup.on_device_fault(&f);
+                    event(sink, t_us, EventKind::DeviceFault, state_now, f.code as f64)
+                }
+                RigEvent::Drive(d) => {
+                    sup.on_drive(t_us, &d);
+                    drive_enabled = d.statusword & statusword::OPERATION_ENABLED != 0
+                }
+                RigEvent::Tracker(f) => sup.on_tracker(t_us, &f),
             }
             sink.push(Record::Rig(ev));
         });
         if let Err(e) = result {
+            sup.on_backend_error();
             seq.stop(true);
             event(sink, t_us, EventKind::BackendError, seq.state(), 0.0);
             error = Some(e);
@@ -259,7 +304,18 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
                 }
                 LoopCommand::EStop => {
                     seq.estop();
+                    sup.estop(t_us);
                     event(sink, t_us, EventKind::EStop, seq.state(), 0.0);
+                }
+                LoopCommand::ResetFaults => {
+                    if sup.state().latched() && sup.reset(t_us).is_ok() {
+                        reset_done = true;
+                    }
+                }
+                LoopCommand::Inject(spec) => {
+                    if backend.inject_fault(&spec).is_ok() {
+                        event(sink, t_us, EventKind::FaultInjected, seq.state(), spec.at_s);
+                    }
                 }
             }
         }
@@ -269,8 +325,30 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
             event(sink, t_us, EventKind::StopRequested, seq.state(), 1.0);
         }
 
-        // 3. Setpoint, PID, actuator.
+        // 3. The supervisor: may the rig keep running?
+        let action = sup.tick(
+            t_us,
+            TickInput {
+                run_state: seq.state(),
+                setpoint_n: last_sp,
+                vivo_finished: phase.finished(),
+            },
+        );
+        match action {
+            Action::None => {}
+            Action::RampDown => {
+                let c = sup.config();
+                seq.hold(c.ramp_down_n_per_s, c.hold_n);
+            }
+            Action::Disable => seq.fault(),
+        }
+        while let Some(r) = sup.pop_record() {
+            sink.push(Record::Supervisor(r));
+        }
+
+        // 4. Setpoint, PID, actuator.
         let (sp, _) = seq.tick(&phase, t_us, dt);
+        last_sp = sp.force_n;
         let state = seq.state();
         if state != last_state {
             event(sink, t_us, EventKind::StateChanged, state, 0.0);
@@ -300,7 +378,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
             tracking.add(terms.error_n);
         }
 
-        // 4. Records and status.
+        // 5. Records and status.
         sink.push(Record::Control(ControlRecord {
             t_us,
             tick: tick.index,
@@ -345,6 +423,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
         let ending = match state {
             RunState::Stopped | RunState::Error | RunState::Estopped => true,
             RunState::Done => !setup.stay_after_done || stop_seen,
+            RunState::Faulted => !setup.stay_after_fault || stop_seen || reset_done,
             _ => false,
         };
         if ending {
@@ -376,6 +455,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
                 records_pushed: sink.pushed,
                 records_dropped: sink.dropped,
                 link: backend.link_stats(),
+                supervisor: sup.status(),
             };
             io.status.write(status);
         }
@@ -397,6 +477,10 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
     status.records_pushed = sink.pushed;
     status.records_dropped = sink.dropped;
     status.link = link;
+    status.supervisor = sup.status();
+    while let Some(r) = sup.pop_record() {
+        sink.push(Record::Supervisor(r));
+    }
     io.status.write(status);
     LoopReport {
         state: seq.state(),
@@ -412,5 +496,8 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
         rt,
         latency_log: io.latency_log.take(),
         link,
+        supervisor_state: sup.state(),
+        faults: sup.log().collect(),
+        injected: backend.injected_faults(),
     }
 }

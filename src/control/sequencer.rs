@@ -33,6 +33,10 @@ pub enum RunState {
     Error,
     /// Stopped by the e-stop; actuator disabled.
     Estopped,
+    /// A supervisor fault: the force ramps down to the safe hold.
+    Holding,
+    /// Stopped by a supervisor fault; actuator disabled.
+    Faulted,
 }
 
 impl RunState {
@@ -47,6 +51,8 @@ impl RunState {
             RunState::Stopped => "stopped",
             RunState::Error => "error",
             RunState::Estopped => "estopped",
+            RunState::Holding => "holding",
+            RunState::Faulted => "faulted",
         }
     }
 
@@ -54,7 +60,7 @@ impl RunState {
     pub fn actuator_enabled(self) -> bool {
         matches!(
             self,
-            RunState::Preload | RunState::Running | RunState::Unloading | RunState::Manual
+            RunState::Preload | RunState::Running | RunState::Unloading | RunState::Manual | RunState::Holding
         )
     }
 
@@ -62,9 +68,23 @@ impl RunState {
     pub fn is_terminal(self) -> bool {
         matches!(
             self,
-            RunState::Done | RunState::Stopped | RunState::Error | RunState::Estopped
+            RunState::Done | RunState::Stopped | RunState::Error | RunState::Estopped | RunState::Faulted
         )
     }
+
+    /// Every state, in schema order.
+    pub const ALL: [RunState; 10] = [
+        RunState::Preload,
+        RunState::Running,
+        RunState::Unloading,
+        RunState::Done,
+        RunState::Manual,
+        RunState::Stopped,
+        RunState::Error,
+        RunState::Estopped,
+        RunState::Holding,
+        RunState::Faulted,
+    ];
 }
 
 /// The setpoint of one tick.
@@ -87,6 +107,8 @@ pub struct Sequencer {
     state: RunState,
     setpoint: f64,
     manual_target: f64,
+    hold_rate_n_per_s: f64,
+    hold_n: f64,
 }
 
 impl Sequencer {
@@ -103,6 +125,8 @@ impl Sequencer {
             state,
             setpoint: 0.0,
             manual_target: 0.0,
+            hold_rate_n_per_s: ramp_n_per_s,
+            hold_n: 0.0,
         }
     }
 
@@ -126,10 +150,29 @@ impl Sequencer {
         }
     }
 
-    /// Stop now: the actuator goes off at this tick.
+    /// Stop now: the actuator goes off at this tick. A backend error also
+    /// overrides a supervisor fault (the run ends in *error*).
     pub fn stop(&mut self, error: bool) {
-        if !self.state.is_terminal() {
+        if !self.state.is_terminal() || (error && self.state == RunState::Faulted) {
             self.state = if error { RunState::Error } else { RunState::Stopped };
+        }
+    }
+
+    /// A supervisor fault with a controlled reaction: ramp the setpoint down
+    /// at `rate_n_per_s` to `hold_n` (never up) and hold it there, actuator
+    /// on; ignored unless the actuator is on.
+    pub fn hold(&mut self, rate_n_per_s: f64, hold_n: f64) {
+        if self.state.actuator_enabled() && self.state != RunState::Holding {
+            self.hold_rate_n_per_s = rate_n_per_s;
+            self.hold_n = hold_n.min(self.setpoint);
+            self.state = RunState::Holding;
+        }
+    }
+
+    /// A supervisor fault that disables the actuator now.
+    pub fn fault(&mut self) {
+        if !self.state.is_terminal() {
+            self.state = RunState::Faulted;
         }
     }
 
@@ -175,7 +218,18 @@ impl Sequencer {
                     self.state = RunState::Done;
                 }
             }
-            RunState::Running | RunState::Done | RunState::Stopped | RunState::Error | RunState::Estopped => {}
+            RunState::Holding => {
+                let rate = self.ramp_n_per_s;
+                self.ramp_n_per_s = self.hold_rate_n_per_s;
+                sp.rate_n_per_s = self.ramp_toward(self.hold_n, dt_s).0;
+                self.ramp_n_per_s = rate;
+            }
+            RunState::Running
+            | RunState::Done
+            | RunState::Stopped
+            | RunState::Error
+            | RunState::Estopped
+            | RunState::Faulted => {}
         }
         if self.state == RunState::Running {
             if phase.finished() {

@@ -1,0 +1,243 @@
+//! One test per fault class on the simulated rig, lockstep, short profile
+//! (configs/sim-safety.toml): the fault is injected from the command line,
+//! detected within its configured deadline, the reaction happens (the force
+//! ramps down within the configured time, or the drive is disabled at
+//! once), the state ends faulted, and the recording holds the transition
+//! and stays readable. All times are rig times.
+
+mod common;
+
+use common::*;
+use kneerig::safety::matrix::expected_cause;
+use kneerig::safety::{FaultCause, Reaction, SafetySection};
+use serde_json::Value;
+use sim_backend::{FaultKind, FaultSpec};
+
+const INJECT_AT_S: f64 = 3.0;
+/// Loop period and the 1 kHz sample interval (s).
+const TICK_S: f64 = 0.001;
+
+struct Outcome {
+    summary: Value,
+    bytes: Vec<u8>,
+}
+
+fn run_with(inject: &str) -> Outcome {
+    let dir = tempfile::tempdir().unwrap();
+    let out = kneerig()
+        .arg("run")
+        .arg("--config")
+        .arg(root().join("configs/sim-safety.toml"))
+        .args(["--clock", "lockstep", "--json", "--data-dir"])
+        .arg(dir.path())
+        .args(["--inject", inject])
+        .output()
+        .expect("kneerig runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "a faulted run exits 3\n{stderr}");
+    assert!(stderr.contains("supervisor"), "the recorder logs the transitions");
+    let summary: Value = serde_json::from_slice(&out.stdout).expect("JSON summary");
+    let path = summary["recording"].as_str().unwrap().to_string();
+    let bytes = read_file(path.as_ref());
+    // Readable to the end: every message decodes.
+    let all = messages(&bytes, |_| true);
+    assert!(all.len() > 1000);
+    Outcome { summary, bytes }
+}
+
+/// The configured detection deadline of a cause (s), beyond the fault's
+/// onset in the rig.
+fn deadline_s(c: FaultCause, s: &SafetySection) -> f64 {
+    let ms = |v: f64| v * 1e-3;
+    match c {
+        FaultCause::QuadStale => ms(s.quad_deadline_ms),
+        FaultCause::PfStale => ms(s.pf_deadline_ms),
+        FaultCause::DriveStale => ms(s.drive_deadline_ms),
+        FaultCause::TrackerStale => ms(s.tracker_deadline_ms),
+        // Frames come at 100 Hz: the first occluded one up to 10 ms late.
+        FaultCause::TrackerOcclusion => ms(s.occlusion_ms) + 0.010,
+        FaultCause::QuadFrozen | FaultCause::PfFrozen => ms(s.frozen_ms),
+        // The cell's 500 Hz bandwidth takes a few samples to fall below the
+        // slack force.
+        FaultCause::QuadSlack => ms(s.slack_time_ms) + 0.005,
+        // 2 step intervals of 20 ms (loop.late_step_factor = 2).
+        FaultCause::StepSync => 0.040 + 0.020,
+        _ => 0.0,
+    }
+}
+
+fn check(kind: FaultKind, inject: &str, max_detect_s: Option<f64>) -> Outcome {
+    let o = run_with(inject);
+    let s = &o.summary;
+    let cfg = SafetySection::default();
+    let cause = expected_cause(kind);
+    let faults = s["faults"].as_array().unwrap();
+    let f = &faults[0];
+    assert_eq!(f["kind"], kind.name(), "{s}");
+    assert_eq!(f["injected_at_s"], INJECT_AT_S);
+    assert_eq!(f["cause"], cause.name(), "{s}");
+    assert_eq!(f["reaction"], cause.reaction().name());
+    assert_eq!(f["state"], "faulted");
+    let detected = f["detected_at_s"].as_f64().unwrap();
+    let limit = max_detect_s.unwrap_or_else(|| deadline_s(cause, &cfg)) + 2.0 * TICK_S;
+    let latency = detected - INJECT_AT_S;
+    assert!(
+        (0.0..=limit).contains(&latency),
+        "{}: detected {latency:.4} s after injection, deadline {limit:.4} s",
+        kind.name()
+    );
+    eprintln!(
+        "{}: detected after {:.1} ms as {}",
+        kind.name(),
+        latency * 1e3,
+        cause.name()
+    );
+    assert_eq!(s["supervisor_state"], "faulted");
+    assert_eq!(s["state"], "faulted");
+
+    // The recording holds the transition with its cause.
+    let sup = json_of(&o.bytes, "/supervisor");
+    let tr = sup
+        .iter()
+        .find(|r| r["cause"] == cause.name())
+        .unwrap_or_else(|| panic!("no /supervisor record for {}: {sup:?}", cause.name()));
+    assert_eq!(tr["t_us"].as_f64().unwrap() * 1e-6, detected);
+    assert_eq!(sup.last().unwrap()["to"], "faulted");
+
+    // The reaction.
+    let ctl = json_of(&o.bytes, "/control");
+    let t_det = (detected * 1e6).round() as u64;
+    let after: Vec<&Value> = ctl.iter().filter(|c| c["t_us"].as_u64().unwrap() >= t_det).collect();
+    match cause.reaction() {
+        Reaction::Disable => {
+            assert_eq!(tr["to"], "faulted");
+            assert!(
+                after.iter().all(|c| c["enabled"] == false),
+                "the drive is disabled from the detecting tick on"
+            );
+            if kind != FaultKind::LinkLoss {
+                let safe = f["safe_at_s"].as_f64().expect("drive confirmed disabled");
+                assert!(
+                    safe - detected <= 0.005,
+                    "drive disabled {:.4} s after detection",
+                    safe - detected
+                );
+                eprintln!(
+                    "  drive confirmed disabled {:.1} ms after detection",
+                    (safe - detected) * 1e3
+                );
+            }
+        }
+        Reaction::RampDown => {
+            assert_eq!(tr["to"], "holding");
+            let f0 = after[0]["setpoint_n"].as_f64().unwrap();
+            let ramp_s = (f0 - cfg.hold_n) / cfg.ramp_down_n_per_s;
+            let safe = f["safe_at_s"].as_f64().expect("reached the hold");
+            assert!(
+                safe - detected <= ramp_s + 0.25,
+                "force at the hold {:.3} s after detection; the ramp takes {ramp_s:.3} s",
+                safe - detected
+            );
+            // The setpoint never rose and fell at the configured rate.
+            for w in after.windows(2) {
+                let (a, b) = (
+                    w[0]["setpoint_n"].as_f64().unwrap(),
+                    w[1]["setpoint_n"].as_f64().unwrap(),
+                );
+                assert!(b <= a + 1e-9, "setpoint rose during the ramp");
+                assert!(
+                    a - b <= cfg.ramp_down_n_per_s * TICK_S + 1e-6,
+                    "ramp faster than configured"
+                );
+            }
+            // Held, then disabled.
+            let hold = sup
+                .iter()
+                .find(|r| r["cause"] == "hold_complete")
+                .expect("hold completed");
+            let t_hold = hold["t_us"].as_f64().unwrap() * 1e-6;
+            assert!(t_hold - detected >= ramp_s + cfg.hold_s - 0.01, "held too short");
+            assert!(ctl.last().unwrap()["enabled"] == false);
+            eprintln!(
+                "  force at the hold {:.1} ms after detection (ramp {:.0} ms), disabled at {:.3} s",
+                (safe - detected) * 1e3,
+                ramp_s * 1e3,
+                t_hold
+            );
+        }
+        Reaction::None => unreachable!(),
+    }
+    o
+}
+
+macro_rules! fault_test {
+    ($name:ident, $kind:expr, $inject:literal) => {
+        fault_test!($name, $kind, $inject, None);
+    };
+    ($name:ident, $kind:expr, $inject:literal, $max:expr) => {
+        #[test]
+        fn $name() {
+            let spec = FaultSpec::parse($inject).unwrap();
+            assert_eq!(spec.kind, $kind);
+            check($kind, $inject, $max);
+        }
+    };
+}
+
+fault_test!(quad_cell_dropout_is_stale, FaultKind::QuadDropout, "quad_dropout@3");
+fault_test!(quad_cell_stuck_is_frozen, FaultKind::QuadStuck, "quad_stuck@3");
+fault_test!(
+    quad_cell_spike_trips_the_rate_limit,
+    FaultKind::QuadSpike,
+    "quad_spike@3"
+);
+fault_test!(quad_cell_nan_is_invalid, FaultKind::QuadNan, "quad_nan@3");
+fault_test!(pf_cell_dropout_is_stale, FaultKind::PfDropout, "pf_dropout@3");
+fault_test!(pf_drift_ends_in_overload, FaultKind::PfDrift, "pf_drift@3", Some(1.0));
+fault_test!(pf_load_spike_is_an_overload, FaultKind::PfOverload, "pf_overload@3+0.2");
+fault_test!(tracker_occlusion, FaultKind::TrackerOcclusion, "tracker_occlusion@3");
+fault_test!(tracker_dropout_is_stale, FaultKind::TrackerDropout, "tracker_dropout@3");
+fault_test!(strap_slack, FaultKind::StrapSlack, "strap_slack@3", Some(0.150));
+fault_test!(
+    strap_break_is_a_sudden_load_loss,
+    FaultKind::StrapBreak,
+    "strap_break@3"
+);
+fault_test!(drive_fault_emcy, FaultKind::DriveFault, "drive_fault@3", Some(0.0));
+fault_test!(link_loss_is_drive_feedback_stale, FaultKind::LinkLoss, "link_loss@3");
+fault_test!(vivo_stall_is_step_sync_loss, FaultKind::VivoStall, "vivo_stall@3");
+fault_test!(
+    flexion_drift_leaves_the_range,
+    FaultKind::FlexionDrift,
+    "flexion_drift@3",
+    Some(2.0)
+);
+
+#[test]
+fn the_drive_fault_is_in_the_recording_as_emcy_and_fault_bit() {
+    let o = run_with("drive_fault@3");
+    let faults = json_of(&o.bytes, "/drive/fault");
+    assert!(
+        faults.iter().any(|f| f["code"] == 0x2310 && f["source"] == "drive"),
+        "{faults:?}"
+    );
+    let fb = json_of(&o.bytes, "/drive/feedback");
+    assert!(fb.iter().any(|d| d["statusword"].as_u64().unwrap() & 0x0008 != 0));
+    let ev = json_of(&o.bytes, "/events");
+    assert!(ev.iter().any(|e| e["kind"] == "device_fault"));
+}
+
+#[test]
+fn a_healthy_run_has_no_faults() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = run_lockstep(&root().join("configs/sim-safety.toml"), dir.path(), &[]);
+    assert_eq!(s["state"], "done", "{s}");
+    assert_eq!(s["supervisor_state"], "idle");
+    assert_eq!(s["faults"], serde_json::json!([]));
+    let bytes = read_file(s["recording"].as_str().unwrap().as_ref());
+    let sup: Vec<String> = json_of(&bytes, "/supervisor")
+        .iter()
+        .map(|r| r["to"].as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(sup, ["armed", "running", "idle"]);
+}
