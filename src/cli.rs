@@ -87,7 +87,7 @@ pub struct RunArgs {
     /// Noise seed of the simulated rig, overriding `rig.seed`.
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Inject a fault into the simulated rig: KIND@SECONDS[+DURATION][*MAGNITUDE]
+    /// Inject a fault into the simulated rig: `KIND@SECONDS[+DURATION][*MAGNITUDE]`
     /// (repeatable; `kneerig faults` lists the kinds).
     #[arg(long, value_name = "KIND@SECONDS", value_parser = sim_backend::FaultSpec::parse)]
     pub inject: Vec<sim_backend::FaultSpec>,

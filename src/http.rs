@@ -64,6 +64,8 @@ pub fn router(state: ApiState) -> Router {
         .route("/api/v1/runs", post(post_runs))
         .route("/api/v1/runs/current/stop", post(stop_run))
         .route("/api/v1/estop/reset", post(estop_reset))
+        .route("/api/v1/faults/reset", post(faults_reset))
+        .route("/api/v1/faults/inject", post(faults_inject))
         .route_layer(middleware::from_fn_with_state(state.clone(), require_token));
     Router::new()
         .route("/api/v1/status", get(get_status))
@@ -130,7 +132,18 @@ fn status_value(s: &ApiState) -> Value {
     if estop {
         v["state"] = json!("estopped");
     }
-    v["supervisor"] = json!({"state": v["state"].clone(), "run_state": run_state, "estop_latched": estop});
+    let fault = s.mgr.fault_latched();
+    let mut sup = match v.get("supervisor") {
+        Some(x) if x.is_object() && active => x.clone(),
+        _ => json!({"state": if fault.is_some() { "faulted" } else { "idle" }, "cause": fault, "active": []}),
+    };
+    if estop {
+        sup["state"] = json!("estopped");
+    }
+    sup["run_state"] = run_state;
+    sup["estop_latched"] = json!(estop);
+    sup["fault_latched"] = json!(fault.is_some() || sup["state"] == "faulted" || sup["state"] == "holding");
+    v["supervisor"] = sup;
     v["daemon"] = json!({"active_run": active, "profiles": s.mgr.profile_names()});
     v
 }
@@ -191,7 +204,7 @@ async fn put_setpoint(State(s): State<ApiState>, body: Bytes) -> Response {
         );
     };
     let state = view.snapshot().state;
-    if view.info.mode != "manual" || state.is_terminal() {
+    if view.info.mode != "manual" || state.is_terminal() || state == crate::control::sequencer::RunState::Holding {
         return error(
             StatusCode::CONFLICT,
             json!({
@@ -222,11 +235,20 @@ struct RunBody {
 
 fn run_error(e: RunError) -> Response {
     let code = match &e {
-        RunError::Busy(_) | RunError::EStopLatched | RunError::NoRun => StatusCode::CONFLICT,
+        RunError::Busy(_)
+        | RunError::EStopLatched
+        | RunError::NoRun
+        | RunError::FaultLatched(_)
+        | RunError::FaultPersists { .. }
+        | RunError::NotSim(_) => StatusCode::CONFLICT,
         RunError::UnknownProfile { .. } => StatusCode::NOT_FOUND,
         RunError::Daemon(_) => StatusCode::INTERNAL_SERVER_ERROR,
     };
     let mut body = json!({"error": e.to_string()});
+    if let RunError::FaultPersists { cause, active } = &e {
+        body["cause"] = json!(cause);
+        body["active"] = json!(active);
+    }
     if let RunError::UnknownProfile { available, .. } = &e {
         body["field"] = json!("profile");
         body["available"] = json!(available);
@@ -279,6 +301,66 @@ async fn estop_reset(State(s): State<ApiState>) -> Response {
         Ok(Ok(())) => axum::Json(json!({"estop": false})).into_response(),
         Ok(Err(e)) => run_error(e),
         Err(_) => error(StatusCode::INTERNAL_SERVER_ERROR, json!({"error": "reset panicked"})),
+    }
+}
+
+async fn faults_reset(State(s): State<ApiState>) -> Response {
+    let mgr = s.mgr.clone();
+    match tokio::task::spawn_blocking(move || mgr.faults_reset()).await {
+        Ok(Ok(had)) => axum::Json(json!({"reset": had})).into_response(),
+        Ok(Err(e)) => run_error(e),
+        Err(_) => error(StatusCode::INTERNAL_SERVER_ERROR, json!({"error": "reset panicked"})),
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct InjectBody {
+    kind: String,
+    #[serde(default)]
+    at_s: Option<f64>,
+    #[serde(default)]
+    duration_s: Option<f64>,
+    #[serde(default)]
+    magnitude: Option<f64>,
+}
+
+async fn faults_inject(State(s): State<ApiState>, body: Bytes) -> Response {
+    let kinds: Vec<&str> = sim_backend::FaultKind::ALL.iter().map(|k| k.name()).collect();
+    let req: InjectBody = match serde_json::from_slice(&body) {
+        Ok(r) => r,
+        Err(e) => {
+            return error(
+                StatusCode::BAD_REQUEST,
+                json!({"error": format!("body must be JSON {{\"kind\": name, \"at_s\"?, \"duration_s\"?, \"magnitude\"?}}: {e}"),
+                       "field": "kind", "available": kinds}),
+            );
+        }
+    };
+    let Some(kind) = sim_backend::FaultKind::parse(&req.kind) else {
+        return error(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            json!({"error": format!("unknown fault kind {:?}", req.kind), "field": "kind", "available": kinds}),
+        );
+    };
+    // Now, unless a rig time is given.
+    let now_s = s.mgr.view().map_or(0.0, |v| v.snapshot().rig_time_us as f64 * 1e-6);
+    let spec = sim_backend::FaultSpec {
+        kind,
+        at_s: req.at_s.unwrap_or(now_s),
+        duration_s: req.duration_s,
+        magnitude: req.magnitude,
+    };
+    if let Err(sim_backend::ParamError::OutOfRange { key, value, reason }) = spec.validate() {
+        let field = key.rsplit('.').next().unwrap_or(key);
+        return error(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            json!({"error": format!("{field} = {value}: {reason}"), "field": field}),
+        );
+    }
+    match s.mgr.inject(spec) {
+        Ok(run) => axum::Json(json!({"injected": spec, "run": run})).into_response(),
+        Err(e) => run_error(e),
     }
 }
 
@@ -427,6 +509,18 @@ async fn metrics(State(s): State<ApiState>) -> Response {
         "counter",
         "Recording write errors.",
         errors as f64,
+    );
+    metric(
+        "kneerig_supervisor_faults_total",
+        "counter",
+        "Faults the supervisor detected in the current run.",
+        snap.supervisor.faults as f64,
+    );
+    metric(
+        "kneerig_supervisor_latched",
+        "gauge",
+        "1 while a fault or the e-stop is latched.",
+        (snap.supervisor.state.latched() || s.mgr.fault_latched().is_some()) as u8 as f64,
     );
     metric(
         "kneerig_estop_latched",

@@ -11,7 +11,7 @@
 //! (scheduling, clocks, latency), [`hardware`] (the physical rig's links
 //! and the rig emulator), [`record`] and [`recorder`] (MCAP),
 //! [`safety`] (the supervisor: limits, watchdogs, reactions),
-//! [`status`] and [`http`] (the API), [`daemon`] (wiring), [`bench`], and
+//! [`status`] and [`http`] (the API), [`daemon`] (wiring), [`mod@bench`], and
 //! [`cli`].
 
 pub mod backend;

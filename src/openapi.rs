@@ -50,6 +50,18 @@ pub const ROUTES: &[(&str, &str, bool, &str)] = &[
         "Clear the e-stop latch (refused while a run is active)",
     ),
     (
+        "post",
+        "/api/v1/faults/reset",
+        true,
+        "Reset a latched supervisor fault (409 while its cause persists); the faulted run ends",
+    ),
+    (
+        "post",
+        "/api/v1/faults/inject",
+        true,
+        "Inject a fault into the simulated rig (sim backend only)",
+    ),
+    (
         "get",
         "/api/v1/stream",
         false,
@@ -75,7 +87,10 @@ fn responses(method: &str, path: &str) -> Value {
         ("post", "/api/v1/runs") => {
             json!({"201": ok_json("run started"), "400": err, "401": err, "404": err, "409": err})
         }
-        ("post", "/api/v1/runs/current/stop") | ("post", "/api/v1/estop/reset") => {
+        ("post", "/api/v1/faults/inject") => {
+            json!({"200": ok_json("injected"), "400": err, "401": err, "409": err, "422": err})
+        }
+        ("post", "/api/v1/runs/current/stop") | ("post", "/api/v1/estop/reset") | ("post", "/api/v1/faults/reset") => {
             json!({"200": ok_json("done"), "401": err, "409": err})
         }
         ("get", "/api/v1/stream") => json!({
@@ -96,6 +111,14 @@ fn body(method: &str, path: &str) -> Option<Value> {
         }
         ("post", "/api/v1/runs") => json!({"type": "object", "required": ["profile"], "additionalProperties": false,
             "properties": {"profile": {"type": "string", "description": "name of a configured profile"}}}),
+        ("post", "/api/v1/faults/inject") => {
+            json!({"type": "object", "required": ["kind"], "additionalProperties": false,
+            "properties": {
+                "kind": {"type": "string", "enum": sim_backend::FaultKind::ALL.map(|k| k.name())},
+                "at_s": {"type": "number", "minimum": 0, "description": "rig time the fault starts (s); now when absent"},
+                "duration_s": {"type": "number", "exclusiveMinimum": 0, "description": "to the end of the run when absent"},
+                "magnitude": {"type": "number", "description": "unit per kind (see docs/faults.md)"}}})
+        }
         _ => return None,
     };
     Some(json!({"required": true, "content": {"application/json": {"schema": schema}}}))

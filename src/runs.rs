@@ -54,6 +54,20 @@ pub enum RunError {
     /// No run is active.
     #[error("no run is active")]
     NoRun,
+    /// The last run ended on a fault that has not been reset.
+    #[error("the last run ended faulted ({0}); POST /api/v1/faults/reset first")]
+    FaultLatched(String),
+    /// A reset was refused: the fault's cause persists.
+    #[error("reset refused: {cause} persists (active: {active:?})")]
+    FaultPersists {
+        /// The cause that persists.
+        cause: &'static str,
+        /// Every cause present.
+        active: Vec<&'static str>,
+    },
+    /// Fault injection needs the simulated rig.
+    #[error("fault injection needs the simulated rig (this run's backend is {0})")]
+    NotSim(&'static str),
     /// The run could not be built.
     #[error(transparent)]
     Daemon(#[from] DaemonError),
@@ -100,6 +114,8 @@ pub struct RunManager {
     profiles: Vec<LoadedProfile>,
     stop: Arc<AtomicBool>,
     estop: AtomicBool,
+    /// The cause of the last run's unreset fault.
+    fault: Mutex<Option<String>>,
     inner: Mutex<Inner>,
 }
 
@@ -114,6 +130,7 @@ impl RunManager {
             profiles,
             stop,
             estop: AtomicBool::new(false),
+            fault: Mutex::new(None),
             inner: Mutex::default(),
         })
     }
@@ -147,6 +164,9 @@ impl RunManager {
         if self.estop_latched() {
             return Err(RunError::EStopLatched);
         }
+        if let Some(f) = self.fault_latched() {
+            return Err(RunError::FaultLatched(f));
+        }
         let lp = match profile {
             None => &self.profiles[0],
             Some(name) => {
@@ -159,7 +179,10 @@ impl RunManager {
                     })?
             }
         };
-        let p = daemon::prepare(&self.cfg, lp, &self.overrides)?;
+        let mut p = daemon::prepare(&self.cfg, lp, &self.overrides)?;
+        // A faulted run stays up, drive disabled, so a reset can see its
+        // cause clear.
+        p.setup.stay_after_fault = true;
         let initial = LoopStatus {
             state: p.setup.sequencer.state(),
             ..LoopStatus::default()
@@ -243,6 +266,59 @@ impl RunManager {
         Ok(())
     }
 
+    /// The cause of the last run's unreset fault, if it ended faulted.
+    pub fn fault_latched(&self) -> Option<String> {
+        self.fault.lock().unwrap_or_else(|e| e.into_inner()).clone()
+    }
+
+    /// Reset a latched fault: refused while a cause persists (or the force
+    /// is still ramping down); the faulted run then ends, and nothing
+    /// restarts by itself. Returns whether there was anything to reset.
+    pub fn faults_reset(&self) -> Result<bool, RunError> {
+        use crate::safety::{FaultCause, SupervisorState};
+        self.reap();
+        let inner = self.lock();
+        if let Some(a) = &inner.active {
+            let st = a.view.snapshot().supervisor;
+            if st.state.latched() {
+                let active: Vec<&'static str> = FaultCause::in_set(st.active).map(|c| c.name()).collect();
+                if st.state == SupervisorState::Holding {
+                    return Err(RunError::FaultPersists {
+                        cause: st.cause.map_or("the ramp-down", |c| c.name()),
+                        active,
+                    });
+                }
+                if let Some(c) = FaultCause::first_in(st.active & !FaultCause::EStop.bit()) {
+                    return Err(RunError::FaultPersists {
+                        cause: c.name(),
+                        active,
+                    });
+                }
+                let _ = a.view.commands.try_send(LoopCommand::ResetFaults);
+                tracing::info!(run = %a.info.id, "fault reset");
+                *self.fault.lock().unwrap_or_else(|e| e.into_inner()) = None;
+                return Ok(true);
+            }
+        }
+        let had = self.fault.lock().unwrap_or_else(|e| e.into_inner()).take().is_some();
+        if had {
+            tracing::info!("fault reset");
+        }
+        Ok(had)
+    }
+
+    /// Inject a fault into the active run's simulated rig.
+    pub fn inject(&self, spec: sim_backend::FaultSpec) -> Result<String, RunError> {
+        let inner = self.lock();
+        let a = inner.active.as_ref().ok_or(RunError::NoRun)?;
+        if a.view.info.backend != "sim" {
+            return Err(RunError::NotSim(a.view.info.backend));
+        }
+        let _ = a.view.commands.try_send(LoopCommand::Inject(spec));
+        tracing::warn!(run = %a.info.id, kind = spec.kind.name(), at_s = spec.at_s, "fault injected");
+        Ok(a.info.id.clone())
+    }
+
     /// If the active run's loop has ended, finish its recording and move it
     /// to the history; returns its summary.
     pub fn reap(&self) -> Option<Result<RunSummary, DaemonError>> {
@@ -259,6 +335,10 @@ impl RunManager {
         };
         let mut info = a.info;
         if let Ok(s) = &result {
+            if s.supervisor_state == "faulted" {
+                let cause = s.faults.last().and_then(|f| f.cause).unwrap_or("fault");
+                *self.fault.lock().unwrap_or_else(|e| e.into_inner()) = Some(cause.to_string());
+            }
             info.state = s.state.to_string();
             info.summary = Some(s.clone());
         }

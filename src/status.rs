@@ -82,6 +82,24 @@ pub struct StaticStatus {
     pub rt: Arc<OnceLock<RtReport>>,
 }
 
+/// The supervisor's part of the status.
+pub fn supervisor_json(s: &crate::safety::SupervisorStatus) -> Value {
+    use crate::safety::FaultCause;
+    let secs = |t: Option<u64>| t.map(|t| t as f64 * 1e-6);
+    json!({
+        "state": s.state.name(),
+        "cause": s.cause.map(|c| c.name()),
+        "reaction": s.reaction.name(),
+        "active": FaultCause::in_set(s.active).map(|c| c.name()).collect::<Vec<_>>(),
+        "detected_at_s": secs(s.detected_at_us),
+        "safe_at_s": secs(s.safe_at_us),
+        "faults": s.faults,
+        "resets": s.resets,
+        "resets_refused": s.resets_refused,
+        "last_refusal": s.last_refusal.map(|c| c.name()),
+    })
+}
+
 /// The JSON of `GET /api/v1/status`.
 pub fn status_json(s: &LoopStatus, info: &StaticStatus, recorder_written: u64, recorder_errors: u64) -> Value {
     let lat = s.latency.summary();
@@ -130,6 +148,7 @@ pub fn status_json(s: &LoopStatus, info: &StaticStatus, recorder_written: u64, r
             "samples": s.tracking.samples,
         },
         "link": s.link,
+        "supervisor": supervisor_json(&s.supervisor),
         "recording": {
             "path": info.recording_path.as_ref().map(|p| p.display().to_string()),
             "queued": s.records_pushed,

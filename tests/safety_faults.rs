@@ -241,3 +241,52 @@ fn a_healthy_run_has_no_faults() {
         .collect();
     assert_eq!(sup, ["armed", "running", "idle"]);
 }
+
+#[test]
+fn faults_from_the_config_are_injected_too() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(root().join("configs/sim-safety.toml"))
+        .unwrap()
+        .replace(
+            "profile = \"profiles/",
+            &format!("profile = \"{}/configs/profiles/", root().display()),
+        )
+        .replace("# [[sim.faults]]", "[[sim.faults]]")
+        .replace("# kind = ", "kind = ")
+        .replace("# at_s = ", "at_s = ")
+        .replace("# duration_s = ", "duration_s = ")
+        .replace("# magnitude = ", "magnitude = ");
+    let cfg = dir.path().join("c.toml");
+    std::fs::write(&cfg, text).unwrap();
+    let out = kneerig()
+        .arg("run")
+        .arg("--config")
+        .arg(&cfg)
+        .args(["--json", "--data-dir"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3));
+    let s: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(s["faults"][0]["kind"], "pf_overload", "{s}");
+    assert_eq!(s["faults"][0]["cause"], "pf_overload");
+    assert_eq!(s["supervisor_state"], "faulted");
+}
+
+#[test]
+fn bad_fault_specs_name_the_problem() {
+    let out = kneerig()
+        .args(["run", "--config"])
+        .arg(root().join("configs/sim-safety.toml"))
+        .args(["--inject", "meteor@3"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("meteor") && err.contains("drive_fault"), "{err}");
+    let out = kneerig().arg("faults").output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    for k in FaultKind::ALL {
+        assert!(text.contains(k.name()), "{text}");
+    }
+}

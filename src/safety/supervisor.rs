@@ -376,10 +376,11 @@ impl Supervisor {
             return;
         }
         self.drive_fb = Some(*d);
-        if self.state == SupervisorState::Faulted || self.state == SupervisorState::Estopped {
-            if d.statusword & statusword::OPERATION_ENABLED == 0 && self.safe_at.is_none() {
-                self.mark_safe(t_us);
-            }
+        if matches!(self.state, SupervisorState::Faulted | SupervisorState::Estopped)
+            && d.statusword & statusword::OPERATION_ENABLED == 0
+            && self.safe_at.is_none()
+        {
+            self.mark_safe(t_us);
         }
     }
 

@@ -144,7 +144,7 @@ fn ramp_fault_holds_then_faults_and_reset_waits_for_the_cause_to_clear() {
             seq: 0,
             t_us: t,
             ml_n: 0.0,
-            ap_n: 2000.0,
+            ap_n: 2500.0,
             si_n: 0.0,
         },
     );
@@ -166,7 +166,7 @@ fn ramp_fault_holds_then_faults_and_reset_waits_for_the_cause_to_clear() {
                 seq: 0,
                 t_us: t,
                 ml_n: 0.0,
-                ap_n: 2000.0 + (k % 3) as f32,
+                ap_n: 2500.0 + (k % 3) as f32,
                 si_n: 0.0,
             },
         );
@@ -181,17 +181,17 @@ fn ramp_fault_holds_then_faults_and_reset_waits_for_the_cause_to_clear() {
     assert!((1_150_000..1_170_000).contains(&faulted_at), "{faulted_at}");
     assert_eq!(s.state(), SupervisorState::Faulted);
     let t = faulted_at + 1000;
+    healthy(&mut s, t / 1000, 20.0, OFF);
     s.on_pf(
         t,
         &PfLoadSample {
             seq: 0,
             t_us: t,
             ml_n: 0.0,
-            ap_n: 2001.5,
+            ap_n: 2501.5,
             si_n: 0.0,
         },
     );
-    healthy(&mut s, t / 1000, 20.0, OFF);
     s.tick(t, input(RunState::Faulted, 20.0));
     assert_eq!(s.reset(t), Err(FaultCause::PfOverload));
     assert_eq!(s.status().resets_refused, 1);
@@ -236,7 +236,7 @@ fn disable_faults_at_once_and_escalate_a_hold() {
     assert_eq!(s.state(), SupervisorState::Faulted);
     assert_eq!(s.status().cause, Some(FaultCause::DriveFault));
     // The fault bit persists: reset refused.
-    healthy(&mut s, 103, 0.0, OFF | statusword::FAULT);
+    healthy(&mut s, 103, 300.0, OFF | statusword::FAULT);
     s.tick(103_000, input(RunState::Faulted, 299.5));
     assert_eq!(s.reset(103_000), Err(FaultCause::DriveFault));
     let log: Vec<_> = s.log().collect();
