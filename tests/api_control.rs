@@ -187,7 +187,10 @@ fn openapi_matches_the_server_and_the_token_guards_state_changes() {
             );
         }
     }
-    assert_eq!(guarded, 4, "setpoint, runs, stop and e-stop reset need the token");
+    assert_eq!(
+        guarded, 6,
+        "setpoint, runs, stop, e-stop reset, fault reset and fault injection need the token"
+    );
     // Reads stay open; undocumented paths do not exist.
     assert_eq!(d.request("GET", "/status", None, None).0, 200);
     assert_eq!(d.request("GET", "/nothing", None, None).0, 404);

@@ -88,10 +88,13 @@ fn missing_and_late_steps_are_detected_and_recorded() {
         max_ticks: Some(60_000),
         stay_after_done: false,
         // This test is about the phase lock itself: the supervisor lets the
-        // dropped steps and the stall pass (tests/safety_*.rs fault them).
+        // dropped steps and the stall pass (tests/safety_*.rs fault them),
+        // and the slack strap the stall's jump back in the VIVO's program
+        // causes.
         supervisor: Supervisor::new(
             SafetySection {
                 max_missing_steps: 10,
+                slack_check_above_n: 1e9,
                 ..Default::default()
             },
             SupervisorSetup {

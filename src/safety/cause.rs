@@ -108,7 +108,7 @@ causes! {
     /// VIVO state identical for too long.
     VivoFrozen = 21, "vivo_frozen", RampDown, "VIVO tibial load bit-identical for `safety.frozen_ms`";
     /// VIVO step sync lost: a step overdue or too many missing.
-    StepSync = 22, "step_sync", RampDown, "VIVO step overdue by `loop.late_step_factor` step intervals, or more than `safety.max_missing_steps` missing";
+    StepSync = 22, "step_sync", RampDown, "VIVO step overdue (`safety.step_deadline_ms`, by default `loop.late_step_factor` step intervals), or more than `safety.max_missing_steps` missing";
     /// No tracker frame within its deadline.
     TrackerStale = 23, "tracker_stale", RampDown, "no new tracker frame for `safety.tracker_deadline_ms`";
     /// A marker array occluded for too long.
@@ -161,6 +161,7 @@ impl FaultCause {
             FaultCause::DriveStale => format!("{} ms", s.drive_deadline_ms),
             FaultCause::TrackingError => format!("{} ms", s.tracking_error_time_ms),
             FaultCause::VivoStale => format!("{} ms", s.vivo_deadline_ms),
+            FaultCause::StepSync if s.step_deadline_ms > 0.0 => format!("{} ms", s.step_deadline_ms),
             FaultCause::StepSync => "`loop.late_step_factor` × step interval".to_string(),
             FaultCause::TrackerStale => format!("{} ms", s.tracker_deadline_ms),
             FaultCause::TrackerOcclusion => format!("{} ms", s.occlusion_ms),

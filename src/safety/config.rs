@@ -56,6 +56,9 @@ pub struct SafetySection {
     pub occlusion_ms: f64,
     /// Most VIVO steps that may go missing at once.
     pub max_missing_steps: u32,
+    /// A VIVO step overdue by this long is a step sync loss (ms); 0: the
+    /// phase lock's late limit, `loop.late_step_factor` step intervals.
+    pub step_deadline_ms: f64,
     /// Extra time before an input's first message is due (ms).
     pub startup_grace_ms: f64,
     /// Rate of the controlled ramp-down (N/s).
@@ -95,6 +98,7 @@ impl Default for SafetySection {
             frozen_ms: 250.0,
             occlusion_ms: 100.0,
             max_missing_steps: 5,
+            step_deadline_ms: 0.0,
             startup_grace_ms: 500.0,
             ramp_down_n_per_s: 500.0,
             hold_n: 20.0,
@@ -140,6 +144,7 @@ impl SafetySection {
             ("slack_check_above_n", self.slack_check_above_n),
             ("flexion_margin_deg", self.flexion_margin_deg),
             ("startup_grace_ms", self.startup_grace_ms),
+            ("step_deadline_ms", self.step_deadline_ms),
             ("hold_n", self.hold_n),
             ("hold_s", self.hold_s),
             ("safe_margin_n", self.safe_margin_n),

@@ -4,6 +4,7 @@
 //! - [`config`]: the `[safety]` section (limits, deadlines, ramp-down).
 //! - [`cause`]: every fault cause with its detection, deadline and reaction.
 //! - [`watchdog`]: freshness and frozen-value watchdogs.
+//! - [`state`]: states, transition records, fault log, status snapshot.
 //! - [`supervisor`]: the state machine (idle, armed, running, holding,
 //!   faulted, e-stopped) and its transitions.
 //! - [`matrix`]: the fault matrix of `docs/faults.md`, generated from the code.
@@ -11,6 +12,7 @@
 pub mod cause;
 pub mod config;
 pub mod matrix;
+pub mod state;
 pub mod supervisor;
 pub mod watchdog;
 
