@@ -76,7 +76,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
             }
             Ok(if summary.error.is_some() {
                 ExitCode::from(1)
-            } else if summary.supervisor_state == "faulted" || summary.supervisor_state == "estopped" {
+            } else if summary.supervisor_state == "faulted" {
                 // The run ended on a fault: its recording and summary are
                 // complete, but a script must not take it for a clean run.
                 ExitCode::from(3)
