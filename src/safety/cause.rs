@@ -94,7 +94,7 @@ causes! {
     /// The drive reports a fault (EMCY or statusword fault bit).
     DriveFault = 14, "drive_fault", Disable, "drive EMCY, or statusword fault bit set";
     /// Another device or a link reports a fault.
-    DeviceFault = 15, "device_fault", Disable, "EMCY/fault report from the DAQ, tracker, VIVO or a link";
+    DeviceFault = 15, "device_fault", Disable, "fault report from the DAQ, tracker or VIVO, or a link going down (damaged frames are counted, not faults)";
     /// The backend failed (link lost, heartbeat lost).
     BackendError = 16, "backend_error", Disable, "the backend returns an error (link or heartbeat lost)";
     /// Tracking error beyond its bound for too long.

@@ -251,8 +251,14 @@ impl Supervisor {
         }
     }
 
-    /// A device reported a fault.
+    /// A device reported a fault. A damaged frame on a link (CRC, framing,
+    /// version) is counted by the backend and is no fault by itself: the
+    /// run goes on, and the freshness watchdogs catch data that stops
+    /// arriving; a link going down is one.
     pub fn on_device_fault(&mut self, f: &DeviceFault) {
+        if f.source == FaultSource::Link && f.code & 0xFF != crate::hardware::link_fault::DOWN {
+            return;
+        }
         let cause = if f.source == FaultSource::Drive {
             FaultCause::DriveFault
         } else {

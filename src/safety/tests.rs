@@ -245,6 +245,31 @@ fn disable_faults_at_once_and_escalate_a_hold() {
 }
 
 #[test]
+fn damaged_link_frames_are_no_fault_but_a_link_down_is() {
+    let mut s = sup();
+    for k in 1..=10 {
+        healthy(&mut s, k, 300.0, ON);
+        s.tick(k * 1000, input(RunState::Running, 300.0));
+    }
+    let bad_crc = DeviceFault {
+        t_us: 11_000,
+        source: FaultSource::Link,
+        code: crate::hardware::link_fault::DAQ | crate::hardware::link_fault::BAD_CRC,
+        register: 0x10,
+    };
+    s.on_device_fault(&bad_crc);
+    healthy(&mut s, 11, 300.0, ON);
+    assert_eq!(s.tick(11_000, input(RunState::Running, 300.0)), Action::None);
+    s.on_device_fault(&DeviceFault {
+        code: crate::hardware::link_fault::DAQ | crate::hardware::link_fault::DOWN,
+        ..bad_crc
+    });
+    healthy(&mut s, 12, 300.0, ON);
+    assert_eq!(s.tick(12_000, input(RunState::Running, 300.0)), Action::Disable);
+    assert_eq!(s.status().cause, Some(FaultCause::DeviceFault));
+}
+
+#[test]
 fn stale_inputs_fault_after_their_deadlines() {
     let mut s = sup();
     for k in 1..=100 {
