@@ -68,7 +68,7 @@ causes! {
     /// Strap slack or broken: force below `safety.quad_min_n` while loaded.
     QuadSlack = 1, "quad_slack", Disable, "running with setpoint ≥ `safety.slack_check_above_n` and force < `safety.quad_min_n`";
     /// Quadriceps force changing faster than `safety.quad_rate_max_n_per_s`.
-    QuadRate = 2, "quad_rate", Disable, "|ΔF/Δt| between two quadriceps samples > `safety.quad_rate_max_n_per_s`";
+    QuadRate = 2, "quad_rate", Disable, "ΔF/Δt between two quadriceps samples beyond ±`safety.quad_rate_max_n_per_s`";
     /// Quadriceps reading NaN, infinite or beyond the physical range.
     QuadInvalid = 3, "quad_invalid", Disable, "quadriceps sample NaN, ±inf or beyond ±`safety.quad_physical_max_n`";
     /// No quadriceps sample within its deadline.
@@ -76,7 +76,7 @@ causes! {
     /// Quadriceps reading identical for too long.
     QuadFrozen = 5, "quad_frozen", Disable, "quadriceps reading bit-identical for `safety.frozen_ms`";
     /// P-F force beyond its per-axis limit.
-    PfOverload = 6, "pf_overload", RampDown, "|M-L|, |A-P| or |S-I| P-F force > `safety.pf_max_{ml,ap,si}_n`";
+    PfOverload = 6, "pf_overload", RampDown, "M-L, A-P or S-I P-F force beyond ±`safety.pf_max_{ml,ap,si}_n`";
     /// P-F reading NaN, infinite or beyond the physical range.
     PfInvalid = 7, "pf_invalid", RampDown, "P-F sample NaN, ±inf or beyond ±`safety.pf_physical_max_n`";
     /// No P-F sample within its deadline.
@@ -86,7 +86,7 @@ causes! {
     /// Actuator outside its allowed travel.
     TravelLimit = 10, "travel_limit", Disable, "drive position outside `safety.travel_{min,max}_mm` or the drive's limit bit";
     /// Actuator faster than allowed.
-    VelocityLimit = 11, "velocity_limit", Disable, "|drive velocity| > `safety.velocity_max_mm_s`";
+    VelocityLimit = 11, "velocity_limit", Disable, "drive velocity beyond ±`safety.velocity_max_mm_s`";
     /// Drive feedback NaN or infinite.
     DriveInvalid = 12, "drive_invalid", Disable, "drive feedback position or velocity NaN or ±inf";
     /// No drive feedback within its deadline.
@@ -98,7 +98,7 @@ causes! {
     /// The backend failed (link lost, heartbeat lost).
     BackendError = 16, "backend_error", Disable, "the backend returns an error (link or heartbeat lost)";
     /// Tracking error beyond its bound for too long.
-    TrackingError = 17, "tracking_error", RampDown, "running with |setpoint − force| > `safety.tracking_error_max_n` for `safety.tracking_error_time_ms`";
+    TrackingError = 17, "tracking_error", RampDown, "running with setpoint − force beyond ±`safety.tracking_error_max_n` for `safety.tracking_error_time_ms`";
     /// VIVO flexion outside the profile's range plus margin.
     FlexionRange = 18, "flexion_range", RampDown, "VIVO flexion outside the profile's range ± `safety.flexion_margin_deg`";
     /// VIVO state NaN or infinite.
