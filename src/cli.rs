@@ -1,4 +1,5 @@
-//! The command line (clap): `run`, `tune`, `bench loop`, `check`.
+//! The command line (clap): `run`, `tune`, `emulate`, `faults`, `bench`,
+//! `inspect`, `export`, `recover`, `check`.
 
 use crate::config::ClockMode;
 use clap::{Args, Parser, Subcommand};
@@ -28,6 +29,13 @@ pub enum Command {
     /// Tune the force loop (Ziegler–Nichols from a relay or ultimate-gain
     /// experiment) on the config's backend and write a tuning file.
     Tune(TuneArgs),
+    /// List the faults the simulated rig can inject, or print the whole
+    /// fault matrix (`docs/faults.md`).
+    Faults {
+        /// Print the fault matrix as Markdown (the content of docs/faults.md).
+        #[arg(long)]
+        markdown: bool,
+    },
     /// Check a config and its profile without running anything.
     Check {
         /// Config file.
@@ -83,6 +91,10 @@ pub struct RunArgs {
     /// Noise seed of the simulated rig, overriding `rig.seed`.
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Inject a fault into the simulated rig: `KIND@SECONDS[+DURATION][*MAGNITUDE]`
+    /// (repeatable; `kneerig faults` lists the kinds).
+    #[arg(long, value_name = "KIND@SECONDS", value_parser = sim_backend::FaultSpec::parse)]
+    pub inject: Vec<sim_backend::FaultSpec>,
 }
 
 /// `kneerig emulate`

@@ -10,6 +10,7 @@
 //! [`control`] (PID, phase lock, sequencer, the real-time loop), [`rt`]
 //! (scheduling, clocks, latency), [`hardware`] (the physical rig's links
 //! and the rig emulator), [`record`] and [`recorder`] (MCAP),
+//! [`safety`] (the supervisor: limits, watchdogs, reactions),
 //! [`status`] and [`http`] (the API), [`daemon`] (wiring), [`mod@bench`],
 //! [`tune`] (Ziegler–Nichols tuning of the force loop), and [`cli`].
 
@@ -31,6 +32,7 @@ pub mod record;
 pub mod recorder;
 pub mod rt;
 pub mod runs;
+pub mod safety;
 pub mod serve;
 pub mod status;
 pub mod tune;
