@@ -18,7 +18,12 @@ fn config(dir: &std::path::Path) -> std::path::PathBuf {
             "profile = \"profiles/",
             &format!("profile = \"{}/configs/profiles/", root().display()),
         );
-    let text = text.replace("[http]\n", &format!("[http]\ntoken = \"{TOKEN}\"\n"));
+    let text = text
+        .replace("[http]\n", &format!("[http]\ntoken = \"{TOKEN}\"\n"))
+        .replace(
+            "tuning = \"tuning/",
+            &format!("tuning = \"{}/configs/tuning/", root().display()),
+        );
     let p = dir.join("faulty.toml");
     std::fs::write(&p, text).unwrap();
     p

@@ -156,7 +156,9 @@ pub fn run_daemon(s: &Setup, data_dir: &Path) -> Run {
             let st = v["state"].as_str().unwrap_or("").to_string();
             let off = v["quad"]["enabled"] == false;
             statuses.push(v);
-            if matches!(st.as_str(), "done" | "stopped") && off {
+            // A run ended by a fault stays latched (state faulted/error) with
+            // the drive off until reset or SIGTERM.
+            if matches!(st.as_str(), "done" | "stopped" | "error" | "faulted") && off {
                 break;
             }
         }
