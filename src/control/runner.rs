@@ -151,7 +151,7 @@ struct Latest {
 
 /// Run the loop on the calling thread until the run ends.
 pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -> LoopReport {
-    let rt = rt::apply_to_current_thread(&setup.rt);
+    let (rt, _rt_guard) = rt::apply_with_guard(&setup.rt);
     // Said once, before the loop body starts (which never logs).
     if rt.any_refused() {
         tracing::warn!(

@@ -57,6 +57,17 @@ pub struct RtReport {
     pub cpu: Option<usize>,
     /// Memory locking.
     pub mlockall: RtOutcome,
+    /// CPU idle-state limit through `/dev/cpu_dma_latency` = 0 µs (as
+    /// cyclictest sets it), held while the loop runs; asked for with
+    /// SCHED_FIFO.
+    pub cpu_dma_latency: RtOutcome,
+}
+
+/// Holds what must stay open while the loop runs (the
+/// `/dev/cpu_dma_latency` request lasts as long as its file is open).
+#[derive(Debug, Default)]
+pub struct RtGuard {
+    _dma_latency: Option<std::fs::File>,
 }
 
 impl RtReport {
@@ -66,6 +77,25 @@ impl RtReport {
             .iter()
             .any(|o| matches!(o, RtOutcome::Refused(_)))
     }
+}
+
+/// Apply `req` to the calling thread (and, for memory, the process); keep
+/// the returned guard for as long as the loop runs.
+pub fn apply_with_guard(req: &RtRequest) -> (RtReport, RtGuard) {
+    let mut report = apply_to_current_thread(req);
+    let mut guard = RtGuard::default();
+    if req.priority > 0 {
+        use std::io::Write;
+        let opened = std::fs::OpenOptions::new().write(true).open("/dev/cpu_dma_latency");
+        report.cpu_dma_latency = match opened.and_then(|mut f| f.write_all(&0i32.to_ne_bytes()).map(|()| f)) {
+            Ok(f) => {
+                guard._dma_latency = Some(f);
+                RtOutcome::Granted
+            }
+            Err(e) => RtOutcome::Refused(format!("/dev/cpu_dma_latency: {e}")),
+        };
+    }
+    (report, guard)
 }
 
 /// Apply `req` to the calling thread (and, for memory, the process).
@@ -111,6 +141,7 @@ pub fn apply_to_current_thread(req: &RtRequest) -> RtReport {
         cpu_pinning,
         cpu: req.cpu,
         mlockall,
+        cpu_dma_latency: RtOutcome::NotRequested,
     }
 }
 

@@ -387,7 +387,7 @@ pub fn run_tuning(cfg: &LoadedConfig, req: &TuneRequest) -> Result<TuningResult,
             std::thread::Builder::new()
                 .name("tune-loop".into())
                 .spawn_scoped(scope, move || {
-                    let rt = crate::rt::apply_to_current_thread(&rt_req);
+                    let (rt, _rt_guard) = crate::rt::apply_with_guard(&rt_req);
                     if rt.any_refused() {
                         tracing::warn!(?rt, "real-time requests of the tuning thread were refused");
                     }
