@@ -51,6 +51,17 @@ fn percentile_us(sorted: &[u32], q: f64) -> f64 {
     sorted[i] as f64 / 1000.0
 }
 
+/// Write the per-tick trace as CSV: tick, latency, busy time, missed periods.
+fn write_trace(path: &std::path::Path, trace: &[runner::TickTrace]) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    writeln!(w, "tick,latency_ns,busy_ns,missed")?;
+    for (i, t) in trace.iter().enumerate() {
+        writeln!(w, "{i},{},{},{}", t.latency_ns, t.busy_ns, t.missed)?;
+    }
+    w.flush()
+}
+
 /// Run the benchmark.
 pub fn bench_loop(args: &crate::cli::BenchLoopArgs) -> Result<LoopBench, DaemonError> {
     let ticks = (args.seconds * 1e6 / args.period_us.max(1) as f64).ceil().max(1.0) as u64;
@@ -100,7 +111,14 @@ pub fn bench_loop(args: &crate::cli::BenchLoopArgs) -> Result<LoopBench, DaemonE
     let report = h
         .join()
         .map_err(|_| DaemonError::Unsupported("the loop thread panicked".into()))?;
-    let mut log = report.latency_log.unwrap_or_default();
+    let trace = report.latency_log.unwrap_or_default();
+    if let Some(path) = &args.trace {
+        write_trace(path, &trace).map_err(|source| DaemonError::Io {
+            what: format!("writing the tick trace {}", path.display()),
+            source,
+        })?;
+    }
+    let mut log: Vec<u32> = trace.iter().map(|t| t.latency_ns).collect();
     log.sort_unstable();
     let mut out = LoopBench {
         period_us: args.period_us,

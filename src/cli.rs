@@ -217,6 +217,9 @@ pub struct BenchLoopArgs {
     /// Skip the lockstep DKB measurement.
     #[arg(long)]
     pub skip_dkb: bool,
+    /// Write every tick's latency, busy time and missed periods to this CSV.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
     /// Print the results as one JSON object.
     #[arg(long)]
     pub json: bool,

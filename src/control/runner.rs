@@ -86,9 +86,20 @@ pub struct LoopIo {
     pub stop: Arc<AtomicBool>,
     /// Where the loop reports its real-time outcome.
     pub rt_report: Arc<OnceLock<RtReport>>,
-    /// Wake-up latencies of every tick (ns), for benchmarks; preallocated,
-    /// filled up to its capacity.
-    pub latency_log: Option<Vec<u32>>,
+    /// Every tick's timing, for benchmarks; preallocated, filled up to its
+    /// capacity.
+    pub latency_log: Option<Vec<TickTrace>>,
+}
+
+/// One paced tick's timing, as `bench loop` logs it.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TickTrace {
+    /// Wake-up latency after the deadline (ns).
+    pub latency_ns: u32,
+    /// Time the tick's body took (ns).
+    pub busy_ns: u32,
+    /// Periods skipped before this tick.
+    pub missed: u32,
 }
 
 /// How a loop run went.
@@ -116,8 +127,8 @@ pub struct LoopReport {
     pub error: Option<BackendError>,
     /// Real-time outcome.
     pub rt: RtReport,
-    /// Latency log, if one was asked for.
-    pub latency_log: Option<Vec<u32>>,
+    /// Tick timing log, if one was asked for.
+    pub latency_log: Option<Vec<TickTrace>>,
     /// Link statistics at the end (hardware backend).
     pub link: Option<crate::backend::LinkStats>,
     /// The supervisor's final state.
@@ -220,11 +231,6 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
             win_max = win_max.max(tick.latency_ns);
             win_sum += tick.latency_ns;
             win_n += 1;
-            if let Some(log) = io.latency_log.as_mut()
-                && log.len() < log.capacity()
-            {
-                log.push(tick.latency_ns.min(u32::MAX as u64) as u32);
-            }
         }
         if tick.missed > 0 {
             overruns += tick.missed;
@@ -405,6 +411,15 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
             let busy = monotonic_ns().saturating_sub(busy0);
             win_busy = win_busy.max(busy);
             max_busy = max_busy.max(busy);
+            if let Some(log) = io.latency_log.as_mut()
+                && log.len() < log.capacity()
+            {
+                log.push(TickTrace {
+                    latency_ns: tick.latency_ns.min(u32::MAX as u64) as u32,
+                    busy_ns: busy.min(u32::MAX as u64) as u32,
+                    missed: tick.missed.min(u32::MAX as u64) as u32,
+                });
+            }
             if win_n >= 1000 {
                 sink.push(Record::Timing(TimingRecord {
                     t_us,

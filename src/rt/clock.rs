@@ -48,7 +48,7 @@ pub enum TickClock {
     Paced {
         /// Period (ns).
         period_ns: u64,
-        /// Monotonic time of tick 0 (ns); set on the first tick.
+        /// Monotonic time of tick 0 (ns): one period after the first call.
         start_ns: Option<u64>,
         /// Index of the next tick.
         next_index: u64,
@@ -99,14 +99,21 @@ impl TickClock {
                 next_index,
             } => {
                 let period = *period_ns;
-                let start = *start_ns.get_or_insert_with(monotonic_ns);
+                // Tick 0 is one period after the first call.
+                let start = *start_ns.get_or_insert_with(|| monotonic_ns() + period);
                 let mut index = *next_index;
                 let mut deadline = start + index * period;
                 let now = monotonic_ns();
                 let mut missed = 0;
-                if now > deadline + period {
-                    // The previous tick ran past this deadline: skip what was missed.
-                    missed = (now - deadline) / period;
+                if now >= deadline {
+                    // This deadline passed before the thread could sleep for
+                    // it (the previous tick woke or ran late): skip to the
+                    // next deadline still ahead, counting every skipped
+                    // period as an overrun. As cyclictest does, a tick is
+                    // never run late on a deadline already gone, so ticks
+                    // stay one period apart and the latency measured is the
+                    // wake-up's alone.
+                    missed = (now - deadline) / period + 1;
                     index += missed;
                     deadline = start + index * period;
                 }
@@ -148,5 +155,28 @@ mod tests {
         let t = c.wait_next();
         assert!(t.missed >= 15, "{t:?}");
         assert_eq!(t.rig_time_us, t.index * 1000);
+        // The tick ran on a deadline ahead of the stall, not a passed one.
+        assert!(t.index >= 1 + t.missed, "{t:?}");
+    }
+
+    #[test]
+    fn paced_never_runs_a_tick_on_a_passed_deadline() {
+        let mut c = TickClock::paced(1000);
+        let first = c.wait_next();
+        assert_eq!(first.index, first.missed);
+        // Late for the next deadline by less than a period: that deadline is
+        // skipped too (a VM stall here can only make it skip more).
+        let TickClock::Paced {
+            start_ns: Some(start), ..
+        } = c
+        else {
+            panic!("paced clock without a start");
+        };
+        while monotonic_ns() < start + (first.index + 1) * 1_000_000 + 300_000 {
+            std::hint::spin_loop();
+        }
+        let t = c.wait_next();
+        assert!(t.missed >= 1, "{t:?}");
+        assert_eq!(t.index, first.index + 1 + t.missed, "{t:?}");
     }
 }
