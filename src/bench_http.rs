@@ -2,7 +2,9 @@
 //! starts the daemon (this binary) on a paced simulated run, hammers GET
 //! /status from several clients and holds several GET /stream clients open
 //! for a fixed time and request budget, then reads the loop's overruns and
-//! the recorder's drops from the daemon and stops it.
+//! the recorder's drops from the daemon and stops it. The same run is first
+//! watched unloaded for as long, so the overruns the machine makes by itself
+//! (VM stalls, SMIs) are told apart from any the load adds.
 
 use serde::Serialize;
 use std::io::{BufRead, BufReader};
@@ -30,6 +32,12 @@ pub struct HttpBench {
     pub stream_events: u64,
     /// Loop overruns during the test.
     pub loop_overruns: u64,
+    /// Loop overruns in the unloaded window before it (the machine's own).
+    pub loop_overruns_unloaded: u64,
+    /// Seconds of that unloaded window.
+    pub unloaded_seconds: f64,
+    /// The loop's worst tick body during the test (µs).
+    pub loop_max_busy_us: f64,
     /// Records the recorder dropped during the test.
     pub recorder_dropped: u64,
     /// Seconds loaded.
@@ -57,12 +65,26 @@ fn get_json(url: &str) -> Option<serde_json::Value> {
 pub fn bench_http(args: &crate::cli::BenchHttpArgs) -> Result<HttpBench, BenchError> {
     let exe = std::env::current_exe().map_err(|e| BenchError::Daemon(e.to_string()))?;
     let data = std::env::temp_dir().join(format!("kneerig-bench-http-{}", std::process::id()));
-    let mut child = Command::new(exe)
-        .arg("run")
+    if let Some(cpu) = args.cpu {
+        // The load clients keep off the loop's CPU, like the daemon's own
+        // threads do.
+        if let crate::rt::RtOutcome::Refused(why) = crate::rt::confine_others(cpu) {
+            tracing::warn!(cpu, why, "load clients could not keep off the loop's CPU");
+        }
+    }
+    let mut cmd = Command::new(exe);
+    cmd.arg("run")
         .arg("--config")
         .arg(&args.config)
         .args(["--http", "127.0.0.1:0", "--data-dir"])
-        .arg(&data)
+        .arg(&data);
+    if let Some(p) = args.priority {
+        cmd.args(["--priority", &p.to_string()]);
+    }
+    if let Some(c) = args.cpu {
+        cmd.args(["--cpu", &c.to_string()]);
+    }
+    let mut child = cmd
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -90,7 +112,8 @@ pub fn bench_http(args: &crate::cli::BenchHttpArgs) -> Result<HttpBench, BenchEr
     let base = format!("http://{addr}/api/v1");
     // Let the run start before measuring.
     let deadline = Instant::now() + Duration::from_secs(30);
-    let before = loop {
+    let n = |v: &serde_json::Value, p: &str| v.pointer(p).and_then(|x| x.as_u64()).unwrap_or(0);
+    let first = loop {
         if let Some(s) = get_json(&format!("{base}/status"))
             && s["loop"]["ticks"].as_u64().unwrap_or(0) > 500
         {
@@ -102,6 +125,12 @@ pub fn bench_http(args: &crate::cli::BenchHttpArgs) -> Result<HttpBench, BenchEr
         }
         std::thread::sleep(Duration::from_millis(50));
     };
+    // The same run, unloaded, for as long: the machine's own overruns.
+    let t_base = Instant::now();
+    std::thread::sleep(Duration::from_secs_f64(args.baseline_seconds.max(0.0)));
+    let unloaded_seconds = t_base.elapsed().as_secs_f64();
+    let before = get_json(&format!("{base}/status")).unwrap_or(first.clone());
+    let unloaded = n(&before, "/loop/overruns").saturating_sub(n(&first, "/loop/overruns"));
 
     let stop = Arc::new(AtomicBool::new(false));
     let budget = Arc::new(AtomicU64::new(args.max_requests));
@@ -170,7 +199,6 @@ pub fn bench_http(args: &crate::cli::BenchHttpArgs) -> Result<HttpBench, BenchEr
             lat[((p * lat.len() as f64).ceil() as usize).clamp(1, lat.len()) - 1]
         }
     };
-    let n = |v: &serde_json::Value, p: &str| v.pointer(p).and_then(|x| x.as_u64()).unwrap_or(0);
     Ok(HttpBench {
         status_requests: lat.len() as u64,
         status_errors: errors.load(Ordering::Relaxed),
@@ -180,6 +208,9 @@ pub fn bench_http(args: &crate::cli::BenchHttpArgs) -> Result<HttpBench, BenchEr
         status_max_ms: lat.last().copied().unwrap_or(0.0),
         stream_events: events.load(Ordering::Relaxed),
         loop_overruns: n(&after, "/loop/overruns").saturating_sub(n(&before, "/loop/overruns")),
+        loop_overruns_unloaded: unloaded,
+        unloaded_seconds,
+        loop_max_busy_us: after.pointer("/loop/max_busy_us").and_then(|x| x.as_f64()).unwrap_or(f64::NAN),
         recorder_dropped: n(&after, "/recording/dropped").saturating_sub(n(&before, "/recording/dropped")),
         seconds: elapsed,
     })

@@ -95,6 +95,14 @@ pub struct RunArgs {
     /// (repeatable; `kneerig faults` lists the kinds).
     #[arg(long, value_name = "KIND@SECONDS", value_parser = sim_backend::FaultSpec::parse)]
     pub inject: Vec<sim_backend::FaultSpec>,
+    /// SCHED_FIFO priority of the loop thread (1–99, 0 = normal), overriding
+    /// `loop.priority`.
+    #[arg(long)]
+    pub priority: Option<i32>,
+    /// CPU to pin the loop thread to, overriding `loop.cpu`; the daemon's
+    /// other threads then keep off it.
+    #[arg(long)]
+    pub cpu: Option<usize>,
 }
 
 /// `kneerig emulate`
@@ -191,6 +199,17 @@ pub struct BenchHttpArgs {
     /// Stop after this many status requests in all.
     #[arg(long, default_value_t = 200_000)]
     pub max_requests: u64,
+    /// SCHED_FIFO priority of the daemon's loop (overrides the config's).
+    #[arg(long)]
+    pub priority: Option<i32>,
+    /// CPU of the daemon's loop (overrides the config's); the load clients
+    /// and the daemon's other threads keep off it, as on a lab PC.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// Seconds of the same run measured without load first, as the
+    /// machine's own baseline of overruns.
+    #[arg(long, default_value_t = 10.0)]
+    pub baseline_seconds: f64,
     /// Print the results as one JSON object.
     #[arg(long)]
     pub json: bool,

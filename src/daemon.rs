@@ -78,6 +78,10 @@ pub struct RunOverrides {
     /// Faults to inject into the simulated rig (`--inject`), on top of the
     /// config's `[[sim.faults]]`.
     pub inject: Vec<sim_backend::FaultSpec>,
+    /// SCHED_FIFO priority of the loop thread, overriding `loop.priority`.
+    pub priority: Option<i32>,
+    /// CPU of the loop thread, overriding `loop.cpu`.
+    pub cpu: Option<usize>,
 }
 
 /// One fault of a run, as the summary lists it: an injected fault matched
@@ -252,6 +256,8 @@ fn metadata(
     put("mode", c.control.mode.name().to_string());
     put("seed", seed.to_string());
     put("period_us", c.loop_.period_us.to_string());
+    put("loop_priority", c.loop_.priority.to_string());
+    put("loop_cpu", c.loop_.cpu.map_or_else(|| "none".into(), |c| c.to_string()));
     put("config_path", cfg.path.display().to_string());
     put("profile_path", profile.path.display().to_string());
     put("profile", profile.profile.name.clone());
@@ -482,7 +488,20 @@ pub fn signal_flag() -> Result<Arc<AtomicBool>, DaemonError> {
 /// Run the daemon per `cfg`: on the lockstep clock, the configured profile
 /// to its end; on the paced clock, the daemon with its HTTP API until a
 /// signal stops it. Returns the summary of the last run.
-pub fn run(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSummary, DaemonError> {
+pub fn run(mut cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSummary, DaemonError> {
+    // The loop's real-time overrides go into the config itself, so status,
+    // `GET /config` and the recording's metadata show what ran.
+    if let Some(p) = overrides.priority {
+        if !(0..=99).contains(&p) {
+            return Err(DaemonError::Unsupported(format!(
+                "--priority {p}: a SCHED_FIFO priority is 1–99 (0 = normal scheduling)"
+            )));
+        }
+        cfg.config.loop_.priority = p;
+    }
+    if let Some(cpu) = overrides.cpu {
+        cfg.config.loop_.cpu = Some(cpu);
+    }
     let clock = overrides.clock.unwrap_or(cfg.config.loop_.clock);
     match clock {
         ClockMode::Lockstep => {

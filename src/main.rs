@@ -35,6 +35,8 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 data_dir: args.data_dir,
                 seed: args.seed,
                 inject: args.inject,
+                priority: args.priority,
+                cpu: args.cpu,
             };
             let summary = daemon::run(cfg, overrides).context("run failed")?;
             if args.json {
@@ -116,8 +118,13 @@ fn real_main() -> anyhow::Result<ExitCode> {
                     r.status_errors
                 );
                 println!(
-                    "GET /stream: {} events; loop overruns {}, recorder drops {}",
-                    r.stream_events, r.loop_overruns, r.recorder_dropped
+                    "GET /stream: {} events; loop overruns {} (unloaded {:.0} s before: {}), worst tick body {:.0} µs, recorder drops {}",
+                    r.stream_events,
+                    r.loop_overruns,
+                    r.unloaded_seconds,
+                    r.loop_overruns_unloaded,
+                    r.loop_max_busy_us,
+                    r.recorder_dropped
                 );
             }
             Ok(ExitCode::SUCCESS)

@@ -26,6 +26,16 @@ pub fn api_token(cfg: &LoadedConfig) -> Option<String> {
 /// Serve until a signal; returns the last run's summary.
 pub fn serve_daemon(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSummary, DaemonError> {
     let addr = overrides.http.unwrap_or(cfg.config.http.addr);
+    if let Some(cpu) = cfg.config.loop_.cpu {
+        // Before any other thread starts: the async runtime, the recorders
+        // and the I/O threads inherit this, so the loop has its CPU alone.
+        match crate::rt::confine_others(cpu) {
+            crate::rt::RtOutcome::Granted => {
+                tracing::info!(loop_cpu = cpu, others = ?crate::rt::current_cpus(), "the daemon's other threads keep off the loop's CPU")
+            }
+            other => tracing::warn!(loop_cpu = cpu, outcome = ?other, "could not keep the daemon's other threads off the loop's CPU"),
+        }
+    }
     let token = api_token(&cfg);
     if !addr.ip().is_loopback() && token.is_none() {
         return Err(DaemonError::Unsupported(format!(

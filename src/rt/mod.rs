@@ -79,6 +79,45 @@ impl RtReport {
     }
 }
 
+/// Keep the calling thread, and every thread it spawns from now on, off
+/// `loop_cpu`: its affinity becomes the CPUs it may use now minus that one.
+/// Called before the daemon starts its other threads (async runtime,
+/// recorder, I/O), so the loop pinned to `loop_cpu` has it to itself; the
+/// loop thread then pins itself there. Refused (and nothing changed) when
+/// no other CPU would be left.
+pub fn confine_others(loop_cpu: usize) -> RtOutcome {
+    if loop_cpu >= libc::CPU_SETSIZE as usize {
+        return RtOutcome::Refused(format!("cpu {loop_cpu} out of range"));
+    }
+    // SAFETY: cpu_set_t is plain data; the CPU_* macros are bounds-checked
+    // above; pthread_self is always valid for the calling thread.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        let size = std::mem::size_of::<libc::cpu_set_t>();
+        let rc = libc::pthread_getaffinity_np(libc::pthread_self(), size, &mut set);
+        if rc != 0 {
+            return RtOutcome::from_errno(rc);
+        }
+        libc::CPU_CLR(loop_cpu, &mut set);
+        if libc::CPU_COUNT(&set) == 0 {
+            return RtOutcome::Refused(format!("cpu {loop_cpu} is the only CPU this process may use"));
+        }
+        RtOutcome::from_errno(libc::pthread_setaffinity_np(libc::pthread_self(), size, &set))
+    }
+}
+
+/// The CPUs the calling thread may run on.
+pub fn current_cpus() -> Vec<usize> {
+    // SAFETY: as in `confine_others`.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::pthread_getaffinity_np(libc::pthread_self(), std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Vec::new();
+        }
+        (0..libc::CPU_SETSIZE as usize).filter(|&c| libc::CPU_ISSET(c, &set)).collect()
+    }
+}
+
 /// Apply `req` to the calling thread (and, for memory, the process); keep
 /// the returned guard for as long as the loop runs.
 pub fn apply_with_guard(req: &RtRequest) -> (RtReport, RtGuard) {
@@ -148,6 +187,30 @@ pub fn apply_to_current_thread(req: &RtRequest) -> RtReport {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn confining_others_leaves_the_loop_cpu_free() {
+        // On a thread of its own, so the test harness's threads keep theirs.
+        std::thread::spawn(|| {
+            let before = current_cpus();
+            assert!(!before.is_empty());
+            let cpu = before[0];
+            match confine_others(cpu) {
+                RtOutcome::Granted => {
+                    let after = current_cpus();
+                    assert!(!after.contains(&cpu), "{after:?}");
+                    assert_eq!(after.len(), before.len() - 1);
+                    // Threads spawned now inherit the mask.
+                    let child = std::thread::spawn(current_cpus).join().unwrap();
+                    assert_eq!(child, after);
+                }
+                RtOutcome::Refused(why) => assert_eq!(before.len(), 1, "{why}"),
+                RtOutcome::NotRequested => unreachable!(),
+            }
+        })
+        .join()
+        .unwrap();
+    }
 
     #[test]
     fn refusals_are_reported_not_hidden() {
