@@ -210,7 +210,10 @@ pub fn bench_http(args: &crate::cli::BenchHttpArgs) -> Result<HttpBench, BenchEr
         loop_overruns: n(&after, "/loop/overruns").saturating_sub(n(&before, "/loop/overruns")),
         loop_overruns_unloaded: unloaded,
         unloaded_seconds,
-        loop_max_busy_us: after.pointer("/loop/max_busy_us").and_then(|x| x.as_f64()).unwrap_or(f64::NAN),
+        loop_max_busy_us: after
+            .pointer("/loop/max_busy_us")
+            .and_then(|x| x.as_f64())
+            .unwrap_or(f64::NAN),
         recorder_dropped: n(&after, "/recording/dropped").saturating_sub(n(&before, "/recording/dropped")),
         seconds: elapsed,
     })

@@ -95,6 +95,30 @@ fn error(code: StatusCode, body: Value) -> Response {
     (code, axum::Json(body)).into_response()
 }
 
+/// Parse a JSON body; a body that does not parse gets a 400 saying the
+/// shape it must have (`shape`), plus the fields of `extra` (e.g. `field`,
+/// `available`).
+fn parse_body<T: serde::de::DeserializeOwned>(body: &[u8], shape: &str, extra: Value) -> Result<T, Response> {
+    serde_json::from_slice(body).map_err(|e| {
+        let mut b = json!({"error": format!("body must be JSON {shape}: {e}")});
+        if let (Some(b), Value::Object(extra)) = (b.as_object_mut(), extra) {
+            b.extend(extra);
+        }
+        error(StatusCode::BAD_REQUEST, b)
+    })
+}
+
+/// Run blocking work (starting runs, resets, tuning) off the async
+/// workers; a panic in it becomes a 500 naming `what`.
+async fn blocking<T: Send + 'static>(what: &str, f: impl FnOnce() -> T + Send + 'static) -> Result<T, Response> {
+    tokio::task::spawn_blocking(f).await.map_err(|_| {
+        error(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            json!({"error": format!("{what} panicked")}),
+        )
+    })
+}
+
 async fn require_token(State(s): State<ApiState>, headers: HeaderMap, req: Request, next: Next) -> Response {
     if let Some(token) = &s.token {
         let given = headers
@@ -170,14 +194,9 @@ struct SetpointBody {
 }
 
 async fn put_setpoint(State(s): State<ApiState>, body: Bytes) -> Response {
-    let req: SetpointBody = match serde_json::from_slice(&body) {
+    let req: SetpointBody = match parse_body(&body, r#"{"quad_force_n": number}"#, json!({"field": "quad_force_n"})) {
         Ok(r) => r,
-        Err(e) => {
-            return error(
-                StatusCode::BAD_REQUEST,
-                json!({"error": format!("body must be JSON {{\"quad_force_n\": number}}: {e}"), "field": "quad_force_n"}),
-            );
-        }
+        Err(resp) => return resp,
     };
     let f = req.quad_force_n;
     let (lo, hi) = (s.quad_min_n, s.quad_max_n);
@@ -258,24 +277,16 @@ fn run_error(e: RunError) -> Response {
 }
 
 async fn post_runs(State(s): State<ApiState>, body: Bytes) -> Response {
-    let req: RunBody = match serde_json::from_slice(&body) {
+    let extra = json!({"field": "profile", "available": s.mgr.profile_names()});
+    let req: RunBody = match parse_body(&body, r#"{"profile": name}"#, extra) {
         Ok(r) => r,
-        Err(e) => {
-            return error(
-                StatusCode::BAD_REQUEST,
-                json!({"error": format!("body must be JSON {{\"profile\": name}}: {e}"), "field": "profile",
-                       "available": s.mgr.profile_names()}),
-            );
-        }
+        Err(resp) => return resp,
     };
     let mgr = s.mgr.clone();
-    match tokio::task::spawn_blocking(move || mgr.start(Some(&req.profile))).await {
+    match blocking("starting the run", move || mgr.start(Some(&req.profile))).await {
         Ok(Ok(info)) => (StatusCode::CREATED, axum::Json(json!({"run": info}))).into_response(),
         Ok(Err(e)) => run_error(e),
-        Err(_) => error(
-            StatusCode::INTERNAL_SERVER_ERROR,
-            json!({"error": "starting the run panicked"}),
-        ),
+        Err(resp) => resp,
     }
 }
 
@@ -292,14 +303,10 @@ struct TuneBody {
 }
 
 async fn post_tune(State(s): State<ApiState>, body: Bytes) -> Response {
-    let req: TuneBody = match serde_json::from_slice(if body.is_empty() { b"{}" } else { &body }) {
+    let body: &[u8] = if body.is_empty() { b"{}" } else { &body };
+    let req: TuneBody = match parse_body(body, "{flexion_deg?, preload_n?, method?, rule?, out?}", json!({})) {
         Ok(r) => r,
-        Err(e) => {
-            return error(
-                StatusCode::BAD_REQUEST,
-                json!({"error": format!("body must be JSON {{flexion_deg?, preload_n?, method?, rule?, out?}}: {e}")}),
-            );
-        }
+        Err(resp) => return resp,
     };
     if let Some(out) = &req.out
         && (out.is_empty() || out.contains(['/', '\\']) || out.starts_with('.'))
@@ -310,7 +317,7 @@ async fn post_tune(State(s): State<ApiState>, body: Bytes) -> Response {
         );
     }
     let mgr = s.mgr.clone();
-    let result = tokio::task::spawn_blocking(move || {
+    let result = blocking("tuning", move || {
         let _guard = match mgr.begin_tuning() {
             Ok(g) => g,
             Err(e) => return Err(run_error(e)),
@@ -353,8 +360,7 @@ async fn post_tune(State(s): State<ApiState>, body: Bytes) -> Response {
     .await;
     match result {
         Ok(Ok((tuned, written))) => axum::Json(json!({"result": tuned, "written": written})).into_response(),
-        Ok(Err(resp)) => resp,
-        Err(_) => error(StatusCode::INTERNAL_SERVER_ERROR, json!({"error": "tuning panicked"})),
+        Ok(Err(resp)) | Err(resp) => resp,
     }
 }
 
@@ -377,19 +383,19 @@ async fn estop(State(s): State<ApiState>) -> Response {
 
 async fn estop_reset(State(s): State<ApiState>) -> Response {
     let mgr = s.mgr.clone();
-    match tokio::task::spawn_blocking(move || mgr.estop_reset()).await {
+    match blocking("reset", move || mgr.estop_reset()).await {
         Ok(Ok(())) => axum::Json(json!({"estop": false})).into_response(),
         Ok(Err(e)) => run_error(e),
-        Err(_) => error(StatusCode::INTERNAL_SERVER_ERROR, json!({"error": "reset panicked"})),
+        Err(resp) => resp,
     }
 }
 
 async fn faults_reset(State(s): State<ApiState>) -> Response {
     let mgr = s.mgr.clone();
-    match tokio::task::spawn_blocking(move || mgr.faults_reset()).await {
+    match blocking("reset", move || mgr.faults_reset()).await {
         Ok(Ok(had)) => axum::Json(json!({"reset": had})).into_response(),
         Ok(Err(e)) => run_error(e),
-        Err(_) => error(StatusCode::INTERNAL_SERVER_ERROR, json!({"error": "reset panicked"})),
+        Err(resp) => resp,
     }
 }
 
@@ -407,15 +413,10 @@ struct InjectBody {
 
 async fn faults_inject(State(s): State<ApiState>, body: Bytes) -> Response {
     let kinds: Vec<&str> = sim_backend::FaultKind::ALL.iter().map(|k| k.name()).collect();
-    let req: InjectBody = match serde_json::from_slice(&body) {
+    let shape = r#"{"kind": name, "at_s"?, "duration_s"?, "magnitude"?}"#;
+    let req: InjectBody = match parse_body(&body, shape, json!({"field": "kind", "available": kinds})) {
         Ok(r) => r,
-        Err(e) => {
-            return error(
-                StatusCode::BAD_REQUEST,
-                json!({"error": format!("body must be JSON {{\"kind\": name, \"at_s\"?, \"duration_s\"?, \"magnitude\"?}}: {e}"),
-                       "field": "kind", "available": kinds}),
-            );
-        }
+        Err(resp) => return resp,
     };
     let Some(kind) = sim_backend::FaultKind::parse(&req.kind) else {
         return error(

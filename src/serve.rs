@@ -33,7 +33,9 @@ pub fn serve_daemon(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSum
             crate::rt::RtOutcome::Granted => {
                 tracing::info!(loop_cpu = cpu, others = ?crate::rt::current_cpus(), "the daemon's other threads keep off the loop's CPU")
             }
-            other => tracing::warn!(loop_cpu = cpu, outcome = ?other, "could not keep the daemon's other threads off the loop's CPU"),
+            other => {
+                tracing::warn!(loop_cpu = cpu, outcome = ?other, "could not keep the daemon's other threads off the loop's CPU")
+            }
         }
     }
     let token = api_token(&cfg);
