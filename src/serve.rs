@@ -73,10 +73,16 @@ pub fn serve_daemon(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSum
             tokio::spawn(async move {
                 loop {
                     tokio::time::sleep(Duration::from_millis(100)).await;
-                    let m = mgr.clone();
-                    if let Ok(Some(r)) = tokio::task::spawn_blocking(move || m.reap()).await {
-                        *last.lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
-                    }
+                    // The summary is stored by the blocking task itself, so
+                    // aborting this task at shutdown cannot lose a run that
+                    // was just reaped.
+                    let (m, l) = (mgr.clone(), last.clone());
+                    let _ = tokio::task::spawn_blocking(move || {
+                        if let Some(r) = m.reap() {
+                            *l.lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
+                        }
+                    })
+                    .await;
                 }
             })
         };
@@ -91,6 +97,9 @@ pub fn serve_daemon(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSum
         reaper.abort();
         served.map_err(io("serving the HTTP API"))
     });
+    // Dropping the runtime waits for its blocking tasks, so a reap in
+    // flight has stored its summary before `last` is read.
+    drop(rt);
     // The signal stopped every loop; wait for the last one and finish it.
     while mgr.active() {
         if let Some(r) = mgr.reap() {

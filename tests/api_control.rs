@@ -166,8 +166,8 @@ fn runs_estop_config_metrics_stream() {
     assert_eq!((code, body["field"].as_str()), (422, Some("decimation")));
     assert_eq!(d.request("GET", "/stream?rate=3", None, None).0, 400);
 
-    let (status, _, _dir) = d.terminate();
-    assert!(status.success());
+    let (status, log, _dir) = d.terminate();
+    assert!(status.success(), "{status}\n{}", log.join("\n"));
 }
 
 #[test]
@@ -221,8 +221,8 @@ fn openapi_matches_the_server_and_the_token_guards_state_changes() {
     assert_eq!(d.request("GET", "/nothing", None, None).0, 404);
     // The e-stop never needs a token.
     assert_eq!(d.request("POST", "/estop", None, None).0, 200);
-    let (status, _, _dir) = d.terminate();
-    assert!(status.success());
+    let (status, log, _dir) = d.terminate();
+    assert!(status.success(), "{status}\n{}", log.join("\n"));
 }
 
 #[test]
