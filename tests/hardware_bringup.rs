@@ -93,6 +93,7 @@ fn bring_up_resets_a_faulted_drive_and_enables_it_at_sync() {
             seq: k as u32,
             t_us: k * 1000,
             velocity_mm_s: 0.5,
+            torque_nm: 0.0,
         };
         b.command(&cmd).unwrap();
         std::thread::sleep(Duration::from_millis(1));
@@ -174,6 +175,7 @@ fn the_loop_side_never_waits_on_a_dead_link() {
             seq: k as u32,
             t_us: k * 1000,
             velocity_mm_s: 1.0,
+            torque_nm: 0.0,
         };
         b.command(&cmd).unwrap();
         if b.sync((k + 1) * 1000, &mut |_| {}).is_err() {
@@ -281,6 +283,7 @@ fn the_emulator_streams_the_tracker_over_udp() {
             seq: k as u32,
             t_us: k * 1000,
             velocity_mm_s: 0.0,
+            torque_nm: 0.0,
         })
         .unwrap();
         std::thread::sleep(Duration::from_millis(1));

@@ -218,14 +218,18 @@ message! {
 #[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 #[repr(i8)]
 pub enum DriveMode {
-    /// Profile velocity (3).
+    /// Profile velocity (3); `"pv"` in configs.
+    #[cfg_attr(feature = "serde", serde(alias = "pv"))]
     ProfileVelocity = 3,
-    /// Profile torque (4).
+    /// Profile torque (4); `"tq"` in configs.
+    #[cfg_attr(feature = "serde", serde(alias = "tq"))]
     ProfileTorque = 4,
-    /// Cyclic synchronous velocity (9), the default.
+    /// Cyclic synchronous velocity (9), the default; `"csv"` in configs.
     #[default]
+    #[cfg_attr(feature = "serde", serde(alias = "csv"))]
     CyclicSyncVelocity = 9,
-    /// Cyclic synchronous torque (10).
+    /// Cyclic synchronous torque (10); `"cst"` in configs.
+    #[cfg_attr(feature = "serde", serde(alias = "cst"))]
     CyclicSyncTorque = 10,
 }
 
@@ -237,8 +241,12 @@ message! {
         /// Time the command was issued, rig clock.
         pub t_us: u64,
         /// Carriage velocity target along the line of action, positive
-        /// pulling (increasing quadriceps tension).
+        /// pulling (increasing quadriceps tension): the command of the
+        /// velocity modes.
         pub velocity_mm_s: f32,
+        /// Motor torque target, positive pulling: the command of the
+        /// torque modes (0 in the velocity modes).
+        pub torque_nm: f32,
     }
 }
 

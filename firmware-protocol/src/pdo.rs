@@ -46,6 +46,17 @@ pub struct DriveRpdo1 {
     pub target_velocity: i32,
 }
 
+/// Drive RPDO1 in the torque modes (0x200 + node), 4 bytes: controlword
+/// (0x6040, u16) at 0, target torque (0x6071, i16, ‰ of rated torque) at 2.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct DriveRpdo1Torque {
+    /// Controlword.
+    pub controlword: u16,
+    /// Target torque, per mille of the motor's rated torque.
+    pub target_torque: i16,
+}
+
 /// Drive TPDO1 (0x180 + node), 6 bytes: statusword (0x6041, u16) at 0,
 /// position actual (0x6064, i32, drive position units) at 2.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
@@ -93,6 +104,32 @@ impl DriveRpdo1 {
             Some(DriveRpdo1 {
                 controlword: r.u16_le().ok()?,
                 target_velocity: r.i32_le().ok()?,
+            })
+        })();
+        v.map(|v| (node, v))
+            .ok_or(CanError::WrongLength { id: f.id, len: f.len })
+    }
+}
+
+impl DriveRpdo1Torque {
+    /// Encodes for `node`.
+    pub fn encode(&self, node: u8) -> Result<CanFrame, CanError> {
+        let id = rpdo_id(1, node)?;
+        let c = self.controlword.to_le_bytes();
+        let t = self.target_torque.to_le_bytes();
+        Ok(CanFrame::from_parts(id, [c[0], c[1], t[0], t[1], 0, 0, 0, 0], 4))
+    }
+    /// Decodes (the drive's side); returns the node too.
+    pub fn decode(f: &CanFrame) -> Result<(u8, DriveRpdo1Torque), CanError> {
+        let CobKind::Rpdo(1, node) = classify(f.id) else {
+            return Err(CanError::WrongId(f.id));
+        };
+        let d = check_pdo(f, CobKind::Rpdo(1, node), 4)?;
+        let mut r = Reader::new(&d);
+        let v = (|| {
+            Some(DriveRpdo1Torque {
+                controlword: r.u16_le().ok()?,
+                target_torque: r.i16_le().ok()?,
             })
         })();
         v.map(|v| (node, v))
@@ -229,6 +266,30 @@ impl DriveScaling {
         }
     }
 
+    /// The torque-mode RPDO1 carrying `cmd`'s torque with `controlword`.
+    pub fn rpdo1_torque(&self, cmd: &ActuatorCommand, controlword: u16) -> DriveRpdo1Torque {
+        DriveRpdo1Torque {
+            controlword,
+            target_torque: self.torque_permille(cmd.torque_nm),
+        }
+    }
+
+    /// The RPDO1 frame of `mode` for `node`: controlword with the target
+    /// velocity (velocity modes) or the target torque (torque modes).
+    pub fn rpdo1_frame(
+        &self,
+        mode: DriveMode,
+        node: u8,
+        cmd: &ActuatorCommand,
+        controlword: u16,
+    ) -> Result<CanFrame, CanError> {
+        if mode.is_velocity() {
+            self.rpdo1(cmd, controlword).encode(node)
+        } else {
+            self.rpdo1_torque(cmd, controlword).encode(node)
+        }
+    }
+
     /// The drive feedback of one SYNC cycle's TPDO1 and TPDO2.
     pub fn feedback(&self, t_us: u64, tpdo1: &DriveTpdo1, tpdo2: &DriveTpdo2) -> DriveFeedback {
         DriveFeedback {
@@ -241,11 +302,26 @@ impl DriveScaling {
     }
 }
 
+/// The second entry of RPDO1 in `mode`: target velocity (32 bits) or
+/// target torque (16 bits).
+pub const fn rpdo1_target(mode: DriveMode) -> u32 {
+    if mode.is_velocity() {
+        od::mapping_entry(od::TARGET_VELOCITY, 0, 32)
+    } else {
+        od::mapping_entry(od::TARGET_TORQUE, 0, 16)
+    }
+}
+
 /// Number of SDO writes [`drive_pdo_config`] returns.
 pub const DRIVE_CONFIG_LEN: usize = 27;
 
 /// The SDO writes, in order, that put `node` in `mode` and configure the
-/// daemon's drive PDO mapping (RPDO1, TPDO1, TPDO2, all synchronous: acted
+/// daemon's drive PDO mapping for it (RPDO1 = controlword + target velocity
+/// 0x60FF in the velocity modes, controlword + target torque 0x6071 in the
+/// torque modes; TPDO1 = statusword + position, TPDO2 = velocity + torque
+/// actual in every mode, so the torque modes have the velocity feedback the
+/// supervisor checks and the velocity modes the torque feedback; all
+/// synchronous: acted
 /// on / sent at every SYNC), as CiA 301 prescribes for changing a mapping:
 /// invalidate the PDO (COB-ID bit 31), clear the mapping count (sub 0),
 /// write the entries, set the count, set the transmission type, validate
@@ -272,10 +348,7 @@ pub fn drive_pdo_config(node: u8, mode: DriveMode) -> Result<[SdoRequest; DRIVE_
             od::RPDO_COMM,
             od::RPDO_MAP,
             rpdo1,
-            [
-                od::mapping_entry(od::CONTROLWORD, 0, 16),
-                od::mapping_entry(od::TARGET_VELOCITY, 0, 32),
-            ],
+            [od::mapping_entry(od::CONTROLWORD, 0, 16), rpdo1_target(mode)],
         ),
         (
             od::TPDO_COMM,

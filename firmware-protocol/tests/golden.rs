@@ -10,7 +10,7 @@ use common::{hex, ref_crc32c, wire_of};
 use firmware_protocol::can::{self, CanFrame, CobKind, Emcy, NmtCommand, NmtState};
 use firmware_protocol::cannelloni::{self, Item, SkipReason, StreamDecoder, StreamOutcome};
 use firmware_protocol::cia402::{self, BringUp, Command, State};
-use firmware_protocol::pdo::{DaqPdo, DriveRpdo1, DriveScaling, DriveTpdo1, DriveTpdo2, drive_pdo_config};
+use firmware_protocol::pdo::{DaqPdo, DriveRpdo1, DriveRpdo1Torque, DriveScaling, DriveTpdo1, DriveTpdo2, drive_pdo_config};
 use firmware_protocol::sdo::{AbortCode, ObjectAddr, SdoData, SdoError, SdoRequest, SdoResponse};
 use firmware_protocol::serial::*;
 use firmware_protocol::*;
@@ -724,6 +724,7 @@ fn drive_pdos() {
         seq: 0,
         t_us: 0,
         velocity_mm_s: -2.345,
+        torque_nm: 0.0,
     };
     assert_eq!(
         s.rpdo1(&cmd, 0x000F),
@@ -757,6 +758,47 @@ fn drive_pdo_configuration_writes() {
     assert_eq!(f(21), frame(0x601, "23 01 18 01 81 02 00 00")); // TPDO2 valid 0x281
     assert_eq!(f(22), frame(0x601, "23 01 14 01 01 03 00 80")); // RPDO2 invalid
     assert_eq!(f(26), frame(0x601, "23 03 18 01 81 04 00 80")); // TPDO4 invalid
+}
+
+#[test]
+fn drive_pdo_configuration_in_a_torque_mode() {
+    let w = drive_pdo_config(1, DriveMode::CyclicSyncTorque).unwrap();
+    let v = drive_pdo_config(1, DriveMode::CyclicSyncVelocity).unwrap();
+    let f = |i: usize| w[i].encode(1).unwrap();
+    assert_eq!(f(0), frame(0x601, "2F 60 60 00 0A 00 00 00")); // 0x6060 = 10
+    assert_eq!(f(4), frame(0x601, "23 00 16 02 10 00 71 60")); // 0x60710010
+    // Everything else as in the velocity modes.
+    for i in (1..w.len()).filter(|&i| i != 4) {
+        assert_eq!(w[i], v[i], "write {i}");
+    }
+    let p = drive_pdo_config(1, DriveMode::ProfileTorque).unwrap();
+    assert_eq!(p[0].encode(1).unwrap(), frame(0x601, "2F 60 60 00 04 00 00 00"));
+    assert_eq!(p[4], w[4]);
+}
+
+#[test]
+fn drive_rpdo1_in_a_torque_mode() {
+    // Controlword 0x000F, target torque 250 ‰ = 0x00FA; -250 = 0xFF06.
+    let r = DriveRpdo1Torque {
+        controlword: 0x000F,
+        target_torque: 250,
+    };
+    let f = r.encode(1).unwrap();
+    assert_eq!(f, frame(0x201, "0F 00 FA 00"));
+    assert_eq!(DriveRpdo1Torque::decode(&f).unwrap(), (1, r));
+    let r = DriveRpdo1Torque {
+        controlword: 0x0006,
+        target_torque: -250,
+    };
+    assert_eq!(r.encode(1).unwrap(), frame(0x201, "06 00 06 FF"));
+    // A velocity RPDO1 (6 bytes) is not a torque one.
+    let vel = DriveRpdo1 {
+        controlword: 0x000F,
+        target_velocity: 1000,
+    }
+    .encode(1)
+    .unwrap();
+    assert!(DriveRpdo1Torque::decode(&vel).is_err());
 }
 
 #[test]

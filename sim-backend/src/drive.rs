@@ -1,5 +1,7 @@
 //! The quadriceps actuator's drive train: a servo drive with an inner
-//! velocity loop of limited bandwidth and torque limit, the motor, a belt
+//! velocity loop of limited bandwidth and torque limit (or, in the torque
+//! modes, a torque command straight to the motor, the velocity loop
+//! bypassed), the motor, a belt
 //! reduction, a ball screw with its lead, efficiency, inertia and friction,
 //! the carriage and its travel limits, and a holding brake when disabled.
 //!
@@ -179,9 +181,20 @@ impl DriveState {
     }
 }
 
-/// Advance the drive train by `dt_s` with carriage velocity command
-/// `velocity_cmd_mm_s` and strap tension `load_n` pulling the carriage back.
-pub fn step(p: &DriveParams, s: &mut DriveState, velocity_cmd_mm_s: f64, load_n: f64, dt_s: f64) {
+/// What the drive is told: a carriage velocity for its velocity loop (the
+/// velocity modes) or a motor torque (the torque modes: the current loop
+/// only, clamped to the torque limit, the velocity loop bypassed).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum DriveInput {
+    /// Carriage velocity command (mm/s).
+    Velocity(f64),
+    /// Motor torque command (N·m, positive pulling).
+    Torque(f64),
+}
+
+/// Advance the drive train by `dt_s` with `input` and strap tension
+/// `load_n` pulling the carriage back.
+pub fn step(p: &DriveParams, s: &mut DriveState, input: DriveInput, load_n: f64, dt_s: f64) {
     let r_m = p.mm_per_rad() * 1e-3; // metres of carriage per motor radian
     let j = p.reflected_inertia_kgm2();
     let x_mm = s.position_mm(p);
@@ -204,7 +217,14 @@ pub fn step(p: &DriveParams, s: &mut DriveState, velocity_cmd_mm_s: f64, load_n:
         return;
     }
 
-    let torque = if s.enabled {
+    let torque = if let (true, DriveInput::Torque(t)) = (s.enabled, input) {
+        s.integrator = 0.0;
+        if t.is_finite() {
+            t.clamp(-p.torque_limit_nm, p.torque_limit_nm)
+        } else {
+            0.0
+        }
+    } else if let (true, DriveInput::Velocity(velocity_cmd_mm_s)) = (s.enabled, input) {
         let w_cmd = (velocity_cmd_mm_s.clamp(-p.max_velocity_mm_s, p.max_velocity_mm_s)) / p.mm_per_rad();
         let w = 2.0 * PI * p.velocity_loop_hz;
         let kp = j * w;
@@ -249,7 +269,7 @@ mod tests {
         let p = DriveParams::default();
         let mut s = enabled();
         for _ in 0..4000 {
-            step(&p, &mut s, 10.0, 0.0, 250e-6);
+            step(&p, &mut s, DriveInput::Velocity(10.0), 0.0, 250e-6);
         }
         assert!((s.velocity_mm_s(&p) - 10.0).abs() < 0.05, "{}", s.velocity_mm_s(&p));
         assert!((s.position_mm(&p) - 10.0).abs() < 0.5);
@@ -261,7 +281,7 @@ mod tests {
         let mut s = enabled();
         // After 1 ms an 80 Hz loop is far from the commanded speed.
         for _ in 0..4 {
-            step(&p, &mut s, 10.0, 0.0, 250e-6);
+            step(&p, &mut s, DriveInput::Velocity(10.0), 0.0, 250e-6);
         }
         let v = s.velocity_mm_s(&p);
         assert!(v > 1.0 && v < 8.0, "{v}");
@@ -272,7 +292,7 @@ mod tests {
         let p = DriveParams::default();
         let mut s = enabled();
         for _ in 0..8000 {
-            step(&p, &mut s, 0.0, 800.0, 250e-6);
+            step(&p, &mut s, DriveInput::Velocity(0.0), 800.0, 250e-6);
         }
         // The integrator holds the carriage still against 800 N.
         assert!(s.velocity_mm_s(&p).abs() < 0.05);
@@ -282,10 +302,32 @@ mod tests {
         let huge = 2.0 * p.torque_limit_nm / (p.mm_per_rad() * 1e-3);
         let x0 = s.position_mm(&p);
         for _ in 0..400 {
-            step(&p, &mut s, 0.0, huge, 250e-6);
+            step(&p, &mut s, DriveInput::Velocity(0.0), huge, 250e-6);
         }
         assert!(s.position_mm(&p) < x0 - 1.0);
         assert_eq!(s.torque_nm.abs(), p.torque_limit_nm);
+    }
+
+    #[test]
+    fn torque_input_bypasses_the_velocity_loop() {
+        let p = DriveParams::default();
+        let mut s = enabled();
+        // Against a fixed load, a torque above the statics accelerates the
+        // carriage; the statics hold it (no velocity loop to fight it).
+        let load = 500.0;
+        let statics = load * p.mm_per_rad() * 1e-3 / p.efficiency;
+        for _ in 0..400 {
+            step(&p, &mut s, DriveInput::Torque(statics + 0.05), load, 250e-6);
+        }
+        assert_eq!(s.integrator, 0.0);
+        assert!((s.torque_nm - (statics + 0.05)).abs() < 1e-12);
+        let v = s.velocity_mm_s(&p);
+        assert!(v > 1.0, "{v} mm/s");
+        // Clamped to the torque limit; a non-finite command is no torque.
+        step(&p, &mut s, DriveInput::Torque(100.0), load, 250e-6);
+        assert_eq!(s.torque_nm, p.torque_limit_nm);
+        step(&p, &mut s, DriveInput::Torque(f64::NAN), load, 250e-6);
+        assert_eq!(s.torque_nm, 0.0);
     }
 
     #[test]
@@ -296,7 +338,7 @@ mod tests {
         };
         let mut s = enabled();
         for _ in 0..20_000 {
-            step(&p, &mut s, 50.0, 0.0, 250e-6);
+            step(&p, &mut s, DriveInput::Velocity(50.0), 0.0, 250e-6);
         }
         assert!(s.at_limit);
         // The drive pushes into the stop with its full torque: the stop
@@ -315,7 +357,7 @@ mod tests {
             angle_rad: 3.0,
             ..Default::default()
         };
-        step(&p, &mut s, 50.0, 500.0, 250e-6);
+        step(&p, &mut s, DriveInput::Velocity(50.0), 500.0, 250e-6);
         assert_eq!(s.angle_rad, 3.0);
         assert_eq!(s.statusword() & statusword::OPERATION_ENABLED, 0);
     }

@@ -8,7 +8,7 @@
 
 use crate::chain::ChainParams;
 use crate::delay::DelayLine;
-use crate::drive::{self, DriveState};
+use crate::drive::{self, DriveInput, DriveState};
 use crate::faults::{FaultInjector, FaultKind, FaultSpec};
 use crate::knee::reduced::ReducedKnee;
 use crate::knee::{KneeModel, KneeOutputs};
@@ -105,9 +105,12 @@ pub struct SimRig {
     pf_cells: [LoadCell; 3],
     tibial_cells: [LoadCell; 6],
     tracker: [TrackedBody; 3],
-    commands: DelayLine<f32>,
+    commands: DelayLine<(f32, f32)>,
     enables: DelayLine<bool>,
     velocity_cmd_mm_s: f64,
+    torque_cmd_nm: f64,
+    /// The drive runs a torque mode: it takes the commands' torque.
+    torque_mode: bool,
     taut_path_mm: f64,
     path_mm: f64,
     path_rate_mm_s: f64,
@@ -200,6 +203,8 @@ impl SimRig {
             commands: DelayLine::new(params.command_latency_us, latency_slots),
             enables: DelayLine::new(params.command_latency_us, 8),
             velocity_cmd_mm_s: 0.0,
+            torque_cmd_nm: 0.0,
+            torque_mode: false,
             taut_path_mm: path_mm + params.chain.initial_slack_mm,
             path_mm,
             path_rate_mm_s: 0.0,
@@ -244,7 +249,14 @@ impl SimRig {
     /// Send an actuator command now; the drive acts on it after the command
     /// latency.
     pub fn command(&mut self, cmd: &ActuatorCommand) {
-        self.commands.push(self.t_us, cmd.velocity_mm_s);
+        self.commands.push(self.t_us, (cmd.velocity_mm_s, cmd.torque_nm));
+    }
+
+    /// Run the drive in a torque mode (`true`: the commands' `torque_nm`
+    /// goes to the motor, the velocity loop bypassed) or a velocity mode
+    /// (`false`, the default: `velocity_mm_s` into the velocity loop).
+    pub fn set_torque_mode(&mut self, on: bool) {
+        self.torque_mode = on;
     }
 
     /// Enable or disable the drive's power stage (after the command latency).
@@ -348,10 +360,11 @@ impl SimRig {
         {
             self.drive.enabled = on;
         }
-        if let Some(v) = self.commands.pop_due(now)
+        if let Some((v, t)) = self.commands.pop_due(now)
             && !link_down
         {
             self.velocity_cmd_mm_s = v as f64;
+            self.torque_cmd_nm = t as f64;
         }
         self.apply_faults(now, dt_us);
         if now >= self.knee_due_us {
@@ -378,7 +391,11 @@ impl SimRig {
         drive::step(
             &self.p.drive,
             &mut self.drive,
-            self.velocity_cmd_mm_s,
+            if self.torque_mode {
+                DriveInput::Torque(self.torque_cmd_nm)
+            } else {
+                DriveInput::Velocity(self.velocity_cmd_mm_s)
+            },
             self.tension_n,
             dt,
         );
@@ -562,6 +579,7 @@ mod tests {
                 seq: k as u32,
                 t_us: t,
                 velocity_mm_s: 2.0,
+                torque_nm: 0.0,
             };
             r.command(&cmd);
             r.advance_to(t, &mut |_| {});
@@ -588,6 +606,7 @@ mod tests {
                     seq: 0,
                     t_us: 0,
                     velocity_mm_s: 5.0,
+                    torque_nm: 0.0,
                 });
                 r.advance_to(k * 1000, &mut |m| {
                     if let SimMessage::Quad(q) = m {

@@ -632,6 +632,7 @@ impl<'a> Session<'a> {
                 seq: self.syncs as u32,
                 t_us: t0,
                 velocity_mm_s: v,
+                torque_nm: 0.0,
             });
         }
         self.syncs += 1;

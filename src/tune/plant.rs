@@ -226,6 +226,7 @@ mod tests {
             seq: 0,
             t_us: 0,
             velocity_mm_s: 1.0,
+            torque_nm: 0.0,
         })
         .unwrap();
         p.sync(20_000, &mut |_| {}).unwrap();

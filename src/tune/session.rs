@@ -168,6 +168,7 @@ impl<'a> Session<'a> {
             seq: self.seq,
             t_us: self.t_us,
             velocity_mm_s: v as f32,
+            torque_nm: 0.0,
         })?;
         Ok(v)
     }
@@ -180,6 +181,7 @@ impl<'a> Session<'a> {
             seq: self.seq,
             t_us: self.t_us,
             velocity_mm_s: 0.0,
+            torque_nm: 0.0,
         });
         let _ = self.backend.set_enabled(false);
         self.enabled = false;
