@@ -92,6 +92,7 @@ pub fn bench_loop(args: &crate::cli::BenchLoopArgs) -> Result<LoopBench, DaemonE
             &VivoProgram::hold(30.0, 0.05, 0),
             2.0,
         ),
+        output: Default::default(),
         stay_after_fault: true,
     };
     let (status_in, _status_out) = triple_buffer::triple_buffer(&LoopStatus::default());

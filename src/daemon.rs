@@ -227,6 +227,18 @@ pub fn make_backend(
     }
 }
 
+/// What the loop commands: a torque through the drive train's statics when
+/// the hardware backend runs the drive in a torque mode, else a velocity.
+pub fn loop_output(c: &crate::config::Config) -> crate::control::torque::LoopOutput {
+    use crate::control::torque::{LoopOutput, TorqueOutput};
+    let d = &c.hardware.drive;
+    if c.rig.backend == BackendKind::Hardware && !d.mode.is_velocity() {
+        LoopOutput::Torque(TorqueOutput::from_section(&d.torque))
+    } else {
+        LoopOutput::Velocity
+    }
+}
+
 /// The git revision the binary was built from.
 pub const GIT_REVISION: &str = env!("KNEERIG_GIT_REVISION");
 
@@ -405,6 +417,7 @@ pub fn prepare(
         max_ticks: None,
         stay_after_done: false,
         supervisor: crate::safety::Supervisor::for_program(c.safety, vivo, c.loop_.late_step_factor),
+        output: loop_output(c),
         stay_after_fault: false,
     };
     let info = Arc::new(StaticStatus {

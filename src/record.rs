@@ -26,15 +26,17 @@ pub struct ControlRecord {
     pub measured_n: f64,
     /// Setpoint minus measured (N).
     pub error_n: f64,
-    /// Actuator velocity command (mm/s).
+    /// Actuator velocity command (mm/s; 0 in the drive's torque modes).
     pub command_mm_s: f64,
-    /// PID proportional term (mm/s).
+    /// Motor torque command (N·m; the torque modes only, else 0).
+    pub command_torque_nm: f64,
+    /// PID proportional term (mm/s; N of force command in the torque modes).
     pub p: f64,
-    /// PID integral term (mm/s).
+    /// PID integral term (mm/s; N in the torque modes).
     pub i: f64,
-    /// PID derivative term (mm/s).
+    /// PID derivative term (mm/s; N in the torque modes).
     pub d: f64,
-    /// Feed-forward terms (mm/s).
+    /// Feed-forward terms (mm/s; N in the torque modes).
     pub ff: f64,
     /// Output limited, integrator held.
     pub saturated: bool,
@@ -331,6 +333,7 @@ pub fn json_schema(name: &str) -> serde_json::Value {
             ("measured_n", num.clone()),
             ("error_n", num.clone()),
             ("command_mm_s", num.clone()),
+            ("command_torque_nm", num.clone()),
             ("p", num.clone()),
             ("i", num.clone()),
             ("d", num.clone()),

@@ -102,6 +102,7 @@ fn missing_and_late_steps_are_detected_and_recorded() {
                 step_deadline_us: 10_000_000,
             },
         ),
+        output: Default::default(),
         stay_after_fault: false,
     };
     let io = LoopIo {

@@ -9,6 +9,7 @@ use super::phase::{PhaseTracker, StepEvent};
 use super::pid::{Pid, PidParams};
 use super::sequencer::{RunState, Sequencer};
 use super::stats::TrackingStats;
+use super::torque::LoopOutput;
 use crate::backend::{BackendError, RigBackend, RigEvent};
 use crate::config::ClockMode;
 use crate::record::{ControlRecord, EventKind, EventRecord, Record, TimingRecord};
@@ -56,8 +57,11 @@ pub struct LoopSetup {
     pub rt: RtRequest,
     /// Publish status every this many ticks.
     pub status_every: u32,
-    /// PID gains.
+    /// PID gains (velocity output).
     pub pid: PidParams,
+    /// What the loop commands: a velocity (with `pid`), or a torque with
+    /// its own force-domain gains (the drive's torque modes).
+    pub output: LoopOutput,
     /// The run sequencer.
     pub sequencer: Sequencer,
     /// The phase lock.
@@ -369,12 +373,22 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
             }
             enabled = want;
         }
-        let terms = pid.update(&pid_params, sp.force_n, sp.rate_n_per_s, latest.quad_n, dt, enabled);
+        let (terms, velocity, torque) = match &setup.output {
+            LoopOutput::Velocity => {
+                let terms = pid.update(&pid_params, sp.force_n, sp.rate_n_per_s, latest.quad_n, dt, enabled);
+                (terms, terms.out, 0.0)
+            }
+            LoopOutput::Torque(t) => {
+                let terms = pid.update(&t.pid, sp.force_n, sp.rate_n_per_s, latest.quad_n, dt, enabled);
+                (terms, 0.0, t.train.torque_nm(terms.out))
+            }
+        };
         cmd_seq = cmd_seq.wrapping_add(1);
         let cmd = ActuatorCommand {
             seq: cmd_seq,
             t_us,
-            velocity_mm_s: terms.out as f32,
+            velocity_mm_s: velocity as f32,
+            torque_nm: torque as f32,
         };
         if let Err(e) = backend.command(&cmd) {
             error.get_or_insert(e);
@@ -394,7 +408,8 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
             setpoint_rate_n_s: sp.rate_n_per_s,
             measured_n: latest.quad_n,
             error_n: terms.error_n,
-            command_mm_s: terms.out,
+            command_mm_s: velocity,
+            command_torque_nm: torque,
             p: terms.p,
             i: terms.i,
             d: terms.d,
@@ -453,7 +468,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
                 state,
                 setpoint_n: sp.force_n,
                 measured_n: latest.quad_n,
-                command_mm_s: terms.out,
+                command_mm_s: velocity,
                 enabled,
                 manual_target_n: seq.manual_target(),
                 flexion_deg: latest.flexion_deg,

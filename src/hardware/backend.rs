@@ -25,7 +25,7 @@ use crate::rt::clock::monotonic_ns;
 use firmware_protocol::can::{self, NmtCommand, NmtState, error_register};
 use firmware_protocol::cia402::{Command, State};
 use firmware_protocol::pdo::{DriveScaling, DriveTpdo1};
-use firmware_protocol::{ActuatorCommand, DeviceFault, FaultSource};
+use firmware_protocol::{ActuatorCommand, DeviceFault, DriveMode, FaultSource};
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
@@ -55,6 +55,7 @@ pub struct HardwareBackend {
     bus: CanBus,
     bus_state: BusState,
     scaling: DriveScaling,
+    mode: DriveMode,
     daq: Option<SerialLink>,
     tracker: Option<SerialLink>,
     period_us: u64,
@@ -157,6 +158,7 @@ impl HardwareBackend {
             bus,
             bus_state,
             scaling: d.scaling.into(),
+            mode: d.mode,
             daq,
             tracker,
             period_us: period_us.max(1) as u64,
@@ -456,9 +458,10 @@ impl HardwareBackend {
         let mut c = *cmd;
         if !moving {
             c.velocity_mm_s = 0.0;
+            c.torque_nm = 0.0;
         }
         let node = self.bus_state.node;
-        if let Ok(f) = self.scaling.rpdo1(&c, cw).encode(node) {
+        if let Ok(f) = self.scaling.rpdo1_frame(self.mode, node, &c, cw) {
             self.bus.send(f);
         }
         let tick = cmd.t_us / self.period_us;
@@ -518,7 +521,7 @@ impl HardwareBackend {
             let cw = run_controlword(self.bus_state.cia402(), false, self.last_cw);
             self.last_cw = cw;
             let cmd = ActuatorCommand::default();
-            if let Ok(f) = self.scaling.rpdo1(&cmd, cw).encode(node) {
+            if let Ok(f) = self.scaling.rpdo1_frame(self.mode, node, &cmd, cw) {
                 self.bus.send(f);
             }
             self.bus.send(can::sync(None));

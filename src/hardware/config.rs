@@ -92,6 +92,59 @@ impl From<ScalingSection> for DriveScaling {
     }
 }
 
+/// `[hardware.drive.torque]`: the torque modes' force loop and the drive
+/// train's statics (see `control::torque`). Used only when `mode` is
+/// `profile_torque` / `cyclic_sync_torque`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TorqueSection {
+    /// Ball screw lead (mm per screw turn).
+    pub screw_lead_mm: f64,
+    /// Belt reduction (motor turns per screw turn).
+    pub belt_ratio: f64,
+    /// Mechanical efficiency of belt and screw (0–1].
+    pub efficiency: f64,
+    /// Largest pulling motor torque commanded (N·m).
+    pub max_nm: f64,
+    /// Largest pushing motor torque commanded (N·m, ≤ 0).
+    pub min_nm: f64,
+    /// Proportional gain (N of force command per N of error).
+    pub kp: f64,
+    /// Integral gain (N per N·s).
+    pub ki: f64,
+    /// Derivative gain (N per N/s = s): damps the carriage against the strap.
+    pub kd: f64,
+    /// Corner of the derivative's low-pass filter (Hz).
+    pub d_filter_hz: f64,
+    /// Feed-forward of the setpoint's rate (N per N/s = s).
+    pub ff1_s: f64,
+    /// Limit of the force command (N).
+    pub force_max_n: f64,
+    /// Rate limit of the force command (N/s).
+    pub force_rate_max_n_s: f64,
+}
+
+impl Default for TorqueSection {
+    /// The simulated rig's drive train (5 mm lead, 2:1 belt, 90 %) and gains
+    /// for its 250 N/mm strap against ~540 kg of reflected inertia.
+    fn default() -> Self {
+        TorqueSection {
+            screw_lead_mm: 5.0,
+            belt_ratio: 2.0,
+            efficiency: 0.9,
+            max_nm: 2.0,
+            min_nm: -1.0,
+            kp: 1.0,
+            ki: 12.0,
+            kd: 0.08,
+            d_filter_hz: 50.0,
+            ff1_s: 0.0,
+            force_max_n: 2000.0,
+            force_rate_max_n_s: 200_000.0,
+        }
+    }
+}
+
 /// `[hardware.drive]`: the quadriceps servo drive (CiA 402 node).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -115,6 +168,8 @@ pub struct DriveSection {
     pub sync_catch_up: bool,
     /// Units.
     pub scaling: ScalingSection,
+    /// The torque modes' force loop and drive-train statics.
+    pub torque: TorqueSection,
 }
 
 impl Default for DriveSection {
@@ -129,6 +184,7 @@ impl Default for DriveSection {
             reset_on_start: true,
             sync_catch_up: false,
             scaling: ScalingSection::default(),
+            torque: TorqueSection::default(),
         }
     }
 }
@@ -261,11 +317,41 @@ impl HardwareSection {
         if !(1..=127).contains(&d.node) {
             return bad("drive.node", &d.node, "must be a CANopen node id 1–127");
         }
-        if matches!(d.mode, DriveMode::ProfileTorque | DriveMode::CyclicSyncTorque) {
+        let t = &d.torque;
+        for (k, v) in [
+            ("drive.torque.screw_lead_mm", t.screw_lead_mm),
+            ("drive.torque.belt_ratio", t.belt_ratio),
+            ("drive.torque.efficiency", t.efficiency),
+            ("drive.torque.max_nm", t.max_nm),
+            ("drive.torque.d_filter_hz", t.d_filter_hz),
+            ("drive.torque.force_max_n", t.force_max_n),
+            ("drive.torque.force_rate_max_n_s", t.force_rate_max_n_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(k, &v, "must be positive");
+            }
+        }
+        if t.efficiency > 1.0 {
+            return bad("drive.torque.efficiency", &t.efficiency, "must be at most 1");
+        }
+        if !(t.min_nm.is_finite() && t.min_nm <= 0.0) {
+            return bad("drive.torque.min_nm", &t.min_nm, "must be a finite number ≤ 0");
+        }
+        for (k, v) in [
+            ("drive.torque.kp", t.kp),
+            ("drive.torque.ki", t.ki),
+            ("drive.torque.kd", t.kd),
+            ("drive.torque.ff1_s", t.ff1_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(k, &v, "must be a finite number ≥ 0");
+            }
+        }
+        if !d.mode.is_velocity() && d.torque.max_nm > d.scaling.rated_torque_nm * 32.767 {
             return bad(
-                "drive.mode",
-                &format!("{:?}", d.mode),
-                "torque modes are not supported yet: the force loop's output is a carriage velocity; use \"cyclic_sync_velocity\" or \"profile_velocity\"",
+                "drive.torque.max_nm",
+                &t.max_nm,
+                "exceeds what target torque 0x6071 can carry (32767 ‰ of drive.scaling.rated_torque_nm)",
             );
         }
         if d.heartbeat_ms == 0 {
@@ -362,6 +448,22 @@ mod tests {
     }
 
     #[test]
+    fn every_mode_by_its_short_name() {
+        use firmware_protocol::DriveMode::*;
+        for (name, mode) in [
+            ("csv", CyclicSyncVelocity),
+            ("pv", ProfileVelocity),
+            ("cst", CyclicSyncTorque),
+            ("tq", ProfileTorque),
+            ("cyclic_sync_torque", CyclicSyncTorque),
+            ("profile_velocity", ProfileVelocity),
+        ] {
+            let c = load_str(&format!("[hardware.drive]\nmode = \"{name}\"\n")).unwrap();
+            assert_eq!(c.config.hardware.drive.mode, mode, "{name}");
+        }
+    }
+
+    #[test]
     fn errors_name_file_key_and_value() {
         let e = load_str("[hardware.drive]\nnod = 1\n").unwrap_err().to_string();
         assert!(
@@ -370,10 +472,16 @@ mod tests {
         );
         let e = load_str("[hardware.drive]\nnode = 200\n").unwrap_err().to_string();
         assert!(e.contains("hardware.drive.node") && e.contains("= 200"), "{e}");
-        let e = load_str("[hardware.drive]\nmode = \"profile_torque\"\n")
+        let e = load_str("[hardware.drive]\nmode = \"sync_torque\"\n")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("hardware.drive.mode") && e.contains("not supported"), "{e}");
+        assert!(e.contains("hardware.drive") && e.contains("sync_torque"), "{e}");
+        let e = load_str("[hardware.drive.torque]\nefficiency = 1.5\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("hardware.drive.torque.efficiency") && e.contains("1.5"), "{e}");
+        let e = load_str("[hardware.drive.torque]\nmin_nm = 0.5\n").unwrap_err().to_string();
+        assert!(e.contains("hardware.drive.torque.min_nm"), "{e}");
         let e = load_str("[hardware.can]\ntransport = \"usb\"\n")
             .unwrap_err()
             .to_string();

@@ -33,7 +33,7 @@ use super::config::HardwareSection;
 use crate::hardware::can::CanWriter;
 use firmware_protocol::can::{self, CanFrame, CobKind, Emcy, NmtCommand, NmtState, classify};
 use firmware_protocol::cia402::{self, State};
-use firmware_protocol::pdo::{DriveRpdo1, DriveScaling, DriveTpdo1, DriveTpdo2};
+use firmware_protocol::pdo::{DriveRpdo1, DriveRpdo1Torque, DriveScaling, DriveTpdo1, DriveTpdo2};
 use firmware_protocol::sdo::{AbortCode, SdoData, SdoRequest, SdoResponse};
 use firmware_protocol::serial::{
     CommandAck, CommandStatus, DeviceKind, FirmwareVersion, FrameDecoder, HandshakeStatus, HelloAck, MAX_RAW_FRAME,
@@ -297,6 +297,22 @@ struct Heartbeat {
     done: AtomicBool,
 }
 
+/// The last RPDO1, as its mapping (0x1600) laid it out.
+#[derive(Debug, Clone, Copy)]
+enum Rpdo {
+    Velocity(DriveRpdo1),
+    Torque(DriveRpdo1Torque),
+}
+
+impl Rpdo {
+    fn controlword(&self) -> u16 {
+        match self {
+            Rpdo::Velocity(r) => r.controlword,
+            Rpdo::Torque(r) => r.controlword,
+        }
+    }
+}
+
 struct Session<'a> {
     emu: &'a mut Emulator,
     can: Arc<std::sync::Mutex<TcpWriter>>,
@@ -314,7 +330,7 @@ struct Session<'a> {
     heartbeat_ms: u16,
     next_hb: Instant,
     hb_stopped: bool,
-    rpdo: Option<DriveRpdo1>,
+    rpdo: Option<Rpdo>,
     syncs: u64,
     streaming: [bool; 2],
     tx_seq: [u16; 2],
@@ -438,6 +454,15 @@ impl<'a> Session<'a> {
         self.set_enabled(self.cia == State::OperationEnabled);
     }
 
+    /// The mode of operation written to 0x6060 (cyclic synchronous
+    /// velocity until one is).
+    fn mode(&self) -> firmware_protocol::DriveMode {
+        self.od
+            .get(&(od::MODES_OF_OPERATION, 0))
+            .and_then(|d| firmware_protocol::DriveMode::from_code(d.to_i32() as i8))
+            .unwrap_or_default()
+    }
+
     fn statusword(&self) -> u16 {
         let limit = self.rig.latest().drive.statusword & statusword::INTERNAL_LIMIT;
         self.cia.statusword() | statusword::REMOTE | limit
@@ -520,10 +545,18 @@ impl<'a> Session<'a> {
             }
             CobKind::Sync if self.nmt == NmtState::Operational => self.on_sync(),
             CobKind::Rpdo(1, n) if n == self.node => {
-                if self.nmt == NmtState::Operational
-                    && let Ok((_, r)) = DriveRpdo1::decode(&f)
-                {
-                    self.rpdo = Some(r);
+                if self.nmt != NmtState::Operational {
+                    return;
+                }
+                let torque_mapped = self.od.get(&(od::RPDO_MAP, 2)).map(|d| d.to_u32())
+                    == Some(firmware_protocol::pdo::rpdo1_target(firmware_protocol::DriveMode::CyclicSyncTorque));
+                let r = if torque_mapped {
+                    DriveRpdo1Torque::decode(&f).ok().map(|(_, r)| Rpdo::Torque(r))
+                } else {
+                    DriveRpdo1::decode(&f).ok().map(|(_, r)| Rpdo::Velocity(r))
+                };
+                if r.is_some() {
+                    self.rpdo = r;
                 }
             }
             CobKind::SdoRx(n) if n == self.node => {
@@ -622,17 +655,23 @@ impl<'a> Session<'a> {
     fn on_sync(&mut self) {
         let t0 = self.syncs * self.period_us;
         if let Some(r) = self.rpdo.take() {
-            self.apply_cw(r.controlword);
-            let v = if self.cia == State::OperationEnabled {
-                self.scaling.velocity_mm_s(r.target_velocity)
-            } else {
-                0.0
+            self.apply_cw(r.controlword());
+            // The mode of operation decides what the drive acts on: a
+            // velocity target into its velocity loop, or a torque target
+            // straight to the motor; a target the mode does not use is 0.
+            let torque_mode = !self.mode().is_velocity();
+            self.rig.set_torque_mode(torque_mode);
+            let on = self.cia == State::OperationEnabled;
+            let (v, t) = match r {
+                Rpdo::Velocity(r) if on && !torque_mode => (self.scaling.velocity_mm_s(r.target_velocity), 0.0),
+                Rpdo::Torque(r) if on && torque_mode => (0.0, self.scaling.torque_nm(r.target_torque)),
+                _ => (0.0, 0.0),
             };
             self.rig.command(&ActuatorCommand {
                 seq: self.syncs as u32,
                 t_us: t0,
                 velocity_mm_s: v,
-                torque_nm: 0.0,
+                torque_nm: t,
             });
         }
         self.syncs += 1;
