@@ -394,7 +394,12 @@ pub fn prepare(
         blocking: clock == ClockMode::Lockstep,
         condyles: c.kinematics,
     };
-    let (sink, recorder) = recorder::start(&path, meta, opts)?;
+    let (mut sink, recorder) = recorder::start(&path, meta, opts)?;
+    // The bring-up, step by step, as events before the loop's first.
+    let bringup = backend.bringup().to_vec();
+    for (k, s) in bringup.iter().enumerate() {
+        sink.push(crate::record::Record::Event(crate::record::BringUpDetail::event(k, s)));
+    }
     tracing::info!(path = %path.display(), run_id = %run_id, "recording");
     let vivo = &profile.profile.vivo;
     let setup = LoopSetup {
@@ -431,6 +436,7 @@ pub fn prepare(
         tuning_file: gains.tuning_file.clone(),
         gains_source: gains.source(),
         rt: Arc::new(OnceLock::new()),
+        bringup,
     });
     Ok(PreparedRun {
         backend,

@@ -78,6 +78,9 @@ pub enum EventKind {
     LoopStopped,
     /// A fault was injected into the simulated rig (`value` = start, s).
     FaultInjected,
+    /// One step of the hardware bring-up, before the loop started (`value`
+    /// = the step's number, see `bringup`).
+    BringUp,
 }
 
 impl EventKind {
@@ -107,6 +110,45 @@ pub struct EventRecord {
     pub state: RunState,
     /// A number qualifying it (see [`EventKind`]).
     pub value: f64,
+    /// The step, for a `bring_up` event.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bringup: Option<BringUpDetail>,
+}
+
+/// One hardware bring-up step in `/events` (no text: records carry no heap
+/// data; the readable transcript is the `hardware_bringup` metadata and
+/// `bringup` in `GET /api/v1/status`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct BringUpDetail {
+    /// Step number, from 0.
+    pub step: u32,
+    /// What kind of step.
+    pub action: crate::hardware::canopen::BringUpAction,
+    /// Object index (SDO steps), else 0.
+    pub index: u16,
+    /// Object sub-index (SDO steps), else 0.
+    pub sub: u8,
+    /// The number the step carries (data, NMT code, statusword, controlword, bit/s).
+    pub value: i64,
+}
+
+impl BringUpDetail {
+    /// The `/events` record of step `k`.
+    pub fn event(k: usize, s: &crate::hardware::canopen::BringUpStep) -> EventRecord {
+        EventRecord {
+            t_us: 0,
+            kind: EventKind::BringUp,
+            state: RunState::default(),
+            value: k as f64,
+            bringup: Some(BringUpDetail {
+                step: k as u32,
+                action: s.action,
+                index: s.index,
+                sub: s.sub,
+                value: s.value,
+            }),
+        }
+    }
 }
 
 /// Loop timing over a window of ticks (paced clock only: wall-clock figures
@@ -341,12 +383,24 @@ pub fn json_schema(name: &str) -> serde_json::Value {
             ("saturated", json!({"type": "boolean"})),
             ("enabled", json!({"type": "boolean"})),
         ]),
-        "kneerig.Event" => obj(&[
+        "kneerig.Event" => {
+            let mut e = obj(&[
             ("t_us", int.clone()),
             ("kind", json!({"type": "string"})),
             ("state", state),
             ("value", num.clone()),
-        ]),
+            ("bringup", json!({"type": "object", "properties": {
+                "step": {"type": "integer"},
+                "action": {"type": "string"},
+                "index": {"type": "integer"},
+                "sub": {"type": "integer"},
+                "value": {"type": "integer"},
+            }})),
+            ]);
+            // `bringup` only on bring-up events.
+            e["required"] = json!(["t_us", "kind", "state", "value"]);
+            e
+        }
         "kneerig.SupervisorTransition" => obj(&[
             ("t_us", int.clone()),
             ("from", sup_state.clone()),

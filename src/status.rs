@@ -23,8 +23,10 @@ pub struct LoopStatus {
     pub setpoint_n: f64,
     /// Measured quadriceps force (N).
     pub measured_n: f64,
-    /// Actuator command (mm/s).
+    /// Actuator command (mm/s; 0 in the drive's torque modes).
     pub command_mm_s: f64,
+    /// Motor torque command (N·m; the torque modes only).
+    pub command_torque_nm: f64,
     /// Actuator enabled.
     pub enabled: bool,
     /// Manual-mode target (N).
@@ -84,6 +86,8 @@ pub struct StaticStatus {
     pub gains_source: &'static str,
     /// What the loop thread got of its real-time requests (set by the loop).
     pub rt: Arc<OnceLock<RtReport>>,
+    /// The hardware bring-up, step by step (empty for the simulated rig).
+    pub bringup: Vec<crate::hardware::canopen::BringUpStep>,
 }
 
 /// The supervisor's part of the status.
@@ -127,6 +131,7 @@ pub fn status_json(s: &LoopStatus, info: &StaticStatus, recorder_written: u64, r
             "setpoint_n": s.setpoint_n,
             "measured_n": s.measured_n,
             "command_mm_s": s.command_mm_s,
+            "command_torque_nm": s.command_torque_nm,
             "enabled": s.enabled,
             "manual_target_n": s.manual_target_n,
         },
@@ -156,6 +161,14 @@ pub fn status_json(s: &LoopStatus, info: &StaticStatus, recorder_written: u64, r
             "samples": s.tracking.samples,
         },
         "link": s.link,
+        "bringup": info.bringup.iter().enumerate().map(|(k, b)| json!({
+            "step": k,
+            "action": b.action.name(),
+            "index": b.index,
+            "sub": b.sub,
+            "value": b.value,
+            "what": b.what,
+        })).collect::<Vec<_>>(),
         "supervisor": supervisor_json(&s.supervisor),
         "recording": {
             "path": info.recording_path.as_ref().map(|p| p.display().to_string()),

@@ -58,6 +58,8 @@ pub struct CanLinkStats {
     pub tpdo2: u64,
     /// Drive heartbeats received.
     pub heartbeats: u64,
+    /// The daemon's own heartbeats sent (drive-side guarding).
+    pub master_heartbeats: u64,
     /// Milliseconds since the last drive heartbeat.
     pub heartbeat_age_ms: u64,
     /// Whether the heartbeat timed out.

@@ -120,6 +120,12 @@ pub trait RigBackend: Send {
         None
     }
 
+    /// The bring-up steps, for a backend that brings devices up (recorded
+    /// as `bring_up` events and shown in the status).
+    fn bringup(&self) -> &[crate::hardware::canopen::BringUpStep] {
+        &[]
+    }
+
     /// Link statistics, for a backend with device links.
     fn link_stats(&self) -> Option<LinkStats> {
         None

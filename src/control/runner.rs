@@ -217,6 +217,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
             kind,
             state,
             value,
+            bringup: None,
         }))
     };
     event(sink, 0, EventKind::LoopStarted, seq.state(), period_us as f64);
@@ -469,6 +470,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
                 setpoint_n: sp.force_n,
                 measured_n: latest.quad_n,
                 command_mm_s: velocity,
+                command_torque_nm: torque,
                 enabled,
                 manual_target_n: seq.manual_target(),
                 flexion_deg: latest.flexion_deg,

@@ -14,8 +14,8 @@
 use super::HardwareError;
 use super::can::cannelloni::CannelloniTcp;
 use super::can::socketcan::SocketCan;
-use super::can::{CanBus, CanTransport};
-use super::canopen::{BringUpStep, BusState, Master, MasterTimeouts, Seen, run_controlword};
+use super::can::{CanBus, CanTransport, MasterHeartbeat};
+use super::canopen::{BringUpStep, BusState, DriveSetup, Master, MasterTimeouts, Seen, run_controlword};
 use super::config::{CanTransportKind, HardwareSection};
 use super::serial::{LinkKind, SerialItem, SerialLink};
 use super::{HEARTBEAT_LOST_CODE, STATUSWORD_FAULT_CODE, link_fault};
@@ -98,16 +98,18 @@ impl std::fmt::Debug for HardwareBackend {
     }
 }
 
-/// Open the configured CAN transport.
-pub fn open_transport(cfg: &HardwareSection) -> Result<Box<dyn CanTransport>, HardwareError> {
+/// Open the configured CAN transport; for SocketCAN, first check (and where
+/// allowed set) the interface's bit rate, noted as the first bring-up step.
+pub fn open_transport(cfg: &HardwareSection) -> Result<(Box<dyn CanTransport>, Option<BringUpStep>), HardwareError> {
     let c = &cfg.can;
     match c.transport {
         CanTransportKind::Cannelloni => {
             let t = CannelloniTcp::connect(c.gateway, Duration::from_millis(c.connect_timeout_ms))
                 .map_err(|e| HardwareError::Can(format!("cannelloni gateway {}: {e}", c.gateway)))?;
-            Ok(Box::new(t))
+            Ok((Box::new(t), None))
         }
         CanTransportKind::Socketcan => {
+            let step = super::can::bitrate::ensure(&c.interface, c.bitrate, c.set_bitrate)?;
             let t = SocketCan::open(&c.interface).map_err(|e| {
                 if super::can::socketcan::is_unavailable(&e) {
                     HardwareError::Can(format!(
@@ -118,7 +120,7 @@ pub fn open_transport(cfg: &HardwareSection) -> Result<Box<dyn CanTransport>, Ha
                     HardwareError::Can(format!("SocketCAN interface {}: {e}", c.interface))
                 }
             })?;
-            Ok(Box::new(t))
+            Ok((Box::new(t), Some(step)))
         }
     }
 }
@@ -126,9 +128,15 @@ pub fn open_transport(cfg: &HardwareSection) -> Result<Box<dyn CanTransport>, Ha
 impl HardwareBackend {
     /// Bring the rig up: CAN, drive (to *switched on*), serial links.
     pub fn connect(cfg: &HardwareSection, period_us: u32) -> Result<Self, HardwareError> {
-        let transport = open_transport(cfg)?;
+        let (transport, bitrate_step) = open_transport(cfg)?;
         tracing::info!(link = %transport.describe(), bitrate = cfg.can.bitrate, "CAN transport open");
-        let bus = CanBus::start(transport, cfg.can.queue_capacity).map_err(|e| HardwareError::Can(e.to_string()))?;
+        let g = &cfg.guard;
+        let heartbeat = g.enabled.then(|| MasterHeartbeat {
+            node: g.master_node,
+            period: Duration::from_millis(g.heartbeat_ms as u64),
+        });
+        let bus = CanBus::start_with_heartbeat(transport, cfg.can.queue_capacity, heartbeat)
+            .map_err(|e| HardwareError::Can(e.to_string()))?;
         let d = &cfg.drive;
         let mut master = Master::new(
             &bus,
@@ -138,9 +146,15 @@ impl HardwareBackend {
                 step: Duration::from_millis(d.step_timeout_ms),
             },
         );
-        master.bring_up(d.mode, d.heartbeat_ms, d.reset_on_start)?;
+        master.bring_up(&DriveSetup {
+            mode: d.mode,
+            heartbeat_ms: d.heartbeat_ms,
+            reset: d.reset_on_start,
+            guard: g.enabled.then_some((g.master_node, g.drive_timeout_ms)),
+        })?;
         let bus_state = master.state;
-        let bringup = std::mem::take(&mut master.log);
+        let mut bringup: Vec<BringUpStep> = bitrate_step.into_iter().collect();
+        bringup.append(&mut master.log);
         let daq = if cfg.daq.enabled {
             Some(SerialLink::open(LinkKind::Daq, &cfg.daq, cfg.calibration)?)
         } else {
@@ -316,6 +330,10 @@ impl RigBackend for HardwareBackend {
             s.push('\n');
         }
         Some(s)
+    }
+
+    fn bringup(&self) -> &[BringUpStep] {
+        &self.bringup
     }
 
     fn link_stats(&self) -> Option<LinkStats> {
@@ -499,6 +517,7 @@ impl HardwareBackend {
                 tpdo1: b.tpdo1_count,
                 tpdo2: b.tpdo2_count,
                 heartbeats: b.heartbeats,
+                master_heartbeats: c.heartbeats_tx.load(Ordering::Relaxed),
                 heartbeat_age_ms: monotonic_ns().saturating_sub(b.last_heartbeat_ns) / 1_000_000,
                 heartbeat_lost: self.heartbeat_lost,
                 emcy: b.emcy_count,

@@ -106,11 +106,60 @@ impl BusState {
     }
 }
 
-/// One step of the bring-up, for the log and the tests.
+/// One step of the bring-up: for the log, the recording's `/events`
+/// (`bring_up` events, see [`crate::record::BringUpDetail`]), the status
+/// and the tests.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct BringUpStep {
-    /// What was done.
+    /// What kind of step.
+    pub action: BringUpAction,
+    /// Object index (SDO steps), else 0.
+    pub index: u16,
+    /// Object sub-index (SDO steps), else 0.
+    pub sub: u8,
+    /// The number the step carries: the data written or read, the NMT
+    /// command or state code, the statusword or controlword, the bit rate.
+    pub value: i64,
+    /// What was done, readable.
     pub what: String,
+}
+
+/// Kinds of bring-up step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BringUpAction {
+    /// The CAN interface's bit rate checked or set (`value` = bit/s).
+    CanBitrate,
+    /// An NMT command sent (`value` = command specifier).
+    Nmt,
+    /// A heartbeat received in the awaited state (`value` = NMT state code).
+    Heartbeat,
+    /// An SDO write outside the PDO mapping (`value` = data).
+    SdoWrite,
+    /// One SDO write of the PDO mapping (`value` = data).
+    PdoMapping,
+    /// The mode of operation read back from 0x6061 (`value` = mode code).
+    ModeReadback,
+    /// The drive's CiA 402 state from its statusword (`value` = statusword).
+    Cia402State,
+    /// A controlword written (`value` = controlword).
+    Controlword,
+}
+
+impl BringUpAction {
+    /// The name used in events and status.
+    pub fn name(self) -> &'static str {
+        match self {
+            BringUpAction::CanBitrate => "can_bitrate",
+            BringUpAction::Nmt => "nmt",
+            BringUpAction::Heartbeat => "heartbeat",
+            BringUpAction::SdoWrite => "sdo_write",
+            BringUpAction::PdoMapping => "pdo_mapping",
+            BringUpAction::ModeReadback => "mode_readback",
+            BringUpAction::Cia402State => "cia402_state",
+            BringUpAction::Controlword => "controlword",
+        }
+    }
 }
 
 /// Timeouts of the master.
@@ -150,9 +199,15 @@ impl<'a> Master<'a> {
         self.state.node
     }
 
-    fn note(&mut self, what: String) {
+    fn note(&mut self, action: BringUpAction, index: u16, sub: u8, value: i64, what: String) {
         tracing::info!(node = self.node(), "canopen: {what}");
-        self.log.push(BringUpStep { what });
+        self.log.push(BringUpStep {
+            action,
+            index,
+            sub,
+            value,
+            what,
+        });
     }
 
     fn send(&self, f: CanFrame) -> Result<(), HardwareError> {
@@ -208,7 +263,7 @@ impl<'a> Master<'a> {
     /// NMT command to the drive.
     pub fn nmt(&mut self, cmd: NmtCommand) -> Result<(), HardwareError> {
         let f = can::nmt(cmd, self.node()).map_err(|e| HardwareError::Can(e.to_string()))?;
-        self.note(format!("NMT {cmd:?}"));
+        self.note(BringUpAction::Nmt, 0, 0, cmd as u8 as i64, format!("NMT {cmd:?}"));
         self.send(f)
     }
 
@@ -219,7 +274,7 @@ impl<'a> Master<'a> {
             Seen::Heartbeat(st) if states.contains(st) => Some(*st),
             _ => None,
         })?;
-        self.note(format!("heartbeat: {}", s.name()));
+        self.note(BringUpAction::Heartbeat, 0, 0, s as u8 as i64, format!("heartbeat: {}", s.name()));
         Ok(s)
     }
 
@@ -257,31 +312,59 @@ impl<'a> Master<'a> {
     }
 
     /// The whole start-up: (reset and boot-up,) pre-operational, heartbeat
-    /// producer time, PDO mapping and mode, NMT start, then CiA 402 fault
-    /// reset → shutdown → switch on by SDO. Enable operation is left to the
-    /// loop (RPDO1, when it enables the actuator).
-    pub fn bring_up(&mut self, mode: DriveMode, heartbeat_ms: u16, reset: bool) -> Result<(), HardwareError> {
-        if reset {
+    /// producer time, the drive's heartbeat consumer of the master (0x1016,
+    /// when `s.guard` is set), PDO mapping and mode, mode read back, NMT
+    /// start, then CiA 402 fault reset → shutdown → switch on by SDO. Enable
+    /// operation is left to the loop (RPDO1, when it enables the actuator).
+    pub fn bring_up(&mut self, s: &DriveSetup) -> Result<(), HardwareError> {
+        let mode = s.mode;
+        if s.reset {
             self.nmt(NmtCommand::ResetNode)?;
             self.wait_nmt(&[NmtState::BootUp])?;
         } else {
             self.nmt(NmtCommand::PreOperational)?;
         }
-        self.sdo_write(od::PRODUCER_HEARTBEAT_TIME, 0, SdoData::u16(heartbeat_ms))?;
-        self.note(format!("SDO 0x1017 producer heartbeat = {heartbeat_ms} ms"));
+        self.write_step(
+            BringUpAction::SdoWrite,
+            SdoRequest::write(od::PRODUCER_HEARTBEAT_TIME, 0, SdoData::u16(s.heartbeat_ms)),
+            format!("producer heartbeat = {} ms", s.heartbeat_ms),
+        )?;
         self.wait_nmt(&[NmtState::PreOperational])?;
+        if let Some((master, ms)) = s.guard {
+            let v = (master as u32) << 16 | ms as u32;
+            self.write_step(
+                BringUpAction::SdoWrite,
+                SdoRequest::write(od::CONSUMER_HEARTBEAT_TIME, 1, SdoData::u32(v)),
+                format!("heartbeat consumer of master node {master}, {ms} ms"),
+            )?;
+        }
         let cfg = drive_pdo_config(self.node(), mode).map_err(|e| HardwareError::Can(e.to_string()))?;
         for req in cfg {
-            self.sdo(req)?;
+            let (action, what) = if req.addr().index == od::MODES_OF_OPERATION {
+                (BringUpAction::SdoWrite, format!("mode of operation {mode:?} ({})", mode.code()))
+            } else {
+                (BringUpAction::PdoMapping, "PDO mapping".to_string())
+            };
+            self.write_step(action, req, what)?;
         }
-        self.note(format!(
-            "PDO mapping and mode {mode:?} written ({} SDO writes)",
-            cfg.len()
-        ));
+        self.note(
+            BringUpAction::PdoMapping,
+            0,
+            0,
+            cfg.len() as i64,
+            format!("PDO mapping and mode {mode:?} written ({} SDO writes)", cfg.len()),
+        );
         let shown = self.sdo_read(od::MODES_OF_OPERATION_DISPLAY, 0)?.to_i32();
+        self.note(
+            BringUpAction::ModeReadback,
+            od::MODES_OF_OPERATION_DISPLAY,
+            0,
+            shown as i64,
+            format!("SDO 0x6061:00 mode of operation display = {shown}"),
+        );
         if shown != mode.code() as i32 {
             return Err(HardwareError::Drive(format!(
-                "drive shows mode of operation {shown} after {} was written",
+                "drive shows mode of operation {shown} after {} ({mode:?}) was written",
                 mode.code()
             )));
         }
@@ -300,7 +383,13 @@ impl<'a> Master<'a> {
                 )));
             };
             if last_state != Some(state) {
-                self.note(format!("cia402: {state} (statusword 0x{sw:04X})"));
+                self.note(
+                    BringUpAction::Cia402State,
+                    od::STATUSWORD,
+                    0,
+                    sw as i64,
+                    format!("cia402: {state} (statusword 0x{sw:04X})"),
+                );
                 last_state = Some(state);
                 step_started = Instant::now();
             } else if step_started.elapsed() > deadline_per_step {
@@ -324,11 +413,48 @@ impl<'a> Master<'a> {
                     BringUp::Done => return Ok(()),
                 },
             };
-            self.note(format!("cia402: controlword 0x{cw:04X}"));
             self.sdo_write(od::CONTROLWORD, 0, SdoData::u16(cw))?;
+            self.note(
+                BringUpAction::Controlword,
+                od::CONTROLWORD,
+                0,
+                cw as i64,
+                format!("cia402: controlword 0x{cw:04X}"),
+            );
             last_cw = cw;
         }
     }
+
+    /// One SDO write of the bring-up, noted once acknowledged.
+    fn write_step(&mut self, action: BringUpAction, req: SdoRequest, what: String) -> Result<(), HardwareError> {
+        let SdoRequest::Download { addr, data } = req else {
+            return self.sdo(req).map(|_| ());
+        };
+        self.sdo(req)?;
+        let v = data.to_u32();
+        self.note(
+            action,
+            addr.index,
+            addr.sub,
+            v as i64,
+            format!("SDO {addr} = 0x{v:X}: {what}"),
+        );
+        Ok(())
+    }
+}
+
+/// What the bring-up puts the drive in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DriveSetup {
+    /// Mode of operation (and the PDO mapping that goes with it).
+    pub mode: DriveMode,
+    /// The drive's producer heartbeat time (ms).
+    pub heartbeat_ms: u16,
+    /// Reset the node first.
+    pub reset: bool,
+    /// The drive's heartbeat consumer: the master's node id and the
+    /// consumer time (ms); `None` leaves 0x1016 alone.
+    pub guard: Option<(u8, u16)>,
 }
 
 /// The controlword that moves the drive towards `enabled` from `state`

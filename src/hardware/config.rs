@@ -32,10 +32,13 @@ pub struct CanSection {
     pub interface: String,
     /// cannelloni gateway address (TCP).
     pub gateway: SocketAddr,
-    /// Bus bit rate (bit/s). SocketCAN: the interface must be configured
-    /// with it (`ip link set can0 up type can bitrate …`); the daemon
-    /// reports it. Gateways: configured on the gateway.
+    /// Bus bit rate (bit/s). SocketCAN: checked by netlink at start-up and
+    /// set when `set_bitrate` allows (and the daemon has CAP_NET_ADMIN);
+    /// gateways: configured on the gateway.
     pub bitrate: u32,
+    /// SocketCAN: set the interface to `bitrate` when it is at another rate
+    /// or down (else such an interface is an error naming both rates).
+    pub set_bitrate: bool,
     /// Connect / handshake timeout (ms).
     pub connect_timeout_ms: u64,
     /// Capacity of the receive and send queues (frames).
@@ -49,6 +52,7 @@ impl Default for CanSection {
             interface: "can0".into(),
             gateway: SocketAddr::from(([127, 0, 0, 1], 20000)),
             bitrate: 1_000_000,
+            set_bitrate: true,
             connect_timeout_ms: 3000,
             queue_capacity: 4096,
         }
@@ -189,6 +193,36 @@ impl Default for DriveSection {
     }
 }
 
+/// `[hardware.guard]`: drive-side guarding, so that the drive stops on its
+/// own when the daemon dies or hangs. The daemon's CAN I/O thread produces
+/// a heartbeat (COB-ID 0x700 + `master_node`, state operational) every
+/// `heartbeat_ms`; at bring-up the drive's heartbeat consumer (0x1016:01) is
+/// set to `master_node` and `drive_timeout_ms`, so a drive that hears no
+/// master heartbeat for that long raises EMCY 0x8130 and goes to fault.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GuardSection {
+    /// Configure the drive's consumer and produce the master heartbeat.
+    pub enabled: bool,
+    /// The daemon's (the NMT master's) node id, 1–127.
+    pub master_node: u8,
+    /// Period of the daemon's heartbeat (ms).
+    pub heartbeat_ms: u16,
+    /// The drive's consumer time (ms): at least twice `heartbeat_ms`.
+    pub drive_timeout_ms: u16,
+}
+
+impl Default for GuardSection {
+    fn default() -> Self {
+        GuardSection {
+            enabled: true,
+            master_node: 127,
+            heartbeat_ms: 20,
+            drive_timeout_ms: 100,
+        }
+    }
+}
+
 /// `[hardware.daq]` / `[hardware.tracker]`: a serial link.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -266,6 +300,8 @@ pub struct HardwareSection {
     pub can: CanSection,
     /// The drive.
     pub drive: DriveSection,
+    /// Drive-side guarding (the master's heartbeat and the drive's consumer).
+    pub guard: GuardSection,
     /// DAQ board link.
     pub daq: SerialSection,
     /// Tracker bridge link.
@@ -286,6 +322,7 @@ impl Default for HardwareSection {
         HardwareSection {
             can: CanSection::default(),
             drive: DriveSection::default(),
+            guard: GuardSection::default(),
             daq: SerialSection::with_port("/dev/ttyACM0"),
             tracker: SerialSection::with_port("/dev/ttyUSB0"),
             calibration: CalibrationSection::default(),
@@ -316,6 +353,26 @@ impl HardwareSection {
         let d = &self.drive;
         if !(1..=127).contains(&d.node) {
             return bad("drive.node", &d.node, "must be a CANopen node id 1–127");
+        }
+        let g = &self.guard;
+        if g.enabled {
+            if !(1..=127).contains(&g.master_node) || g.master_node == d.node {
+                return bad(
+                    "guard.master_node",
+                    &g.master_node,
+                    "must be a CANopen node id 1–127 other than hardware.drive.node",
+                );
+            }
+            if g.heartbeat_ms == 0 {
+                return bad("guard.heartbeat_ms", &0, "must be positive");
+            }
+            if g.drive_timeout_ms < g.heartbeat_ms.saturating_mul(2) {
+                return bad(
+                    "guard.drive_timeout_ms",
+                    &g.drive_timeout_ms,
+                    "must be at least twice hardware.guard.heartbeat_ms",
+                );
+            }
         }
         let t = &d.torque;
         for (k, v) in [
@@ -476,6 +533,12 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("hardware.drive") && e.contains("sync_torque"), "{e}");
+        let e = load_str("[hardware.guard]\nheartbeat_ms = 60\ndrive_timeout_ms = 100\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("hardware.guard.drive_timeout_ms") && e.contains("= 100"), "{e}");
+        let e = load_str("[hardware.guard]\nmaster_node = 1\n").unwrap_err().to_string();
+        assert!(e.contains("hardware.guard.master_node"), "{e}");
         let e = load_str("[hardware.drive.torque]\nefficiency = 1.5\n")
             .unwrap_err()
             .to_string();

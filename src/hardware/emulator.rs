@@ -7,8 +7,12 @@
 //!   connect and on reset), heartbeats at the producer time written to
 //!   0x1017, expedited SDO on a small object dictionary (PDO configuration,
 //!   mode, controlword, statusword; aborts for unknown or read-only
-//!   objects), RPDO1 → actuator command, TPDO1/TPDO2 at each SYNC, EMCY on
-//!   a fault.
+//!   objects), RPDO1 → actuator command in the mode of operation written
+//!   to 0x6060 (a velocity for the drive's velocity loop, or a torque
+//!   straight to the motor), TPDO1/TPDO2 at each SYNC, EMCY on a fault,
+//!   and a heartbeat consumer of the master (0x1016:01): no master
+//!   heartbeat within its time → EMCY 0x8130 and fault, also after the
+//!   daemon's link closed (to the drive, a silent bus).
 //! - **DAQ board and tracker bridge**: pty pairs whose slaves are linked at
 //!   `hardware.daq.port` and `hardware.tracker.port`; the serial handshake
 //!   and commands, then the samples as COBS + CRC-32C frames.
@@ -107,6 +111,33 @@ pub struct SessionReport {
     pub tracker_frames: u64,
     /// Faults injected.
     pub injected: Vec<String>,
+    /// The mode of operation written to 0x6060 (0 = none).
+    pub mode: i8,
+    /// RPDO1, TPDO1 and TPDO2 mapping entries (0x1600, 0x1A00, 0x1A01
+    /// sub 1..), as written.
+    pub pdo_maps: [Vec<u32>; 3],
+    /// The drive's heartbeat consumer (0x1016:01): master node and ms.
+    pub consumer: Option<(u8, u16)>,
+    /// Master heartbeats received.
+    pub master_heartbeats: u64,
+    /// The heartbeat consumer tripped: no master heartbeat for longer than
+    /// its time; the drive raised EMCY 0x8130 and went to fault.
+    pub guard_trip: Option<GuardTrip>,
+}
+
+/// When and how the drive's heartbeat consumer tripped.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct GuardTrip {
+    /// Wall time since the last master heartbeat when it tripped (ms).
+    pub silent_ms: f64,
+    /// The consumer time (ms).
+    pub timeout_ms: u16,
+    /// CiA 402 state before the trip.
+    pub from_state: &'static str,
+    /// Whether the daemon's link was still connected.
+    pub connected: bool,
+    /// Rig time of the trip (s).
+    pub rig_time_s: f64,
 }
 
 enum Ev {
@@ -339,6 +370,8 @@ struct Session<'a> {
     fault_done: bool,
     msgs: Vec<SimMessage>,
     report: SessionReport,
+    /// Last master heartbeat (wall clock), once the consumer is set.
+    last_master_hb: Option<Instant>,
 }
 
 fn emu_version() -> FirmwareVersion {
@@ -378,6 +411,7 @@ impl<'a> Session<'a> {
             fault_done: false,
             msgs: Vec::with_capacity(64),
             report: SessionReport::default(),
+            last_master_hb: None,
             emu,
         };
         session.boot();
@@ -392,6 +426,8 @@ impl<'a> Session<'a> {
     /// pre-operational.
     fn boot(&mut self) {
         self.od.clear();
+        self.report.consumer = None;
+        self.last_master_hb = None;
         self.heartbeat_ms = 0;
         self.cia = if self.latched_fault {
             State::Fault
@@ -480,6 +516,7 @@ impl<'a> Session<'a> {
                     od::CONTROLWORD => Some(SdoData::u16(self.prev_cw)),
                     od::MODES_OF_OPERATION_DISPLAY => self.od.get(&(od::MODES_OF_OPERATION, 0)).copied(),
                     od::PRODUCER_HEARTBEAT_TIME => Some(SdoData::u16(self.heartbeat_ms)),
+                    od::CONSUMER_HEARTBEAT_TIME if addr.sub == 0 => Some(SdoData::u8(1)),
                     _ => self.od.get(&key).copied(),
                 };
                 match data {
@@ -503,6 +540,17 @@ impl<'a> Session<'a> {
                         abort(AbortCode(0x0609_0030))
                     }
                 }
+                od::CONSUMER_HEARTBEAT_TIME if addr.sub == 1 => {
+                    let v = data.to_u32();
+                    let (node, ms) = ((v >> 16) as u8, v as u16);
+                    self.od.insert(key, data);
+                    // CiA 301: monitoring starts with the first heartbeat
+                    // received after the entry is set; 0 ms disables it.
+                    self.report.consumer = (ms != 0).then_some((node, ms));
+                    self.last_master_hb = None;
+                    SdoResponse::DownloadAck { addr }
+                }
+                od::CONSUMER_HEARTBEAT_TIME => abort(AbortCode::READ_ONLY),
                 od::PRODUCER_HEARTBEAT_TIME => {
                     self.heartbeat_ms = data.to_u32() as u16;
                     self.next_hb = Instant::now();
@@ -531,7 +579,10 @@ impl<'a> Session<'a> {
                 }
                 self.report.nmt.push(format!("{cmd:?}"));
                 match cmd {
-                    NmtCommand::Start => self.nmt = NmtState::Operational,
+                    NmtCommand::Start => {
+                        self.nmt = NmtState::Operational;
+                        self.note_config();
+                    }
                     NmtCommand::Stop => self.nmt = NmtState::Stopped,
                     NmtCommand::PreOperational => self.nmt = NmtState::PreOperational,
                     NmtCommand::ResetNode | NmtCommand::ResetCommunication => self.boot(),
@@ -544,6 +595,10 @@ impl<'a> Session<'a> {
                 }
             }
             CobKind::Sync if self.nmt == NmtState::Operational => self.on_sync(),
+            CobKind::Heartbeat(n) if self.report.consumer.is_some_and(|(m, _)| m == n) => {
+                self.report.master_heartbeats += 1;
+                self.last_master_hb = Some(Instant::now());
+            }
             CobKind::Rpdo(1, n) if n == self.node => {
                 if self.nmt != NmtState::Operational {
                     return;
@@ -583,6 +638,64 @@ impl<'a> Session<'a> {
             }
             _ => {}
         }
+    }
+
+    /// What the daemon configured, as of NMT start.
+    fn note_config(&mut self) {
+        self.report.mode = self.mode().code();
+        for (k, idx) in [od::RPDO_MAP, od::TPDO_MAP, od::TPDO_MAP + 1].into_iter().enumerate() {
+            let n = self.od.get(&(idx, 0)).map_or(0, |d| d.to_u32() as u8);
+            self.report.pdo_maps[k] = (1..=n)
+                .map(|sub| self.od.get(&(idx, sub)).map_or(0, |d| d.to_u32()))
+                .collect();
+        }
+    }
+
+    /// The heartbeat consumer (CiA 301): no master heartbeat within the
+    /// consumer time → EMCY 0x8130 (life guard / heartbeat error) and, as
+    /// the drive's reaction to a communication error, fault: power stage
+    /// off, the carriage held by the brake.
+    fn check_guard(&mut self, connected: bool) {
+        let (Some((_, ms)), Some(last)) = (self.report.consumer, self.last_master_hb) else {
+            return;
+        };
+        let silent = last.elapsed();
+        if silent <= Duration::from_millis(ms as u64) {
+            return;
+        }
+        self.last_master_hb = None; // re-armed by the next heartbeat
+        let from = self.cia.name();
+        if !self.cia.is_fault() {
+            self.cia = State::Fault;
+            self.note_state();
+            self.set_enabled(false);
+            self.latched_fault = true;
+        }
+        self.od.insert((od::ERROR_REGISTER, 0), SdoData::u8(0x11));
+        self.od.insert((od::ERROR_CODE, 0), SdoData::u16(0x8130));
+        let e = Emcy {
+            node: self.node,
+            error_code: 0x8130,
+            error_register: 0x11,
+            manufacturer: [0; 5],
+        };
+        if let Ok(f) = e.encode() {
+            self.send(&[f]);
+        }
+        let trip = GuardTrip {
+            silent_ms: silent.as_secs_f64() * 1e3,
+            timeout_ms: ms,
+            from_state: from,
+            connected,
+            rig_time_s: self.syncs as f64 * self.period_us as f64 * 1e-6,
+        };
+        tracing::warn!(
+            silent_ms = trip.silent_ms,
+            timeout_ms = ms,
+            from = from,
+            "emulator: no master heartbeat: drive heartbeat consumer tripped (EMCY 0x8130, fault)"
+        );
+        self.report.guard_trip.get_or_insert(trip);
     }
 
     fn inject(&mut self, t_us: u64) {
@@ -790,6 +903,21 @@ impl<'a> Session<'a> {
         self.write_serial(i, &ack, false);
     }
 
+    /// The daemon's link closed (it died, or the gateway lost it): to the
+    /// drive the bus has gone silent. Its heartbeat consumer, if armed, then
+    /// trips after the consumer time, as on a real bus; wait for that.
+    fn bus_silent(&mut self, stop: &AtomicBool) {
+        let Some((_, ms)) = self.report.consumer else { return };
+        if self.last_master_hb.is_none() || self.cia.is_fault() {
+            return;
+        }
+        let until = Instant::now() + Duration::from_millis(ms as u64 + 50);
+        while self.report.guard_trip.is_none() && Instant::now() < until && !stop.load(Ordering::Relaxed) {
+            std::thread::sleep(Duration::from_millis(2));
+            self.check_guard(false);
+        }
+    }
+
     /// The heartbeat producer: its own thread, on the wall clock, so that a
     /// busy rig does not delay it.
     fn spawn_heartbeat(&self) -> io::Result<std::thread::JoinHandle<()>> {
@@ -834,10 +962,12 @@ impl<'a> Session<'a> {
         let hb_thread = self.spawn_heartbeat().ok();
         while !stop.load(Ordering::Relaxed) {
             self.publish_heartbeat();
+            self.check_guard(true);
             match self.emu.events.recv_timeout(Duration::from_millis(20)) {
                 Ok(Ev::Can(f)) => self.on_can(f),
                 Ok(Ev::CanClosed(why)) => {
                     tracing::info!(reason = %why, "emulator: daemon disconnected");
+                    self.bus_silent(stop);
                     break;
                 }
                 Ok(Ev::Serial(i, seq, msg)) => match msg {

@@ -6,8 +6,10 @@
 //! reads with a short timeout) and a [`CanWriter`] (its own thread, fed by a
 //! bounded queue). [`CanBus`] owns both threads; the loop only ever calls
 //! `try_send` and `try_recv` on bounded `crossbeam-channel` queues (no
-//! allocation, no lock on the fast path).
+//! allocation, no lock on the fast path). The writer thread also produces
+//! the daemon's own heartbeat ([`MasterHeartbeat`]).
 
+pub mod bitrate;
 pub mod cannelloni;
 pub mod socketcan;
 
@@ -59,6 +61,8 @@ pub struct CanCounters {
     pub tx: AtomicU64,
     /// Frames dropped on a full queue.
     pub dropped: AtomicU64,
+    /// Master heartbeats sent.
+    pub heartbeats_tx: AtomicU64,
     /// Monotonic time the last SYNC was written (ns).
     pub last_sync_ns: AtomicU64,
     /// Set when the link failed.
@@ -85,9 +89,39 @@ impl std::fmt::Debug for CanBus {
     }
 }
 
+/// The heartbeat the writer thread produces on behalf of the daemon (the
+/// NMT master), so that a drive consuming it stops when the daemon dies or
+/// hangs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MasterHeartbeat {
+    /// The master's node id (COB-ID 0x700 + node).
+    pub node: u8,
+    /// Period.
+    pub period: Duration,
+}
+
 impl CanBus {
     /// Start the reader and writer threads of `transport`.
     pub fn start(transport: Box<dyn CanTransport>, queue_capacity: usize) -> io::Result<CanBus> {
+        Self::start_with_heartbeat(transport, queue_capacity, None)
+    }
+
+    /// Start the threads; the writer also sends the master's heartbeat
+    /// (state operational) every `heartbeat.period`, from its own clock, so
+    /// that it stops only when the process (or this thread) does.
+    pub fn start_with_heartbeat(
+        transport: Box<dyn CanTransport>,
+        queue_capacity: usize,
+        heartbeat: Option<MasterHeartbeat>,
+    ) -> io::Result<CanBus> {
+        let hb_frame = match heartbeat {
+            Some(h) => Some((
+                firmware_protocol::can::heartbeat(h.node, firmware_protocol::can::NmtState::Operational)
+                    .map_err(|e| io::Error::new(io::ErrorKind::InvalidInput, e.to_string()))?,
+                h.period.max(Duration::from_millis(1)),
+            )),
+            None => None,
+        };
         let describe = transport.describe();
         let (mut reader, mut writer) = transport.split()?;
         let (tx, tx_rx) = bounded::<CanFrame>(queue_capacity);
@@ -124,11 +158,27 @@ impl CanBus {
             let (counters, error, stop) = (counters.clone(), error.clone(), stop.clone());
             threads.push(std::thread::Builder::new().name("can-tx".into()).spawn(move || {
                 let mut batch: Vec<CanFrame> = Vec::with_capacity(64);
+                let mut next_hb = std::time::Instant::now();
                 while !stop.load(Ordering::Relaxed) {
-                    match tx_rx.recv_timeout(Duration::from_millis(50)) {
-                        Ok(f) => batch.push(f),
-                        Err(crossbeam_channel::RecvTimeoutError::Timeout) => continue,
-                        Err(_) => break,
+                    let mut wait = Duration::from_millis(50);
+                    if let Some((f, period)) = hb_frame {
+                        let now = std::time::Instant::now();
+                        if now >= next_hb {
+                            batch.push(f);
+                            counters.heartbeats_tx.fetch_add(1, Ordering::Relaxed);
+                            next_hb += period;
+                            if next_hb < now {
+                                next_hb = now + period;
+                            }
+                        }
+                        wait = wait.min(next_hb.saturating_duration_since(now));
+                    }
+                    if batch.is_empty() {
+                        match tx_rx.recv_timeout(wait) {
+                            Ok(f) => batch.push(f),
+                            Err(crossbeam_channel::RecvTimeoutError::Timeout) => continue,
+                            Err(_) => break,
+                        }
                     }
                     while batch.len() < 64 {
                         match tx_rx.try_recv() {

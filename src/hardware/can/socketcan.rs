@@ -1,6 +1,6 @@
 //! Linux SocketCAN through the `socketcan` crate, for a CAN adapter on the
-//! lab PC. The interface must be up at the configured bit rate
-//! (`ip link set can0 up type can bitrate 1000000`). Kernels without AF_CAN
+//! lab PC. The interface's bit rate is checked and set before it is opened
+//! ([`super::bitrate`]). Kernels without AF_CAN
 //! (some CI machines) fail at socket creation with EAFNOSUPPORT; without
 //! the interface, with ENODEV.
 
