@@ -19,44 +19,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-/// Timeouts for a loaded CI machine (nothing here asserts on durations).
-fn generous(hw: &mut HardwareSection) {
-    hw.drive.sdo_timeout_ms = 10_000;
-    hw.drive.step_timeout_ms = 10_000;
-    hw.drive.heartbeat_timeout_ms = 10_000;
-    hw.daq.timeout_ms = 10_000;
-    hw.tracker.timeout_ms = 10_000;
-}
-
-fn emulator(
-    dir: &std::path::Path,
-    faults: FaultPlan,
-) -> (
-    HardwareSection,
-    Arc<AtomicBool>,
-    std::thread::JoinHandle<Vec<kneerig::hardware::emulator::SessionReport>>,
-) {
-    let mut hw = HardwareSection::default();
-    generous(&mut hw);
-    hw.can.gateway = "127.0.0.1:0".parse().unwrap();
-    hw.daq.port = dir.join("daq");
-    hw.tracker.port = dir.join("tracker");
-    let setup = EmulatorSetup {
-        hardware: hw.clone(),
-        sim: sim_backend::RigParams::default(),
-        program: sim_backend::VivoProgram::hold(30.0, 0.1, 1),
-        seed: 1,
-        period_us: 1000,
-        faults,
-        once: true,
-    };
-    let mut emu = Emulator::bind(setup).unwrap();
-    hw.can.gateway = emu.gateway().unwrap();
-    let stop = Arc::new(AtomicBool::new(false));
-    let s2 = stop.clone();
-    let h = std::thread::spawn(move || emu.serve(&s2).unwrap());
-    (hw, stop, h)
-}
+#[path = "emulator_inproc/mod.rs"]
+mod emulator_inproc;
+use emulator_inproc::{emulator, generous};
 
 #[test]
 fn bring_up_resets_a_faulted_drive_and_enables_it_at_sync() {
