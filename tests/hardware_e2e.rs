@@ -215,3 +215,111 @@ fn crc_corrupted_daq_frames_are_counted_and_the_run_goes_on() {
     assert!(ev.contains(&("device_fault".into(), 0x0101 as f64)), "{ev:?}");
     assert!(run.log.contains("DeviceFault"), "logged");
 }
+
+#[test]
+fn torque_mode_dkb_tracks_within_2x_of_the_simulated_backend_and_records_its_bring_up() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = setup_with(dir.path(), "hardware", |t| {
+        t.replace("mode = \"cyclic_sync_velocity\"", "mode = \"cst\"")
+    });
+    let _emu = start_emulator(&s, &[]);
+    let run = run_daemon_lockstep(&s, dir.path());
+    let sum = &run.summary;
+    assert_eq!(sum["state"], "done", "{sum}\n--- daemon log ---\n{}", run.log);
+    let bytes = recording(sum);
+    assert_complete(sum, &bytes);
+    // The loop commanded torques, not velocities.
+    let ctl = json_of(&bytes, "/control");
+    let running: Vec<&Value> = ctl.iter().filter(|c| c["state"] == "running").collect();
+    assert!(running.iter().all(|c| c["command_mm_s"] == 0.0), "velocity commanded");
+    let torque: Vec<f64> = running.iter().map(|c| c["command_torque_nm"].as_f64().unwrap()).collect();
+    // 500 N through the statics (5 mm, 2:1, 90 %) is 0.221 N·m.
+    let mean = torque.iter().sum::<f64>() / torque.len() as f64;
+    assert!((0.15..0.3).contains(&mean), "mean torque {mean} N·m");
+    // Tracking: the torque loop runs without the drive's velocity loop, so
+    // it meets the carriage's inertia and the screw's Coulomb friction
+    // itself; within 2× of the simulated backend (velocity mode) as the
+    // issue asks of the hardware backend.
+    let (rmse_hw, n) = tracking(&bytes);
+    assert!(n > 9000, "{n} running ticks");
+    let sim_dir = tempfile::tempdir().unwrap();
+    let rmse_sim = sim_rmse(sim_dir.path());
+    eprintln!("lockstep tracking RMSE, cyclic synchronous torque via emulator {rmse_hw:.3} N, simulated backend {rmse_sim:.3} N");
+    assert!(rmse_hw <= 2.0 * rmse_sim, "torque mode {rmse_hw:.3} N vs sim {rmse_sim:.3} N");
+    // The bring-up is in /events, step by step, before the loop started.
+    let ev = json_of(&bytes, "/events");
+    let bring: Vec<&Value> = ev.iter().filter(|e| e["kind"] == "bring_up").collect();
+    let has = |action: &str, index: u64, sub: u64, value: i64| {
+        bring.iter().any(|e| {
+            let b = &e["bringup"];
+            b["action"] == action && b["index"] == index && b["sub"] == sub && b["value"] == value
+        })
+    };
+    assert!(has("nmt", 0, 0, 0x81), "NMT reset node in {bring:?}");
+    assert!(has("sdo_write", 0x6060, 0, 10), "mode written");
+    assert!(has("mode_readback", 0x6061, 0, 10), "mode read back");
+    assert!(has("pdo_mapping", 0x1600, 2, 0x6071_0010), "target torque mapped");
+    assert!(has("sdo_write", 0x1016, 1, 127 << 16 | 1000), "heartbeat consumer");
+    assert!(has("controlword", 0x6040, 0, 0x0007), "switch on");
+    assert!(has("nmt", 0, 0, 0x01), "NMT start");
+    let first_loop = ev.iter().position(|e| e["kind"] == "loop_started").unwrap();
+    assert!(
+        ev.iter().take(first_loop).filter(|e| e["kind"] == "bring_up").count() == bring.len(),
+        "bring-up events come before the loop's"
+    );
+    let steps: Vec<u64> = bring.iter().map(|e| e["bringup"]["step"].as_u64().unwrap()).collect();
+    assert!(steps.windows(2).all(|w| w[1] == w[0] + 1), "{steps:?}");
+}
+
+#[test]
+fn a_killed_daemon_leaves_the_drive_to_stop_itself() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = setup(dir.path(), "hardware");
+    let (mut emu, emu_out) = start_emulator_reporting(&s, &[]);
+    let (mut daemon, _out, err) = spawn_daemon(&s, dir.path());
+    // Wait until the loop runs with the drive enabled; the status shows the
+    // bring-up meanwhile.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(240);
+    let mut seen = None;
+    while std::time::Instant::now() < deadline {
+        if let Some(st) = status(&s)
+            && st["quad"]["enabled"] == true
+            && st["state"] == "running"
+        {
+            seen = Some(st);
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let st = seen.unwrap_or_else(|| {
+        let _ = daemon.0.as_mut().unwrap().kill();
+        panic!("never running; daemon log: {}", err.join().unwrap())
+    });
+    let bringup = st["bringup"].as_array().expect("bring-up in the status");
+    assert!(
+        bringup.iter().any(|b| b["action"] == "mode_readback" && b["value"] == 9),
+        "{bringup:?}"
+    );
+    assert!(st["link"]["can"]["master_heartbeats"].as_u64().unwrap() > 0, "{}", st["link"]);
+    // SIGKILL: nothing of the daemon runs any more, no shutdown is sent.
+    let mut child = daemon.0.take().unwrap();
+    child.kill().unwrap();
+    let _ = child.wait();
+    // The emulator (--once) ends its session when the drive has reacted.
+    let t0 = std::time::Instant::now();
+    while emu.0.as_mut().unwrap().try_wait().unwrap().is_none() {
+        assert!(t0.elapsed().as_secs() < 60, "the emulator did not end its session");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let out = emu_out.join().unwrap();
+    let line = out.lines().find(|l| l.contains("\"sessions\"")).unwrap_or_else(|| panic!("{out}"));
+    let v: Value = serde_json::from_str(line).unwrap();
+    let r = &v["sessions"][0];
+    assert_eq!(r["consumer"], serde_json::json!([127, 1000]), "{r}");
+    let trip = &r["guard_trip"];
+    assert_eq!(trip["from_state"], "operation enabled", "{r}");
+    assert_eq!(trip["connected"], false, "{r}");
+    assert!(trip["silent_ms"].as_f64().unwrap() > 1000.0, "{trip}");
+    assert_eq!(r["cia402_states"].as_array().unwrap().last().unwrap(), "fault", "{r}");
+    eprintln!("drive stopped itself {} ms after the daemon's last heartbeat", trip["silent_ms"]);
+}

@@ -160,6 +160,8 @@ pub fn spawn(
 #[derive(Debug, Clone, Copy, Default)]
 struct Latest {
     quad_n: f64,
+    /// Carriage velocity from the drive's feedback (mm/s).
+    carriage_mm_s: f64,
     pf: [f64; 3],
     flexion_deg: f64,
 }
@@ -285,6 +287,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
                 }
                 RigEvent::Drive(d) => {
                     sup.on_drive(t_us, &d);
+                    latest.carriage_mm_s = d.velocity_mm_s as f64;
                     drive_enabled = d.statusword & statusword::OPERATION_ENABLED != 0
                 }
                 RigEvent::Tracker(f) => sup.on_tracker(t_us, &f),
@@ -381,7 +384,12 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
             }
             LoopOutput::Torque(t) => {
                 let terms = pid.update(&t.pid, sp.force_n, sp.rate_n_per_s, latest.quad_n, dt, enabled);
-                (terms, 0.0, t.train.torque_nm(terms.out))
+                let torque = if enabled {
+                    t.train.torque_nm(terms.out, latest.carriage_mm_s)
+                } else {
+                    0.0
+                };
+                (terms, 0.0, torque)
             }
         };
         cmd_seq = cmd_seq.wrapping_add(1);

@@ -13,12 +13,15 @@
 //! and s), and the statics of the belt and ball screw give the motor torque
 //! that pulls with that force:
 //!
-//! `τ = F_cmd · lead / (2π · η · belt ratio)`,
+//! `τ = F_cmd · lead / (2π · η · belt ratio) + τ_c · tanh(v / v_s)`,
 //!
-//! clamped to `[min_nm, max_nm]` from `[hardware.drive.torque]`. The
-//! feed-forward carries the load; the PID corrects friction, the screw's
-//! efficiency error and the strap-and-carriage dynamics (its derivative
-//! term damps the carriage's inertia against the strap's stiffness).
+//! clamped to `[min_nm, max_nm]` from `[hardware.drive.torque]`; the second
+//! term compensates the train's Coulomb friction `τ_c` (referred to the
+//! motor) in the direction of the carriage's measured velocity `v` (the
+//! drive's velocity feedback), smoothed over `v_s`. The feed-forward carries
+//! the load; the PID corrects what the statics miss (friction error,
+//! efficiency, the strap-and-carriage dynamics: its derivative term damps
+//! the carriage's inertia against the strap's stiffness).
 
 use super::pid::PidParams;
 use crate::hardware::config::TorqueSection;
@@ -37,6 +40,10 @@ pub struct DriveTrain {
     pub max_nm: f64,
     /// Largest pushing torque commanded (N·m, ≤ 0).
     pub min_nm: f64,
+    /// Coulomb friction referred to the motor, compensated (N·m).
+    pub coulomb_friction_nm: f64,
+    /// Carriage speed over which the compensation changes sign (mm/s).
+    pub friction_smoothing_mm_s: f64,
 }
 
 impl DriveTrain {
@@ -45,10 +52,15 @@ impl DriveTrain {
         self.screw_lead_mm * 1e-3 / (2.0 * PI * self.efficiency * self.belt_ratio)
     }
 
-    /// The motor torque that pulls with `force_n`, within the limits
-    /// (`NaN` gives no torque).
-    pub fn torque_nm(&self, force_n: f64) -> f64 {
-        let t = force_n * self.nm_per_n();
+    /// The motor torque that pulls with `force_n` while the carriage moves
+    /// at `carriage_mm_s`, within the limits (`NaN` gives no torque).
+    pub fn torque_nm(&self, force_n: f64, carriage_mm_s: f64) -> f64 {
+        let friction = if carriage_mm_s.is_finite() {
+            self.coulomb_friction_nm * (carriage_mm_s / self.friction_smoothing_mm_s).tanh()
+        } else {
+            0.0
+        };
+        let t = force_n * self.nm_per_n() + friction;
         if t.is_nan() { 0.0 } else { t.clamp(self.min_nm, self.max_nm) }
     }
 }
@@ -82,6 +94,8 @@ impl TorqueOutput {
                 efficiency: t.efficiency,
                 max_nm: t.max_nm,
                 min_nm: t.min_nm,
+                coulomb_friction_nm: t.coulomb_friction_nm,
+                friction_smoothing_mm_s: t.friction_smoothing_mm_s,
             },
         }
     }
@@ -106,10 +120,15 @@ mod tests {
         let t = TorqueOutput::from_section(&TorqueSection::default()).train;
         // 5 mm lead, 2:1 belt, 90 %: 500 N needs 500·0.005/(2π·0.9·2) N·m.
         let want = 500.0 * 0.005 / (2.0 * PI * 0.9 * 2.0);
-        assert!((t.torque_nm(500.0) - want).abs() < 1e-12);
-        assert_eq!(t.torque_nm(1e9), t.max_nm);
-        assert_eq!(t.torque_nm(-1e9), t.min_nm);
-        assert_eq!(t.torque_nm(f64::NAN), 0.0);
+        assert!((t.torque_nm(500.0, 0.0) - want).abs() < 1e-12);
+        assert_eq!(t.torque_nm(1e9, 0.0), t.max_nm);
+        assert_eq!(t.torque_nm(-1e9, 0.0), t.min_nm);
+        assert_eq!(t.torque_nm(f64::NAN, 0.0), 0.0);
+        // Friction compensated in the direction of motion, not at rest.
+        let fast = t.torque_nm(500.0, 100.0) - want;
+        assert!((fast - t.coulomb_friction_nm).abs() < 1e-6, "{fast}");
+        assert!((t.torque_nm(500.0, -100.0) - want + t.coulomb_friction_nm).abs() < 1e-6);
+        assert_eq!(t.torque_nm(500.0, f64::NAN), want);
     }
 
     #[test]
@@ -118,6 +137,7 @@ mod tests {
         let d = sim_backend::drive::DriveParams::default();
         let t = TorqueOutput::from_section(&TorqueSection::default()).train;
         let sim = 800.0 * d.mm_per_rad() * 1e-3 / d.efficiency;
-        assert!((t.torque_nm(800.0) - sim).abs() < 1e-9, "{} vs {sim}", t.torque_nm(800.0));
+        assert!((t.torque_nm(800.0, 0.0) - sim).abs() < 1e-9);
+        assert_eq!(t.coulomb_friction_nm, d.coulomb_friction_nm);
     }
 }

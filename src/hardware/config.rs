@@ -112,6 +112,11 @@ pub struct TorqueSection {
     pub max_nm: f64,
     /// Largest pushing motor torque commanded (N·m, ≤ 0).
     pub min_nm: f64,
+    /// The train's Coulomb friction referred to the motor (N·m),
+    /// compensated in the direction of the carriage's motion.
+    pub coulomb_friction_nm: f64,
+    /// Carriage speed over which that compensation changes sign (mm/s).
+    pub friction_smoothing_mm_s: f64,
     /// Proportional gain (N of force command per N of error).
     pub kp: f64,
     /// Integral gain (N per N·s).
@@ -138,6 +143,8 @@ impl Default for TorqueSection {
             efficiency: 0.9,
             max_nm: 2.0,
             min_nm: -1.0,
+            coulomb_friction_nm: 0.02,
+            friction_smoothing_mm_s: 0.5,
             kp: 1.0,
             ki: 12.0,
             kd: 0.08,
@@ -381,6 +388,7 @@ impl HardwareSection {
             ("drive.torque.efficiency", t.efficiency),
             ("drive.torque.max_nm", t.max_nm),
             ("drive.torque.d_filter_hz", t.d_filter_hz),
+            ("drive.torque.friction_smoothing_mm_s", t.friction_smoothing_mm_s),
             ("drive.torque.force_max_n", t.force_max_n),
             ("drive.torque.force_rate_max_n_s", t.force_rate_max_n_s),
         ] {
@@ -399,6 +407,7 @@ impl HardwareSection {
             ("drive.torque.ki", t.ki),
             ("drive.torque.kd", t.kd),
             ("drive.torque.ff1_s", t.ff1_s),
+            ("drive.torque.coulomb_friction_nm", t.coulomb_friction_nm),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(k, &v, "must be a finite number ≥ 0");

@@ -36,6 +36,11 @@ pub struct Setup {
 
 /// Write the config.
 pub fn setup(dir: &Path, backend: &str) -> Setup {
+    setup_with(dir, backend, |t| t)
+}
+
+/// Write the config, its text edited by `edit` first.
+pub fn setup_with(dir: &Path, backend: &str, edit: impl FnOnce(String) -> String) -> Setup {
     let text = std::fs::read_to_string(root().join("configs/emulated-rig.toml")).unwrap();
     let http = free_port();
     let profile = root().join("configs/profiles/dkb-500-short.toml");
@@ -46,6 +51,7 @@ pub fn setup(dir: &Path, backend: &str) -> Setup {
         .replace("127.0.0.1:20000", "@GATEWAY@")
         .replace("/tmp/kneerig-daq", &dir.join("daq").display().to_string())
         .replace("/tmp/kneerig-tracker", &dir.join("tracker").display().to_string());
+    let text = edit(text);
     let config = dir.join("rig.toml");
     // The emulator binds port 0; start_emulator writes the port it got.
     std::fs::write(&config, text.replace("@GATEWAY@", "127.0.0.1:0")).unwrap();
@@ -71,6 +77,12 @@ impl Drop for Proc {
 /// Start `kneerig emulate --config … --once` plus `extra`, wait for its
 /// ready line.
 pub fn start_emulator(s: &Setup, extra: &[&str]) -> Proc {
+    start_emulator_reporting(s, extra).0
+}
+
+/// [`start_emulator`], and the thread that gives the rest of its stdout
+/// (the session reports, one JSON line) once it exits.
+pub fn start_emulator_reporting(s: &Setup, extra: &[&str]) -> (Proc, std::thread::JoinHandle<String>) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_kneerig"))
         .args(["emulate", "--once", "--config"])
         .arg(&s.config)
@@ -83,12 +95,43 @@ pub fn start_emulator(s: &Setup, extra: &[&str]) -> Proc {
     let mut out = BufReader::new(child.stdout.take().unwrap());
     out.read_line(&mut line).unwrap();
     // Keep reading, so that the emulator's last report has somewhere to go.
-    drain(out);
+    let rest = drain(out);
     let v: Value = serde_json::from_str(line.trim()).unwrap_or_else(|e| panic!("ready line {line:?}: {e}"));
     assert_eq!(v["ready"], true, "{line}");
     let gateway = v["gateway"].as_str().unwrap();
     std::fs::write(&s.config, s.template.replace("@GATEWAY@", gateway)).unwrap();
-    Proc(Some(child))
+    (Proc(Some(child)), rest)
+}
+
+/// Start the daemon (`kneerig run --json`, paced) on `s`; its stdout and
+/// stderr drained on threads.
+pub fn spawn_daemon(
+    s: &Setup,
+    data_dir: &Path,
+) -> (Proc, std::thread::JoinHandle<String>, std::thread::JoinHandle<String>) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_kneerig"))
+        .args(["run", "--json", "--config"])
+        .arg(&s.config)
+        .arg("--data-dir")
+        .arg(data_dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("daemon starts");
+    let out_t = drain(child.stdout.take().unwrap());
+    let err_t = drain(child.stderr.take().unwrap());
+    (Proc(Some(child)), out_t, err_t)
+}
+
+/// `GET /api/v1/status` of the daemon on `s`, if it answers.
+pub fn status(s: &Setup) -> Option<Value> {
+    let url = format!("http://127.0.0.1:{}/api/v1/status", s.http);
+    ureq::get(&url)
+        .timeout(Duration::from_secs(5))
+        .call()
+        .ok()?
+        .into_json::<Value>()
+        .ok()
 }
 
 /// Read a child's pipe on a thread (a full pipe would block the child's
