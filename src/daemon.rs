@@ -239,6 +239,24 @@ pub fn loop_output(c: &crate::config::Config) -> crate::control::torque::LoopOut
     }
 }
 
+/// The supervisor's estimate of the strap tension from the drive's torque:
+/// the drive train of `[hardware.drive.torque]` on the rig, of `[sim.drive]`
+/// on the simulated rig.
+pub fn force_estimator(c: &crate::config::Config) -> crate::safety::redundancy::ForceEstimator {
+    use crate::safety::redundancy::ForceEstimator;
+    match c.rig.backend {
+        BackendKind::Hardware => {
+            let t = &c.hardware.drive.torque;
+            ForceEstimator::new(
+                crate::control::torque::TorqueOutput::from_section(t).train,
+                t.reflected_inertia_kgm2,
+                t.viscous_friction_nm_s,
+            )
+        }
+        BackendKind::Sim => ForceEstimator::for_sim(&c.sim.drive),
+    }
+}
+
 /// The git revision the binary was built from.
 pub const GIT_REVISION: &str = env!("KNEERIG_GIT_REVISION");
 
@@ -421,7 +439,8 @@ pub fn prepare(
         ),
         max_ticks: None,
         stay_after_done: false,
-        supervisor: crate::safety::Supervisor::for_program(c.safety, vivo, c.loop_.late_step_factor),
+        supervisor: crate::safety::Supervisor::for_program(c.safety, vivo, c.loop_.late_step_factor)
+            .with_force_estimate(force_estimator(c)),
         output: loop_output(c),
         stay_after_fault: false,
     };

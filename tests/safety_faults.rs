@@ -62,6 +62,9 @@ fn deadline_s(c: FaultCause, s: &SafetySection) -> f64 {
         FaultCause::QuadSlack => ms(s.slack_time_ms) + 0.005,
         // 2 step intervals of 20 ms (loop.late_step_factor = 2).
         FaultCause::StepSync => 0.040 + 0.020,
+        // The VIVO state comes at 100 Hz: the last one up to 10 ms before
+        // the onset.
+        FaultCause::VivoStale => ms(s.vivo_deadline_ms) + 0.010,
         _ => 0.0,
     }
 }
@@ -211,6 +214,23 @@ fault_test!(
     FaultKind::FlexionDrift,
     "flexion_drift@3",
     Some(2.0)
+);
+
+// The cell drifts at 200 N/s; the loop follows it, so the strap's true
+// tension falls while the cell reads the setpoint. The residual against the
+// drive's torque (within ±10 N on a healthy run) reaches the 100 N bound
+// after (100 + 10) / 200 = 0.55 s, plus the 2 Hz filter's ~80 ms lag, then
+// must stay beyond it 0.5 s.
+fault_test!(
+    quad_cell_drift_disagrees_with_the_drive_torque,
+    FaultKind::QuadDrift,
+    "quad_drift@3",
+    Some(0.55 + 0.1 + 0.5)
+);
+fault_test!(
+    vivo_state_stream_stale_while_steps_go_on,
+    FaultKind::VivoStateStale,
+    "vivo_state_stale@3"
 );
 
 #[test]

@@ -53,11 +53,16 @@ pub enum FaultKind {
     VivoStall,
     /// The VIVO's flexion reading drifts at `magnitude` °/s.
     FlexionDrift,
+    /// The quadriceps cell's reading drifts at `magnitude` N/s (its zero
+    /// wanders; the loop then follows a wrong force).
+    QuadDrift,
+    /// The VIVO state stream (tibial load, kinematics) stops; its steps go on.
+    VivoStateStale,
 }
 
 impl FaultKind {
     /// Every kind, in documentation order.
-    pub const ALL: [FaultKind; 15] = [
+    pub const ALL: [FaultKind; 17] = [
         FaultKind::QuadDropout,
         FaultKind::QuadStuck,
         FaultKind::QuadSpike,
@@ -73,6 +78,8 @@ impl FaultKind {
         FaultKind::LinkLoss,
         FaultKind::VivoStall,
         FaultKind::FlexionDrift,
+        FaultKind::QuadDrift,
+        FaultKind::VivoStateStale,
     ];
 
     /// Name in configs, on the command line and in summaries.
@@ -93,6 +100,8 @@ impl FaultKind {
             FaultKind::LinkLoss => "link_loss",
             FaultKind::VivoStall => "vivo_stall",
             FaultKind::FlexionDrift => "flexion_drift",
+            FaultKind::QuadDrift => "quad_drift",
+            FaultKind::VivoStateStale => "vivo_state_stale",
         }
     }
 
@@ -119,6 +128,8 @@ impl FaultKind {
             FaultKind::LinkLoss => "no messages in or commands out; drive guarding disables it after 20 ms",
             FaultKind::VivoStall => "VIVO stops stepping and moving",
             FaultKind::FlexionDrift => "VIVO flexion reading drifts at magnitude deg/s",
+            FaultKind::QuadDrift => "quadriceps cell reading drifts at magnitude N/s",
+            FaultKind::VivoStateStale => "VIVO state stream stops (its steps go on)",
         }
     }
 
@@ -130,6 +141,7 @@ impl FaultKind {
             FaultKind::PfOverload => (2500.0, "N"),
             FaultKind::StrapSlack => (10.0, "mm"),
             FaultKind::FlexionDrift => (50.0, "deg/s"),
+            FaultKind::QuadDrift => (200.0, "N/s"),
             _ => (0.0, ""),
         }
     }

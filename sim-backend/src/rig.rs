@@ -441,6 +441,9 @@ impl SimRig {
             {
                 force_n += s.magnitude() as f32;
             }
+            if let Some(s) = self.faults.active(FaultKind::QuadDrift, t) {
+                force_n += (s.magnitude() * since(s)) as f32;
+            }
             if self.faults.active(FaultKind::QuadNan, t).is_some() {
                 force_n = f32::NAN;
             }
@@ -495,8 +498,10 @@ impl SimRig {
                     si_mm: k[5],
                 },
             };
-            self.latest.vivo = state;
-            out(SimMessage::Vivo(state));
+            if self.faults.active(FaultKind::VivoStateStale, t).is_none() {
+                self.latest.vivo = state;
+                out(SimMessage::Vivo(state));
+            }
         }
         while self.tracker_clock.due(t) {
             let frame = self.tracker_clock.k as u32;

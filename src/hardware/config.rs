@@ -117,6 +117,11 @@ pub struct TorqueSection {
     pub coulomb_friction_nm: f64,
     /// Carriage speed over which that compensation changes sign (mm/s).
     pub friction_smoothing_mm_s: f64,
+    /// Viscous friction referred to the motor (N·m per rad/s); with the
+    /// inertia, for the supervisor's tension estimate (`safety.drift_*`).
+    pub viscous_friction_nm_s: f64,
+    /// Inertia of motor, pulleys, screw and carriage referred to the motor (kg·m²).
+    pub reflected_inertia_kgm2: f64,
     /// Proportional gain (N of force command per N of error).
     pub kp: f64,
     /// Integral gain (N per N·s).
@@ -144,7 +149,9 @@ impl Default for TorqueSection {
             max_nm: 2.0,
             min_nm: -1.0,
             coulomb_friction_nm: 0.02,
-            friction_smoothing_mm_s: 0.5,
+            friction_smoothing_mm_s: 0.2,
+            viscous_friction_nm_s: 2e-4,
+            reflected_inertia_kgm2: 0.9524e-4,
             kp: 1.0,
             ki: 12.0,
             kd: 0.08,
@@ -408,6 +415,8 @@ impl HardwareSection {
             ("drive.torque.kd", t.kd),
             ("drive.torque.ff1_s", t.ff1_s),
             ("drive.torque.coulomb_friction_nm", t.coulomb_friction_nm),
+            ("drive.torque.viscous_friction_nm_s", t.viscous_friction_nm_s),
+            ("drive.torque.reflected_inertia_kgm2", t.reflected_inertia_kgm2),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(k, &v, "must be a finite number ≥ 0");

@@ -117,6 +117,8 @@ causes! {
     TrackerInvalid = 25, "tracker_invalid", RampDown, "visible pose NaN/±inf, or bit-identical for `safety.frozen_ms`";
     /// The e-stop (API) was pressed.
     EStop = 26, "estop", Disable, "`POST /api/v1/estop`";
+    /// The quadriceps cell disagrees with the tension the drive's torque holds.
+    QuadDrift = 27, "quad_drift", Disable, "loaded, drive enabled: quadriceps cell − tension from the drive's torque feedback (drive-train statics), low-passed at `safety.drift_filter_hz`, beyond ±`safety.drift_max_n` for `safety.drift_time_ms`";
 }
 
 impl FaultCause {
@@ -167,6 +169,7 @@ impl FaultCause {
             FaultCause::TrackerOcclusion => format!("{} ms", s.occlusion_ms),
             FaultCause::TrackerInvalid => format!("1 frame, or {} ms frozen", s.frozen_ms),
             FaultCause::EStop => "1 tick".to_string(),
+            FaultCause::QuadDrift => format!("{} ms beyond the bound", s.drift_time_ms),
         }
     }
 }

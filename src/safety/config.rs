@@ -69,6 +69,14 @@ pub struct SafetySection {
     pub hold_s: f64,
     /// Force within this of the hold force counts as safe (N).
     pub safe_margin_n: f64,
+    /// Check the quadriceps cell against the tension from the drive's torque.
+    pub drift_check: bool,
+    /// Bound of the filtered cell-minus-estimate residual (N).
+    pub drift_max_n: f64,
+    /// How long the residual may stay beyond its bound (ms).
+    pub drift_time_ms: f64,
+    /// Corner of the residual's low-pass filter (Hz).
+    pub drift_filter_hz: f64,
 }
 
 impl Default for SafetySection {
@@ -104,6 +112,10 @@ impl Default for SafetySection {
             hold_n: 20.0,
             hold_s: 0.5,
             safe_margin_n: 10.0,
+            drift_check: true,
+            drift_max_n: 100.0,
+            drift_time_ms: 500.0,
+            drift_filter_hz: 2.0,
         }
     }
 }
@@ -132,6 +144,9 @@ impl SafetySection {
             ("frozen_ms", self.frozen_ms),
             ("occlusion_ms", self.occlusion_ms),
             ("ramp_down_n_per_s", self.ramp_down_n_per_s),
+            ("drift_max_n", self.drift_max_n),
+            ("drift_time_ms", self.drift_time_ms),
+            ("drift_filter_hz", self.drift_filter_hz),
         ];
         let bad = |k: &str, v: f64, why: &str| Err((format!("safety.{k}"), v.to_string(), why.to_string()));
         for (k, v) in positive {

@@ -30,6 +30,8 @@ pub fn expected_cause(kind: FaultKind) -> FaultCause {
         FaultKind::LinkLoss => FaultCause::DriveStale,
         FaultKind::VivoStall => FaultCause::StepSync,
         FaultKind::FlexionDrift => FaultCause::FlexionRange,
+        FaultKind::QuadDrift => FaultCause::QuadDrift,
+        FaultKind::VivoStateStale => FaultCause::VivoStale,
     }
 }
 

@@ -4,6 +4,8 @@
 //! - [`config`]: the `[safety]` section (limits, deadlines, ramp-down).
 //! - [`cause`]: every fault cause with its detection, deadline and reaction.
 //! - [`watchdog`]: freshness and frozen-value watchdogs.
+//! - [`redundancy`]: the quadriceps cell against the tension from the
+//!   drive's torque (drift of the single cell).
 //! - [`state`]: states, transition records, fault log, status snapshot.
 //! - [`supervisor`]: the state machine (idle, armed, running, holding,
 //!   faulted, e-stopped) and its transitions.
@@ -12,6 +14,7 @@
 pub mod cause;
 pub mod config;
 pub mod matrix;
+pub mod redundancy;
 pub mod state;
 pub mod supervisor;
 pub mod watchdog;

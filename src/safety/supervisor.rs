@@ -24,6 +24,7 @@
 use super::cause::{FaultCause, Reaction};
 use super::config::SafetySection;
 pub use super::state::*;
+use super::redundancy::{DriftMonitor, ForceEstimator};
 use super::watchdog::{Watchdog, bits3};
 use crate::control::sequencer::RunState;
 use firmware_protocol::{
@@ -72,6 +73,11 @@ pub struct Supervisor {
     status: SupervisorStatus,
     max_abs_error: f64,
     was_reset: bool,
+    force_estimate: Option<ForceEstimator>,
+    drift: DriftMonitor,
+    last_levels_us: Option<u64>,
+    /// Carriage acceleration from the last two drive feedbacks (mm/s²).
+    drive_accel: f64,
 }
 
 fn ms(v: f64) -> u64 {
@@ -136,7 +142,18 @@ impl Supervisor {
             status: SupervisorStatus::default(),
             max_abs_error: 0.0,
             was_reset: false,
+            force_estimate: None,
+            drift: DriftMonitor::default(),
+            last_levels_us: None,
+            drive_accel: 0.0,
         }
+    }
+
+    /// Check the quadriceps cell against `estimate`, the tension from the
+    /// drive's torque feedback (`safety.drift_check`).
+    pub fn with_force_estimate(mut self, estimate: ForceEstimator) -> Self {
+        self.force_estimate = Some(estimate);
+        self
     }
 
     /// The limits it applies.
@@ -241,6 +258,12 @@ impl Supervisor {
         if !(d.position_mm.is_finite() && d.velocity_mm_s.is_finite()) {
             self.event(FaultCause::DriveInvalid, f64::NAN);
             return;
+        }
+        if let Some(p) = self.drive_fb
+            && d.t_us > p.t_us
+        {
+            let a = (d.velocity_mm_s as f64 - p.velocity_mm_s as f64) / ((d.t_us - p.t_us) as f64 * 1e-6);
+            self.drive_accel = if a.is_finite() { a } else { 0.0 };
         }
         self.drive_fb = Some(*d);
         if matches!(self.state, SupervisorState::Faulted | SupervisorState::Estopped)
@@ -409,6 +432,32 @@ impl Supervisor {
         }
         if running {
             self.max_abs_error = self.max_abs_error.max(err.abs());
+        }
+        // Drift of the single quadriceps cell, by analytic redundancy.
+        let dt_s = self.last_levels_us.map_or(0.0, |l| t_us.saturating_sub(l) as f64 * 1e-6);
+        self.last_levels_us = Some(t_us);
+        let loaded = matches!(input.run_state, RunState::Running | RunState::Manual)
+            && input.setpoint_n >= c.slack_check_above_n;
+        match (self.force_estimate, self.drive_fb) {
+            (Some(est), Some(d))
+                if c.drift_check
+                    && loaded
+                    && d.statusword & statusword::OPERATION_ENABLED != 0
+                    && d.statusword & statusword::INTERNAL_LIMIT == 0
+                    && !self.drive.stale(t_us) =>
+            {
+                let raw = self.quad_n - est.force_n(d.torque_nm as f64, d.velocity_mm_s as f64, self.drive_accel);
+                let tripped = self.drift.update(
+                    t_us,
+                    dt_s,
+                    raw,
+                    c.drift_filter_hz,
+                    c.drift_max_n,
+                    ms(c.drift_time_ms),
+                );
+                on(FaultCause::QuadDrift, tripped, self.drift.residual_n().unwrap_or(0.0));
+            }
+            _ => self.drift.reset(),
         }
         (set, value)
     }
@@ -595,6 +644,12 @@ impl Supervisor {
     /// The status snapshot.
     pub fn status(&self) -> SupervisorStatus {
         self.status
+    }
+
+    /// The quadriceps cell minus the tension from the drive's torque,
+    /// filtered (N), while the drift check runs.
+    pub fn drift_residual_n(&self) -> Option<f64> {
+        self.drift.residual_n()
     }
 
     /// The faults of the run so far.
