@@ -18,8 +18,9 @@
 //! the carriage's inertia and the drive's velocity-loop ripple are fast,
 //! a drifting zero is slow); beyond ±`safety.drift_max_n` for
 //! `safety.drift_time_ms` the cell is drifting. It is evaluated only while
-//! the run is loaded and the drive enabled and off its limits, and restarts
-//! from the current residual otherwise.
+//! the run is loaded and the drive enabled and off its limits; the filter
+//! starts from 0 N each time the check becomes applicable (one noisy first
+//! sample must not count for the filter's whole time constant).
 
 use crate::control::torque::DriveTrain;
 use std::f64::consts::PI;
@@ -105,10 +106,8 @@ impl DriftMonitor {
             return false;
         }
         let a = 1.0 - (-2.0 * PI * filter_hz * dt_s).exp();
-        let r = match self.residual_n {
-            Some(r) => r + a * (raw_n - r),
-            None => raw_n,
-        };
+        let r0 = self.residual_n.unwrap_or(0.0);
+        let r = r0 + a * (raw_n - r0);
         self.residual_n = Some(r);
         if r.abs() > bound_n {
             let since = *self.beyond_since_us.get_or_insert(t_us);
