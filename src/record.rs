@@ -385,17 +385,20 @@ pub fn json_schema(name: &str) -> serde_json::Value {
         ]),
         "kneerig.Event" => {
             let mut e = obj(&[
-            ("t_us", int.clone()),
-            ("kind", json!({"type": "string"})),
-            ("state", state),
-            ("value", num.clone()),
-            ("bringup", json!({"type": "object", "properties": {
-                "step": {"type": "integer"},
-                "action": {"type": "string"},
-                "index": {"type": "integer"},
-                "sub": {"type": "integer"},
-                "value": {"type": "integer"},
-            }})),
+                ("t_us", int.clone()),
+                ("kind", json!({"type": "string"})),
+                ("state", state),
+                ("value", num.clone()),
+                (
+                    "bringup",
+                    json!({"type": "object", "properties": {
+                        "step": {"type": "integer"},
+                        "action": {"type": "string"},
+                        "index": {"type": "integer"},
+                        "sub": {"type": "integer"},
+                        "value": {"type": "integer"},
+                    }}),
+                ),
             ]);
             // `bringup` only on bring-up events.
             e["required"] = json!(["t_us", "kind", "state", "value"]);

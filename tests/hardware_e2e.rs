@@ -232,7 +232,10 @@ fn torque_mode_dkb_tracks_within_2x_of_the_simulated_backend_and_records_its_bri
     let ctl = json_of(&bytes, "/control");
     let running: Vec<&Value> = ctl.iter().filter(|c| c["state"] == "running").collect();
     assert!(running.iter().all(|c| c["command_mm_s"] == 0.0), "velocity commanded");
-    let torque: Vec<f64> = running.iter().map(|c| c["command_torque_nm"].as_f64().unwrap()).collect();
+    let torque: Vec<f64> = running
+        .iter()
+        .map(|c| c["command_torque_nm"].as_f64().unwrap())
+        .collect();
     // 500 N through the statics (5 mm, 2:1, 90 %) is 0.221 N·m.
     let mean = torque.iter().sum::<f64>() / torque.len() as f64;
     assert!((0.15..0.3).contains(&mean), "mean torque {mean} N·m");
@@ -244,8 +247,13 @@ fn torque_mode_dkb_tracks_within_2x_of_the_simulated_backend_and_records_its_bri
     assert!(n > 9000, "{n} running ticks");
     let sim_dir = tempfile::tempdir().unwrap();
     let rmse_sim = sim_rmse(sim_dir.path());
-    eprintln!("lockstep tracking RMSE, cyclic synchronous torque via emulator {rmse_hw:.3} N, simulated backend {rmse_sim:.3} N");
-    assert!(rmse_hw <= 2.0 * rmse_sim, "torque mode {rmse_hw:.3} N vs sim {rmse_sim:.3} N");
+    eprintln!(
+        "lockstep tracking RMSE, cyclic synchronous torque via emulator {rmse_hw:.3} N, simulated backend {rmse_sim:.3} N"
+    );
+    assert!(
+        rmse_hw <= 2.0 * rmse_sim,
+        "torque mode {rmse_hw:.3} N vs sim {rmse_sim:.3} N"
+    );
     // The bring-up is in /events, step by step, before the loop started.
     let ev = json_of(&bytes, "/events");
     let bring: Vec<&Value> = ev.iter().filter(|e| e["kind"] == "bring_up").collect();
@@ -297,10 +305,16 @@ fn a_killed_daemon_leaves_the_drive_to_stop_itself() {
     });
     let bringup = st["bringup"].as_array().expect("bring-up in the status");
     assert!(
-        bringup.iter().any(|b| b["action"] == "mode_readback" && b["value"] == 9),
+        bringup
+            .iter()
+            .any(|b| b["action"] == "mode_readback" && b["value"] == 9),
         "{bringup:?}"
     );
-    assert!(st["link"]["can"]["master_heartbeats"].as_u64().unwrap() > 0, "{}", st["link"]);
+    assert!(
+        st["link"]["can"]["master_heartbeats"].as_u64().unwrap() > 0,
+        "{}",
+        st["link"]
+    );
     // SIGKILL: nothing of the daemon runs any more, no shutdown is sent.
     let mut child = daemon.0.take().unwrap();
     child.kill().unwrap();
@@ -312,7 +326,10 @@ fn a_killed_daemon_leaves_the_drive_to_stop_itself() {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
     let out = emu_out.join().unwrap();
-    let line = out.lines().find(|l| l.contains("\"sessions\"")).unwrap_or_else(|| panic!("{out}"));
+    let line = out
+        .lines()
+        .find(|l| l.contains("\"sessions\""))
+        .unwrap_or_else(|| panic!("{out}"));
     let v: Value = serde_json::from_str(line).unwrap();
     let r = &v["sessions"][0];
     assert_eq!(r["consumer"], serde_json::json!([127, 1000]), "{r}");
@@ -321,5 +338,8 @@ fn a_killed_daemon_leaves_the_drive_to_stop_itself() {
     assert_eq!(trip["connected"], false, "{r}");
     assert!(trip["silent_ms"].as_f64().unwrap() > 1000.0, "{trip}");
     assert_eq!(r["cia402_states"].as_array().unwrap().last().unwrap(), "fault", "{r}");
-    eprintln!("drive stopped itself {} ms after the daemon's last heartbeat", trip["silent_ms"]);
+    eprintln!(
+        "drive stopped itself {} ms after the daemon's last heartbeat",
+        trip["silent_ms"]
+    );
 }

@@ -67,7 +67,10 @@ fn bring_up_in_each_mode_writes_reads_back_and_maps_it() {
                 .find(|s| s.action == action && s.index == index && s.sub == sub)
                 .unwrap_or_else(|| panic!("{mode:?}: no {action:?} {index:#06x}:{sub} in {steps:#?}"))
         };
-        assert_eq!(find(BringUpAction::SdoWrite, od::MODES_OF_OPERATION, 0).value, mode.code() as i64);
+        assert_eq!(
+            find(BringUpAction::SdoWrite, od::MODES_OF_OPERATION, 0).value,
+            mode.code() as i64
+        );
         assert_eq!(
             find(BringUpAction::ModeReadback, od::MODES_OF_OPERATION_DISPLAY, 0).value,
             mode.code() as i64

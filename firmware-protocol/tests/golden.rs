@@ -10,7 +10,9 @@ use common::{hex, ref_crc32c, wire_of};
 use firmware_protocol::can::{self, CanFrame, CobKind, Emcy, NmtCommand, NmtState};
 use firmware_protocol::cannelloni::{self, Item, SkipReason, StreamDecoder, StreamOutcome};
 use firmware_protocol::cia402::{self, BringUp, Command, State};
-use firmware_protocol::pdo::{DaqPdo, DriveRpdo1, DriveRpdo1Torque, DriveScaling, DriveTpdo1, DriveTpdo2, drive_pdo_config};
+use firmware_protocol::pdo::{
+    DaqPdo, DriveRpdo1, DriveRpdo1Torque, DriveScaling, DriveTpdo1, DriveTpdo2, drive_pdo_config,
+};
 use firmware_protocol::sdo::{AbortCode, ObjectAddr, SdoData, SdoError, SdoRequest, SdoResponse};
 use firmware_protocol::serial::*;
 use firmware_protocol::*;

@@ -61,7 +61,11 @@ impl DriveTrain {
             0.0
         };
         let t = force_n * self.nm_per_n() + friction;
-        if t.is_nan() { 0.0 } else { t.clamp(self.min_nm, self.max_nm) }
+        if t.is_nan() {
+            0.0
+        } else {
+            t.clamp(self.min_nm, self.max_nm)
+        }
     }
 }
 

@@ -274,7 +274,13 @@ impl<'a> Master<'a> {
             Seen::Heartbeat(st) if states.contains(st) => Some(*st),
             _ => None,
         })?;
-        self.note(BringUpAction::Heartbeat, 0, 0, s as u8 as i64, format!("heartbeat: {}", s.name()));
+        self.note(
+            BringUpAction::Heartbeat,
+            0,
+            0,
+            s as u8 as i64,
+            format!("heartbeat: {}", s.name()),
+        );
         Ok(s)
     }
 
@@ -341,7 +347,10 @@ impl<'a> Master<'a> {
         let cfg = drive_pdo_config(self.node(), mode).map_err(|e| HardwareError::Can(e.to_string()))?;
         for req in cfg {
             let (action, what) = if req.addr().index == od::MODES_OF_OPERATION {
-                (BringUpAction::SdoWrite, format!("mode of operation {mode:?} ({})", mode.code()))
+                (
+                    BringUpAction::SdoWrite,
+                    format!("mode of operation {mode:?} ({})", mode.code()),
+                )
             } else {
                 (BringUpAction::PdoMapping, "PDO mapping".to_string())
             };

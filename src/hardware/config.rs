@@ -554,14 +554,22 @@ mod tests {
         let e = load_str("[hardware.guard]\nheartbeat_ms = 60\ndrive_timeout_ms = 100\n")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("hardware.guard.drive_timeout_ms") && e.contains("= 100"), "{e}");
+        assert!(
+            e.contains("hardware.guard.drive_timeout_ms") && e.contains("= 100"),
+            "{e}"
+        );
         let e = load_str("[hardware.guard]\nmaster_node = 1\n").unwrap_err().to_string();
         assert!(e.contains("hardware.guard.master_node"), "{e}");
         let e = load_str("[hardware.drive.torque]\nefficiency = 1.5\n")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("hardware.drive.torque.efficiency") && e.contains("1.5"), "{e}");
-        let e = load_str("[hardware.drive.torque]\nmin_nm = 0.5\n").unwrap_err().to_string();
+        assert!(
+            e.contains("hardware.drive.torque.efficiency") && e.contains("1.5"),
+            "{e}"
+        );
+        let e = load_str("[hardware.drive.torque]\nmin_nm = 0.5\n")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("hardware.drive.torque.min_nm"), "{e}");
         let e = load_str("[hardware.can]\ntransport = \"usb\"\n")
             .unwrap_err()

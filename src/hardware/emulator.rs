@@ -604,7 +604,9 @@ impl<'a> Session<'a> {
                     return;
                 }
                 let torque_mapped = self.od.get(&(od::RPDO_MAP, 2)).map(|d| d.to_u32())
-                    == Some(firmware_protocol::pdo::rpdo1_target(firmware_protocol::DriveMode::CyclicSyncTorque));
+                    == Some(firmware_protocol::pdo::rpdo1_target(
+                        firmware_protocol::DriveMode::CyclicSyncTorque,
+                    ));
                 let r = if torque_mapped {
                     DriveRpdo1Torque::decode(&f).ok().map(|(_, r)| Rpdo::Torque(r))
                 } else {

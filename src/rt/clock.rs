@@ -156,7 +156,7 @@ mod tests {
         assert!(t.missed >= 15, "{t:?}");
         assert_eq!(t.rig_time_us, t.index * 1000);
         // The tick ran on a deadline ahead of the stall, not a passed one.
-        assert!(t.index >= 1 + t.missed, "{t:?}");
+        assert!(t.index > t.missed, "{t:?}");
     }
 
     #[test]

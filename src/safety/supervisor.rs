@@ -23,8 +23,8 @@
 
 use super::cause::{FaultCause, Reaction};
 use super::config::SafetySection;
-pub use super::state::*;
 use super::redundancy::{DriftMonitor, ForceEstimator};
+pub use super::state::*;
 use super::watchdog::{Watchdog, bits3};
 use crate::control::sequencer::RunState;
 use firmware_protocol::{
@@ -434,7 +434,9 @@ impl Supervisor {
             self.max_abs_error = self.max_abs_error.max(err.abs());
         }
         // Drift of the single quadriceps cell, by analytic redundancy.
-        let dt_s = self.last_levels_us.map_or(0.0, |l| t_us.saturating_sub(l) as f64 * 1e-6);
+        let dt_s = self
+            .last_levels_us
+            .map_or(0.0, |l| t_us.saturating_sub(l) as f64 * 1e-6);
         self.last_levels_us = Some(t_us);
         let loaded = matches!(input.run_state, RunState::Running | RunState::Manual)
             && input.setpoint_n >= c.slack_check_above_n;
@@ -447,14 +449,9 @@ impl Supervisor {
                     && !self.drive.stale(t_us) =>
             {
                 let raw = self.quad_n - est.force_n(d.torque_nm as f64, d.velocity_mm_s as f64, self.drive_accel);
-                let tripped = self.drift.update(
-                    t_us,
-                    dt_s,
-                    raw,
-                    c.drift_filter_hz,
-                    c.drift_max_n,
-                    ms(c.drift_time_ms),
-                );
+                let tripped = self
+                    .drift
+                    .update(t_us, dt_s, raw, c.drift_filter_hz, c.drift_max_n, ms(c.drift_time_ms));
                 on(FaultCause::QuadDrift, tripped, self.drift.residual_n().unwrap_or(0.0));
             }
             _ => self.drift.reset(),

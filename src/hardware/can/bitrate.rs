@@ -117,7 +117,10 @@ pub fn ensure(interface: &str, want: u32, allowed: bool) -> Result<BringUpStep, 
             match done {
                 Ok(()) => {
                     tracing::info!(interface, from = %was, bitrate = want, "CAN bit rate set");
-                    Ok(step(want, format!("CAN {interface}: bit rate set to {want} bit/s (was {was})")))
+                    Ok(step(
+                        want,
+                        format!("CAN {interface}: bit rate set to {want} bit/s (was {was})"),
+                    ))
                 }
                 Err(e) => Err(HardwareError::Can(format!(
                     "SocketCAN interface {interface} is {} at {was}; setting the configured {want} bit/s (hardware.can.bitrate) failed (needs CAP_NET_ADMIN): {e}",
