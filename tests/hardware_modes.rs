@@ -3,7 +3,8 @@
 //! back, the PDO mapping of the mode, the drive acting on the mode's
 //! target), the drive's heartbeat consumer configured and fed by the
 //! daemon's own heartbeat, and the drive stopping by itself when the
-//! daemon's CAN side goes away. Nothing here asserts on wall-clock times.
+//! daemon's CAN side goes away or its loop hangs. Nothing here asserts on
+//! wall-clock times.
 
 #[path = "emulator_inproc/mod.rs"]
 mod emulator_inproc;
@@ -174,4 +175,51 @@ fn the_drive_consumes_the_daemons_heartbeat_and_stops_when_it_dies() {
         "drive heartbeat consumer tripped {:.0} ms after the last master heartbeat (timeout {} ms)",
         trip.silent_ms, trip.timeout_ms
     );
+}
+
+#[test]
+fn a_hung_loop_stops_the_heartbeat_and_the_drive_stops_itself() {
+    let dir = tempfile::tempdir().unwrap();
+    let (hw, stop, h) = emulator_with(dir.path(), FaultPlan::default(), |hw| {
+        hw.daq.enabled = false;
+        hw.tracker.enabled = false;
+        hw.guard.heartbeat_ms = 20;
+        hw.guard.drive_timeout_ms = 300;
+    });
+    let mut b = HardwareBackend::connect(&hw, 1000).expect("bring-up");
+    drive_for_a_while(&mut b, |k| ActuatorCommand {
+        seq: k as u32,
+        t_us: k * 1000,
+        velocity_mm_s: 1.0,
+        torque_nm: 0.0,
+    });
+    // The loop hangs: no more commands and SYNCs, the process (and its CAN
+    // threads) alive. The heartbeat is withheld after 300 ms without a
+    // SYNC, and the drive's consumer trips 300 ms later: EMCY 0x8130.
+    let mut emcy = None;
+    for k in 0..1000u64 {
+        std::thread::sleep(Duration::from_millis(10));
+        let _ = b.sync(k, &mut |e| {
+            if let RigEvent::Fault(f) = e
+                && f.code == 0x8130
+            {
+                emcy = Some(f);
+            }
+        });
+        if emcy.is_some() {
+            break;
+        }
+    }
+    let emcy = emcy.expect("the drive's EMCY 0x8130");
+    assert_eq!(emcy.source, firmware_protocol::FaultSource::Drive);
+    let can = b.link_stats().unwrap().can;
+    assert!(can.master_heartbeats_withheld > 0, "{can:?}");
+    b.shutdown().unwrap();
+    stop.store(true, Ordering::Relaxed);
+    let r = &h.join().unwrap()[0];
+    let trip = r.guard_trip.expect("tripped");
+    assert!(trip.connected, "the link was up: a hang, not a death");
+    assert_eq!(trip.from_state, "operation enabled");
+    assert!(trip.silent_ms > 300.0, "{trip:?}");
+    assert!(r.cia402_states.iter().any(|s| s == "fault"), "{:?}", r.cia402_states);
 }

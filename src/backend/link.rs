@@ -60,6 +60,9 @@ pub struct CanLinkStats {
     pub heartbeats: u64,
     /// The daemon's own heartbeats sent (drive-side guarding).
     pub master_heartbeats: u64,
+    /// Of those due, the ones withheld because the loop sent no SYNC for
+    /// longer than `hardware.guard.drive_timeout_ms` (a hung loop).
+    pub master_heartbeats_withheld: u64,
     /// Milliseconds since the last drive heartbeat.
     pub heartbeat_age_ms: u64,
     /// Whether the heartbeat timed out.

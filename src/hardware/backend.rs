@@ -134,6 +134,7 @@ impl HardwareBackend {
         let heartbeat = g.enabled.then(|| MasterHeartbeat {
             node: g.master_node,
             period: Duration::from_millis(g.heartbeat_ms as u64),
+            loop_hold: Duration::from_millis(g.drive_timeout_ms as u64),
         });
         let bus = CanBus::start_with_heartbeat(transport, cfg.can.queue_capacity, heartbeat)
             .map_err(|e| HardwareError::Can(e.to_string()))?;
@@ -518,6 +519,7 @@ impl HardwareBackend {
                 tpdo2: b.tpdo2_count,
                 heartbeats: b.heartbeats,
                 master_heartbeats: c.heartbeats_tx.load(Ordering::Relaxed),
+                master_heartbeats_withheld: c.heartbeats_withheld.load(Ordering::Relaxed),
                 heartbeat_age_ms: monotonic_ns().saturating_sub(b.last_heartbeat_ns) / 1_000_000,
                 heartbeat_lost: self.heartbeat_lost,
                 emcy: b.emcy_count,

@@ -964,7 +964,11 @@ impl<'a> Session<'a> {
         let hb_thread = self.spawn_heartbeat().ok();
         while !stop.load(Ordering::Relaxed) {
             self.publish_heartbeat();
-            self.check_guard(true);
+            // Only with every queued frame taken: after a stall of this
+            // thread the heartbeats that did arrive are in the queue.
+            if self.emu.events.is_empty() {
+                self.check_guard(true);
+            }
             match self.emu.events.recv_timeout(Duration::from_millis(20)) {
                 Ok(Ev::Can(f)) => self.on_can(f),
                 Ok(Ev::CanClosed(why)) => {

@@ -361,3 +361,39 @@ proptest! {
         let _ = s.reset(t.saturating_add(t_jump));
     }
 }
+
+#[test]
+fn quad_cell_drift_against_the_drive_torque_disables() {
+    let est = redundancy::ForceEstimator::for_sim(&sim_backend::drive::DriveParams::default());
+    let mut s = sup().with_force_estimate(est);
+    // The tension the drive's 0.1 N·m holds at rest (healthy() feeds it).
+    let agree = est.force_n(0.1, 0.0, 0.0) as f32;
+    for k in 1..=1000 {
+        healthy(&mut s, k, agree, ON);
+        assert_eq!(s.tick(k * 1000, input(RunState::Running, 300.0)), Action::None);
+    }
+    assert!(s.drift_residual_n().unwrap().abs() < 1.0);
+    // The cell's zero drifts at 200 N/s: it reads more and more than the
+    // drive holds.
+    let mut hit = None;
+    for k in 1001..3000 {
+        healthy(&mut s, k, agree + 0.2 * (k - 1000) as f32, ON);
+        if s.tick(k * 1000, input(RunState::Running, 300.0)) != Action::None {
+            hit = Some(k);
+            break;
+        }
+    }
+    // 100 N after 0.5 s, behind the 2 Hz filter's 1 / (2π · 2 Hz) = 80 ms
+    // lag, then beyond the bound for 500 ms.
+    let k = hit.expect("drift detected");
+    assert!((2070..2090).contains(&k), "{k}");
+    assert_eq!(s.status().cause, Some(FaultCause::QuadDrift));
+    assert_eq!(s.state(), SupervisorState::Faulted);
+    // Judged only while loaded with the drive enabled (like slack and
+    // tracking): once the run is faulted it no longer applies, and a reset
+    // is not refused on its account; the next run checks from the start.
+    healthy(&mut s, k + 1, agree + 220.0, OFF);
+    s.tick((k + 1) * 1000, input(RunState::Faulted, 20.0));
+    assert_eq!(s.drift_residual_n(), None);
+    assert_eq!(s.reset((k + 1) * 1000), Ok(()));
+}

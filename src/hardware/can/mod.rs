@@ -63,6 +63,9 @@ pub struct CanCounters {
     pub dropped: AtomicU64,
     /// Master heartbeats sent.
     pub heartbeats_tx: AtomicU64,
+    /// Master heartbeats withheld because the loop sent no SYNC for longer
+    /// than [`MasterHeartbeat::loop_hold`].
+    pub heartbeats_withheld: AtomicU64,
     /// Monotonic time the last SYNC was written (ns).
     pub last_sync_ns: AtomicU64,
     /// Set when the link failed.
@@ -98,6 +101,10 @@ pub struct MasterHeartbeat {
     pub node: u8,
     /// Period.
     pub period: Duration,
+    /// Once the loop has sent its first SYNC, the heartbeat is produced only
+    /// while the last SYNC is younger than this: a loop that hangs (the
+    /// process alive, this thread running) falls silent too.
+    pub loop_hold: Duration,
 }
 
 impl CanBus {
@@ -119,6 +126,7 @@ impl CanBus {
                 firmware_protocol::can::heartbeat(h.node, firmware_protocol::can::NmtState::Operational)
                     .map_err(|e| io::Error::new(io::ErrorKind::InvalidInput, e.to_string()))?,
                 h.period.max(Duration::from_millis(1)),
+                h.loop_hold.as_nanos() as u64,
             )),
             None => None,
         };
@@ -161,11 +169,17 @@ impl CanBus {
                 let mut next_hb = std::time::Instant::now();
                 while !stop.load(Ordering::Relaxed) {
                     let mut wait = Duration::from_millis(50);
-                    if let Some((f, period)) = hb_frame {
+                    if let Some((f, period, hold_ns)) = hb_frame {
                         let now = std::time::Instant::now();
                         if now >= next_hb {
-                            batch.push(f);
-                            counters.heartbeats_tx.fetch_add(1, Ordering::Relaxed);
+                            let last_sync = counters.last_sync_ns.load(Ordering::Relaxed);
+                            let loop_alive = last_sync == 0 || monotonic_ns().saturating_sub(last_sync) <= hold_ns;
+                            if loop_alive {
+                                batch.push(f);
+                                counters.heartbeats_tx.fetch_add(1, Ordering::Relaxed);
+                            } else {
+                                counters.heartbeats_withheld.fetch_add(1, Ordering::Relaxed);
+                            }
                             next_hb += period;
                             if next_hb < now {
                                 next_hb = now + period;
