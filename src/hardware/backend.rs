@@ -1,10 +1,12 @@
 //! The hardware backend: the rig's devices behind the `RigBackend` trait.
 //!
 //! [`HardwareBackend::connect`] does the whole bring-up before the loop
-//! starts (CAN transport, NMT, PDO mapping by SDO, CiA 402 to *switched
-//! on*, serial handshakes). During the run every link has its own I/O
-//! threads; [`RigBackend::sync`] only drains bounded queues, and
-//! [`RigBackend::command`] only queues RPDO1 and the SYNC. Reactions (see
+//! starts (CAN transport and its bit rate, the master's heartbeat and the
+//! drive's consumer of it, NMT, mode and PDO mapping by SDO, CiA 402 to
+//! *switched on*, serial handshakes). During the run every link has its
+//! own I/O threads; [`RigBackend::sync`] only drains bounded queues, and
+//! [`RigBackend::command`] only queues RPDO1 (the velocity or the torque
+//! target of the configured mode) and the SYNC. Reactions (see
 //! `docs/hardware.md`): a drive EMCY or a fault in the statusword, a lost
 //! heartbeat, the drive leaving NMT operational, or a link going down each
 //! surface as a `RigEvent::Fault` and end the run with one backend error

@@ -1,6 +1,8 @@
 //! The CANopen master for the quadriceps drive: NMT, SDO expedited
-//! read/write (aborts as readable errors), PDO mapping by SDO, the CiA 402
-//! bring-up driven from the statusword (blocking, before the loop starts),
+//! read/write (aborts as readable errors), the drive's heartbeat consumer
+//! of the master (0x1016), the mode of operation and its PDO mapping by SDO
+//! with the mode read back, the CiA 402 bring-up driven from the statusword
+//! (blocking, before the loop starts; every step a [`BringUpStep`]),
 //! and [`BusState`], the per-frame bookkeeping (heartbeat consumer, EMCY,
 //! TPDOs) the loop runs without blocking.
 

@@ -31,6 +31,8 @@
 //! CRC-corrupted DAQ frames from a rig time, and a drive that starts in
 //! fault.
 
+mod guard;
+
 use super::can::CanReader;
 use super::can::cannelloni::{CannelloniTcp, TcpWriter};
 use super::config::HardwareSection;
@@ -44,6 +46,7 @@ use firmware_protocol::serial::{
     Message, PROTOCOL_MAJOR, PROTOCOL_MINOR, ProtocolVersion, encode_raw,
 };
 use firmware_protocol::{ActuatorCommand, od, statusword};
+pub use guard::GuardTrip;
 use serde::Serialize;
 use serialport::TTYPort;
 use sim_backend::rig::SimMessage;
@@ -123,21 +126,6 @@ pub struct SessionReport {
     /// The heartbeat consumer tripped: no master heartbeat for longer than
     /// its time; the drive raised EMCY 0x8130 and went to fault.
     pub guard_trip: Option<GuardTrip>,
-}
-
-/// When and how the drive's heartbeat consumer tripped.
-#[derive(Debug, Clone, Copy, Default, Serialize)]
-pub struct GuardTrip {
-    /// Wall time since the last master heartbeat when it tripped (ms).
-    pub silent_ms: f64,
-    /// The consumer time (ms).
-    pub timeout_ms: u16,
-    /// CiA 402 state before the trip.
-    pub from_state: &'static str,
-    /// Whether the daemon's link was still connected.
-    pub connected: bool,
-    /// Rig time of the trip (s).
-    pub rig_time_s: f64,
 }
 
 enum Ev {
@@ -653,53 +641,6 @@ impl<'a> Session<'a> {
         }
     }
 
-    /// The heartbeat consumer (CiA 301): no master heartbeat within the
-    /// consumer time → EMCY 0x8130 (life guard / heartbeat error) and, as
-    /// the drive's reaction to a communication error, fault: power stage
-    /// off, the carriage held by the brake.
-    fn check_guard(&mut self, connected: bool) {
-        let (Some((_, ms)), Some(last)) = (self.report.consumer, self.last_master_hb) else {
-            return;
-        };
-        let silent = last.elapsed();
-        if silent <= Duration::from_millis(ms as u64) {
-            return;
-        }
-        self.last_master_hb = None; // re-armed by the next heartbeat
-        let from = self.cia.name();
-        if !self.cia.is_fault() {
-            self.cia = State::Fault;
-            self.note_state();
-            self.set_enabled(false);
-            self.latched_fault = true;
-        }
-        self.od.insert((od::ERROR_REGISTER, 0), SdoData::u8(0x11));
-        self.od.insert((od::ERROR_CODE, 0), SdoData::u16(0x8130));
-        let e = Emcy {
-            node: self.node,
-            error_code: 0x8130,
-            error_register: 0x11,
-            manufacturer: [0; 5],
-        };
-        if let Ok(f) = e.encode() {
-            self.send(&[f]);
-        }
-        let trip = GuardTrip {
-            silent_ms: silent.as_secs_f64() * 1e3,
-            timeout_ms: ms,
-            from_state: from,
-            connected,
-            rig_time_s: self.syncs as f64 * self.period_us as f64 * 1e-6,
-        };
-        tracing::warn!(
-            silent_ms = trip.silent_ms,
-            timeout_ms = ms,
-            from = from,
-            "emulator: no master heartbeat: drive heartbeat consumer tripped (EMCY 0x8130, fault)"
-        );
-        self.report.guard_trip.get_or_insert(trip);
-    }
-
     fn inject(&mut self, t_us: u64) {
         let at = |s: Option<f64>| s.map(|s| (s * 1e6) as u64).is_some_and(|a| t_us >= a);
         let plan = self.emu.setup.faults;
@@ -903,21 +844,6 @@ impl<'a> Session<'a> {
             status,
         });
         self.write_serial(i, &ack, false);
-    }
-
-    /// The daemon's link closed (it died, or the gateway lost it): to the
-    /// drive the bus has gone silent. Its heartbeat consumer, if armed, then
-    /// trips after the consumer time, as on a real bus; wait for that.
-    fn bus_silent(&mut self, stop: &AtomicBool) {
-        let Some((_, ms)) = self.report.consumer else { return };
-        if self.last_master_hb.is_none() || self.cia.is_fault() {
-            return;
-        }
-        let until = Instant::now() + Duration::from_millis(ms as u64 + 50);
-        while self.report.guard_trip.is_none() && Instant::now() < until && !stop.load(Ordering::Relaxed) {
-            std::thread::sleep(Duration::from_millis(2));
-            self.check_guard(false);
-        }
     }
 
     /// The heartbeat producer: its own thread, on the wall clock, so that a
