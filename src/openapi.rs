@@ -10,7 +10,7 @@ pub const ROUTES: &[(&str, &str, bool, &str)] = &[
         "get",
         "/api/v1/status",
         false,
-        "Daemon, run, loop, VIVO, recording and supervisor status",
+        "Daemon, run, loop, VIVO, links, hardware bring-up, recording and supervisor status",
     ),
     (
         "get",
