@@ -231,6 +231,36 @@ pub fn make_backend(
     }
 }
 
+/// What the loop commands: a torque through the drive train's statics when
+/// the hardware backend runs the drive in a torque mode, else a velocity.
+pub fn loop_output(c: &crate::config::Config) -> crate::control::torque::LoopOutput {
+    use crate::control::torque::{LoopOutput, TorqueOutput};
+    let d = &c.hardware.drive;
+    if c.rig.backend == BackendKind::Hardware && !d.mode.is_velocity() {
+        LoopOutput::Torque(TorqueOutput::from_section(&d.torque))
+    } else {
+        LoopOutput::Velocity
+    }
+}
+
+/// The supervisor's estimate of the strap tension from the drive's torque:
+/// the drive train of `[hardware.drive.torque]` on the rig, of `[sim.drive]`
+/// on the simulated rig.
+pub fn force_estimator(c: &crate::config::Config) -> crate::safety::redundancy::ForceEstimator {
+    use crate::safety::redundancy::ForceEstimator;
+    match c.rig.backend {
+        BackendKind::Hardware => {
+            let t = &c.hardware.drive.torque;
+            ForceEstimator::new(
+                crate::control::torque::TorqueOutput::from_section(t).train,
+                t.reflected_inertia_kgm2,
+                t.viscous_friction_nm_s,
+            )
+        }
+        BackendKind::Sim => ForceEstimator::for_sim(&c.sim.drive),
+    }
+}
+
 /// The git revision the binary was built from.
 pub const GIT_REVISION: &str = env!("KNEERIG_GIT_REVISION");
 
@@ -388,7 +418,12 @@ pub fn prepare(
         blocking: clock == ClockMode::Lockstep,
         condyles: c.kinematics,
     };
-    let (sink, recorder) = recorder::start(&path, meta, opts)?;
+    let (mut sink, recorder) = recorder::start(&path, meta, opts)?;
+    // The bring-up, step by step, as events before the loop's first.
+    let bringup = backend.bringup().to_vec();
+    for (k, s) in bringup.iter().enumerate() {
+        sink.push(crate::record::Record::Event(crate::record::BringUpDetail::event(k, s)));
+    }
     tracing::info!(path = %path.display(), run_id = %run_id, "recording");
     let vivo = &profile.profile.vivo;
     let setup = LoopSetup {
@@ -410,7 +445,9 @@ pub fn prepare(
         ),
         max_ticks: None,
         stay_after_done: false,
-        supervisor: crate::safety::Supervisor::for_program(c.safety, vivo, c.loop_.late_step_factor),
+        supervisor: crate::safety::Supervisor::for_program(c.safety, vivo, c.loop_.late_step_factor)
+            .with_force_estimate(force_estimator(c)),
+        output: loop_output(c),
         stay_after_fault: false,
     };
     let info = Arc::new(StaticStatus {
@@ -424,6 +461,7 @@ pub fn prepare(
         tuning_file: gains.tuning_file.clone(),
         gains_source: gains.source(),
         rt: Arc::new(OnceLock::new()),
+        bringup,
     });
     Ok(PreparedRun {
         backend,

@@ -26,15 +26,17 @@ pub struct ControlRecord {
     pub measured_n: f64,
     /// Setpoint minus measured (N).
     pub error_n: f64,
-    /// Actuator velocity command (mm/s).
+    /// Actuator velocity command (mm/s; 0 in the drive's torque modes).
     pub command_mm_s: f64,
-    /// PID proportional term (mm/s).
+    /// Motor torque command (N·m; the torque modes only, else 0).
+    pub command_torque_nm: f64,
+    /// PID proportional term (mm/s; N of force command in the torque modes).
     pub p: f64,
-    /// PID integral term (mm/s).
+    /// PID integral term (mm/s; N in the torque modes).
     pub i: f64,
-    /// PID derivative term (mm/s).
+    /// PID derivative term (mm/s; N in the torque modes).
     pub d: f64,
-    /// Feed-forward terms (mm/s).
+    /// Feed-forward terms (mm/s; N in the torque modes).
     pub ff: f64,
     /// Output limited, integrator held.
     pub saturated: bool,
@@ -76,6 +78,9 @@ pub enum EventKind {
     LoopStopped,
     /// A fault was injected into the simulated rig (`value` = start, s).
     FaultInjected,
+    /// One step of the hardware bring-up, before the loop started (`value`
+    /// = the step's number, see `bringup`).
+    BringUp,
 }
 
 impl EventKind {
@@ -105,6 +110,45 @@ pub struct EventRecord {
     pub state: RunState,
     /// A number qualifying it (see [`EventKind`]).
     pub value: f64,
+    /// The step, for a `bring_up` event.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bringup: Option<BringUpDetail>,
+}
+
+/// One hardware bring-up step in `/events` (no text: records carry no heap
+/// data; the readable transcript is the `hardware_bringup` metadata and
+/// `bringup` in `GET /api/v1/status`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct BringUpDetail {
+    /// Step number, from 0.
+    pub step: u32,
+    /// What kind of step.
+    pub action: crate::hardware::canopen::BringUpAction,
+    /// Object index (SDO steps), else 0.
+    pub index: u16,
+    /// Object sub-index (SDO steps), else 0.
+    pub sub: u8,
+    /// The number the step carries (data, NMT code, statusword, controlword, bit/s).
+    pub value: i64,
+}
+
+impl BringUpDetail {
+    /// The `/events` record of step `k`.
+    pub fn event(k: usize, s: &crate::hardware::canopen::BringUpStep) -> EventRecord {
+        EventRecord {
+            t_us: 0,
+            kind: EventKind::BringUp,
+            state: RunState::default(),
+            value: k as f64,
+            bringup: Some(BringUpDetail {
+                step: k as u32,
+                action: s.action,
+                index: s.index,
+                sub: s.sub,
+                value: s.value,
+            }),
+        }
+    }
 }
 
 /// Loop timing over a window of ticks (paced clock only: wall-clock figures
@@ -331,6 +375,7 @@ pub fn json_schema(name: &str) -> serde_json::Value {
             ("measured_n", num.clone()),
             ("error_n", num.clone()),
             ("command_mm_s", num.clone()),
+            ("command_torque_nm", num.clone()),
             ("p", num.clone()),
             ("i", num.clone()),
             ("d", num.clone()),
@@ -338,12 +383,27 @@ pub fn json_schema(name: &str) -> serde_json::Value {
             ("saturated", json!({"type": "boolean"})),
             ("enabled", json!({"type": "boolean"})),
         ]),
-        "kneerig.Event" => obj(&[
-            ("t_us", int.clone()),
-            ("kind", json!({"type": "string"})),
-            ("state", state),
-            ("value", num.clone()),
-        ]),
+        "kneerig.Event" => {
+            let mut e = obj(&[
+                ("t_us", int.clone()),
+                ("kind", json!({"type": "string"})),
+                ("state", state),
+                ("value", num.clone()),
+                (
+                    "bringup",
+                    json!({"type": "object", "properties": {
+                        "step": {"type": "integer"},
+                        "action": {"type": "string"},
+                        "index": {"type": "integer"},
+                        "sub": {"type": "integer"},
+                        "value": {"type": "integer"},
+                    }}),
+                ),
+            ]);
+            // `bringup` only on bring-up events.
+            e["required"] = json!(["t_us", "kind", "state", "value"]);
+            e
+        }
         "kneerig.SupervisorTransition" => obj(&[
             ("t_us", int.clone()),
             ("from", sup_state.clone()),

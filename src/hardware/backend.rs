@@ -1,10 +1,12 @@
 //! The hardware backend: the rig's devices behind the `RigBackend` trait.
 //!
 //! [`HardwareBackend::connect`] does the whole bring-up before the loop
-//! starts (CAN transport, NMT, PDO mapping by SDO, CiA 402 to *switched
-//! on*, serial handshakes). During the run every link has its own I/O
-//! threads; [`RigBackend::sync`] only drains bounded queues, and
-//! [`RigBackend::command`] only queues RPDO1 and the SYNC. Reactions (see
+//! starts (CAN transport and its bit rate, the master's heartbeat and the
+//! drive's consumer of it, NMT, mode and PDO mapping by SDO, CiA 402 to
+//! *switched on*, serial handshakes). During the run every link has its
+//! own I/O threads; [`RigBackend::sync`] only drains bounded queues, and
+//! [`RigBackend::command`] only queues RPDO1 (the velocity or the torque
+//! target of the configured mode) and the SYNC. Reactions (see
 //! `docs/hardware.md`): a drive EMCY or a fault in the statusword, a lost
 //! heartbeat, the drive leaving NMT operational, or a link going down each
 //! surface as a `RigEvent::Fault` and end the run with one backend error
@@ -14,8 +16,8 @@
 use super::HardwareError;
 use super::can::cannelloni::CannelloniTcp;
 use super::can::socketcan::SocketCan;
-use super::can::{CanBus, CanTransport};
-use super::canopen::{BringUpStep, BusState, Master, MasterTimeouts, Seen, run_controlword};
+use super::can::{CanBus, CanTransport, MasterHeartbeat};
+use super::canopen::{BringUpStep, BusState, DriveSetup, Master, MasterTimeouts, Seen, run_controlword};
 use super::config::{CanTransportKind, HardwareSection};
 use super::serial::{LinkKind, SerialItem, SerialLink};
 use super::{HEARTBEAT_LOST_CODE, STATUSWORD_FAULT_CODE, link_fault};
@@ -25,7 +27,7 @@ use crate::rt::clock::monotonic_ns;
 use firmware_protocol::can::{self, NmtCommand, NmtState, error_register};
 use firmware_protocol::cia402::{Command, State};
 use firmware_protocol::pdo::{DriveScaling, DriveTpdo1};
-use firmware_protocol::{ActuatorCommand, DeviceFault, FaultSource};
+use firmware_protocol::{ActuatorCommand, DeviceFault, DriveMode, FaultSource};
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
@@ -55,6 +57,7 @@ pub struct HardwareBackend {
     bus: CanBus,
     bus_state: BusState,
     scaling: DriveScaling,
+    mode: DriveMode,
     daq: Option<SerialLink>,
     tracker: Option<SerialLink>,
     period_us: u64,
@@ -97,16 +100,18 @@ impl std::fmt::Debug for HardwareBackend {
     }
 }
 
-/// Open the configured CAN transport.
-pub fn open_transport(cfg: &HardwareSection) -> Result<Box<dyn CanTransport>, HardwareError> {
+/// Open the configured CAN transport; for SocketCAN, first check (and where
+/// allowed set) the interface's bit rate, noted as the first bring-up step.
+pub fn open_transport(cfg: &HardwareSection) -> Result<(Box<dyn CanTransport>, Option<BringUpStep>), HardwareError> {
     let c = &cfg.can;
     match c.transport {
         CanTransportKind::Cannelloni => {
             let t = CannelloniTcp::connect(c.gateway, Duration::from_millis(c.connect_timeout_ms))
                 .map_err(|e| HardwareError::Can(format!("cannelloni gateway {}: {e}", c.gateway)))?;
-            Ok(Box::new(t))
+            Ok((Box::new(t), None))
         }
         CanTransportKind::Socketcan => {
+            let step = super::can::bitrate::ensure(&c.interface, c.bitrate, c.set_bitrate)?;
             let t = SocketCan::open(&c.interface).map_err(|e| {
                 if super::can::socketcan::is_unavailable(&e) {
                     HardwareError::Can(format!(
@@ -117,7 +122,7 @@ pub fn open_transport(cfg: &HardwareSection) -> Result<Box<dyn CanTransport>, Ha
                     HardwareError::Can(format!("SocketCAN interface {}: {e}", c.interface))
                 }
             })?;
-            Ok(Box::new(t))
+            Ok((Box::new(t), Some(step)))
         }
     }
 }
@@ -125,9 +130,16 @@ pub fn open_transport(cfg: &HardwareSection) -> Result<Box<dyn CanTransport>, Ha
 impl HardwareBackend {
     /// Bring the rig up: CAN, drive (to *switched on*), serial links.
     pub fn connect(cfg: &HardwareSection, period_us: u32) -> Result<Self, HardwareError> {
-        let transport = open_transport(cfg)?;
+        let (transport, bitrate_step) = open_transport(cfg)?;
         tracing::info!(link = %transport.describe(), bitrate = cfg.can.bitrate, "CAN transport open");
-        let bus = CanBus::start(transport, cfg.can.queue_capacity).map_err(|e| HardwareError::Can(e.to_string()))?;
+        let g = &cfg.guard;
+        let heartbeat = g.enabled.then(|| MasterHeartbeat {
+            node: g.master_node,
+            period: Duration::from_millis(g.heartbeat_ms as u64),
+            loop_hold: Duration::from_millis(g.drive_timeout_ms as u64),
+        });
+        let bus = CanBus::start_with_heartbeat(transport, cfg.can.queue_capacity, heartbeat)
+            .map_err(|e| HardwareError::Can(e.to_string()))?;
         let d = &cfg.drive;
         let mut master = Master::new(
             &bus,
@@ -137,9 +149,15 @@ impl HardwareBackend {
                 step: Duration::from_millis(d.step_timeout_ms),
             },
         );
-        master.bring_up(d.mode, d.heartbeat_ms, d.reset_on_start)?;
+        master.bring_up(&DriveSetup {
+            mode: d.mode,
+            heartbeat_ms: d.heartbeat_ms,
+            reset: d.reset_on_start,
+            guard: g.enabled.then_some((g.master_node, g.drive_timeout_ms)),
+        })?;
         let bus_state = master.state;
-        let bringup = std::mem::take(&mut master.log);
+        let mut bringup: Vec<BringUpStep> = bitrate_step.into_iter().collect();
+        bringup.append(&mut master.log);
         let daq = if cfg.daq.enabled {
             Some(SerialLink::open(LinkKind::Daq, &cfg.daq, cfg.calibration)?)
         } else {
@@ -157,6 +175,7 @@ impl HardwareBackend {
             bus,
             bus_state,
             scaling: d.scaling.into(),
+            mode: d.mode,
             daq,
             tracker,
             period_us: period_us.max(1) as u64,
@@ -316,6 +335,10 @@ impl RigBackend for HardwareBackend {
         Some(s)
     }
 
+    fn bringup(&self) -> &[BringUpStep] {
+        &self.bringup
+    }
+
     fn link_stats(&self) -> Option<LinkStats> {
         self.link_stats_inner()
     }
@@ -456,9 +479,10 @@ impl HardwareBackend {
         let mut c = *cmd;
         if !moving {
             c.velocity_mm_s = 0.0;
+            c.torque_nm = 0.0;
         }
         let node = self.bus_state.node;
-        if let Ok(f) = self.scaling.rpdo1(&c, cw).encode(node) {
+        if let Ok(f) = self.scaling.rpdo1_frame(self.mode, node, &c, cw) {
             self.bus.send(f);
         }
         let tick = cmd.t_us / self.period_us;
@@ -496,6 +520,8 @@ impl HardwareBackend {
                 tpdo1: b.tpdo1_count,
                 tpdo2: b.tpdo2_count,
                 heartbeats: b.heartbeats,
+                master_heartbeats: c.heartbeats_tx.load(Ordering::Relaxed),
+                master_heartbeats_withheld: c.heartbeats_withheld.load(Ordering::Relaxed),
                 heartbeat_age_ms: monotonic_ns().saturating_sub(b.last_heartbeat_ns) / 1_000_000,
                 heartbeat_lost: self.heartbeat_lost,
                 emcy: b.emcy_count,
@@ -518,7 +544,7 @@ impl HardwareBackend {
             let cw = run_controlword(self.bus_state.cia402(), false, self.last_cw);
             self.last_cw = cw;
             let cmd = ActuatorCommand::default();
-            if let Ok(f) = self.scaling.rpdo1(&cmd, cw).encode(node) {
+            if let Ok(f) = self.scaling.rpdo1_frame(self.mode, node, &cmd, cw) {
                 self.bus.send(f);
             }
             self.bus.send(can::sync(None));

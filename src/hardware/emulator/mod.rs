@@ -7,8 +7,12 @@
 //!   connect and on reset), heartbeats at the producer time written to
 //!   0x1017, expedited SDO on a small object dictionary (PDO configuration,
 //!   mode, controlword, statusword; aborts for unknown or read-only
-//!   objects), RPDO1 → actuator command, TPDO1/TPDO2 at each SYNC, EMCY on
-//!   a fault.
+//!   objects), RPDO1 → actuator command in the mode of operation written
+//!   to 0x6060 (a velocity for the drive's velocity loop, or a torque
+//!   straight to the motor), TPDO1/TPDO2 at each SYNC, EMCY on a fault,
+//!   and a heartbeat consumer of the master (0x1016:01): no master
+//!   heartbeat within its time → EMCY 0x8130 and fault, also after the
+//!   daemon's link closed (to the drive, a silent bus).
 //! - **DAQ board and tracker bridge**: pty pairs whose slaves are linked at
 //!   `hardware.daq.port` and `hardware.tracker.port`; the serial handshake
 //!   and commands, then the samples as COBS + CRC-32C frames.
@@ -27,19 +31,22 @@
 //! CRC-corrupted DAQ frames from a rig time, and a drive that starts in
 //! fault.
 
+mod guard;
+
 use super::can::CanReader;
 use super::can::cannelloni::{CannelloniTcp, TcpWriter};
 use super::config::HardwareSection;
 use crate::hardware::can::CanWriter;
 use firmware_protocol::can::{self, CanFrame, CobKind, Emcy, NmtCommand, NmtState, classify};
 use firmware_protocol::cia402::{self, State};
-use firmware_protocol::pdo::{DriveRpdo1, DriveScaling, DriveTpdo1, DriveTpdo2};
+use firmware_protocol::pdo::{DriveRpdo1, DriveRpdo1Torque, DriveScaling, DriveTpdo1, DriveTpdo2};
 use firmware_protocol::sdo::{AbortCode, SdoData, SdoRequest, SdoResponse};
 use firmware_protocol::serial::{
     CommandAck, CommandStatus, DeviceKind, FirmwareVersion, FrameDecoder, HandshakeStatus, HelloAck, MAX_RAW_FRAME,
     Message, PROTOCOL_MAJOR, PROTOCOL_MINOR, ProtocolVersion, encode_raw,
 };
 use firmware_protocol::{ActuatorCommand, od, statusword};
+pub use guard::GuardTrip;
 use serde::Serialize;
 use serialport::TTYPort;
 use sim_backend::rig::SimMessage;
@@ -107,6 +114,18 @@ pub struct SessionReport {
     pub tracker_frames: u64,
     /// Faults injected.
     pub injected: Vec<String>,
+    /// The mode of operation written to 0x6060 (0 = none).
+    pub mode: i8,
+    /// RPDO1, TPDO1 and TPDO2 mapping entries (0x1600, 0x1A00, 0x1A01
+    /// sub 1..), as written.
+    pub pdo_maps: [Vec<u32>; 3],
+    /// The drive's heartbeat consumer (0x1016:01): master node and ms.
+    pub consumer: Option<(u8, u16)>,
+    /// Master heartbeats received.
+    pub master_heartbeats: u64,
+    /// The heartbeat consumer tripped: no master heartbeat for longer than
+    /// its time; the drive raised EMCY 0x8130 and went to fault.
+    pub guard_trip: Option<GuardTrip>,
 }
 
 enum Ev {
@@ -297,6 +316,22 @@ struct Heartbeat {
     done: AtomicBool,
 }
 
+/// The last RPDO1, as its mapping (0x1600) laid it out.
+#[derive(Debug, Clone, Copy)]
+enum Rpdo {
+    Velocity(DriveRpdo1),
+    Torque(DriveRpdo1Torque),
+}
+
+impl Rpdo {
+    fn controlword(&self) -> u16 {
+        match self {
+            Rpdo::Velocity(r) => r.controlword,
+            Rpdo::Torque(r) => r.controlword,
+        }
+    }
+}
+
 struct Session<'a> {
     emu: &'a mut Emulator,
     can: Arc<std::sync::Mutex<TcpWriter>>,
@@ -314,7 +349,7 @@ struct Session<'a> {
     heartbeat_ms: u16,
     next_hb: Instant,
     hb_stopped: bool,
-    rpdo: Option<DriveRpdo1>,
+    rpdo: Option<Rpdo>,
     syncs: u64,
     streaming: [bool; 2],
     tx_seq: [u16; 2],
@@ -323,6 +358,8 @@ struct Session<'a> {
     fault_done: bool,
     msgs: Vec<SimMessage>,
     report: SessionReport,
+    /// Last master heartbeat (wall clock), once the consumer is set.
+    last_master_hb: Option<Instant>,
 }
 
 fn emu_version() -> FirmwareVersion {
@@ -362,6 +399,7 @@ impl<'a> Session<'a> {
             fault_done: false,
             msgs: Vec::with_capacity(64),
             report: SessionReport::default(),
+            last_master_hb: None,
             emu,
         };
         session.boot();
@@ -376,6 +414,8 @@ impl<'a> Session<'a> {
     /// pre-operational.
     fn boot(&mut self) {
         self.od.clear();
+        self.report.consumer = None;
+        self.last_master_hb = None;
         self.heartbeat_ms = 0;
         self.cia = if self.latched_fault {
             State::Fault
@@ -438,6 +478,15 @@ impl<'a> Session<'a> {
         self.set_enabled(self.cia == State::OperationEnabled);
     }
 
+    /// The mode of operation written to 0x6060 (cyclic synchronous
+    /// velocity until one is).
+    fn mode(&self) -> firmware_protocol::DriveMode {
+        self.od
+            .get(&(od::MODES_OF_OPERATION, 0))
+            .and_then(|d| firmware_protocol::DriveMode::from_code(d.to_i32() as i8))
+            .unwrap_or_default()
+    }
+
     fn statusword(&self) -> u16 {
         let limit = self.rig.latest().drive.statusword & statusword::INTERNAL_LIMIT;
         self.cia.statusword() | statusword::REMOTE | limit
@@ -455,6 +504,7 @@ impl<'a> Session<'a> {
                     od::CONTROLWORD => Some(SdoData::u16(self.prev_cw)),
                     od::MODES_OF_OPERATION_DISPLAY => self.od.get(&(od::MODES_OF_OPERATION, 0)).copied(),
                     od::PRODUCER_HEARTBEAT_TIME => Some(SdoData::u16(self.heartbeat_ms)),
+                    od::CONSUMER_HEARTBEAT_TIME if addr.sub == 0 => Some(SdoData::u8(1)),
                     _ => self.od.get(&key).copied(),
                 };
                 match data {
@@ -478,6 +528,17 @@ impl<'a> Session<'a> {
                         abort(AbortCode(0x0609_0030))
                     }
                 }
+                od::CONSUMER_HEARTBEAT_TIME if addr.sub == 1 => {
+                    let v = data.to_u32();
+                    let (node, ms) = ((v >> 16) as u8, v as u16);
+                    self.od.insert(key, data);
+                    // CiA 301: monitoring starts with the first heartbeat
+                    // received after the entry is set; 0 ms disables it.
+                    self.report.consumer = (ms != 0).then_some((node, ms));
+                    self.last_master_hb = None;
+                    SdoResponse::DownloadAck { addr }
+                }
+                od::CONSUMER_HEARTBEAT_TIME => abort(AbortCode::READ_ONLY),
                 od::PRODUCER_HEARTBEAT_TIME => {
                     self.heartbeat_ms = data.to_u32() as u16;
                     self.next_hb = Instant::now();
@@ -506,7 +567,10 @@ impl<'a> Session<'a> {
                 }
                 self.report.nmt.push(format!("{cmd:?}"));
                 match cmd {
-                    NmtCommand::Start => self.nmt = NmtState::Operational,
+                    NmtCommand::Start => {
+                        self.nmt = NmtState::Operational;
+                        self.note_config();
+                    }
                     NmtCommand::Stop => self.nmt = NmtState::Stopped,
                     NmtCommand::PreOperational => self.nmt = NmtState::PreOperational,
                     NmtCommand::ResetNode | NmtCommand::ResetCommunication => self.boot(),
@@ -519,11 +583,25 @@ impl<'a> Session<'a> {
                 }
             }
             CobKind::Sync if self.nmt == NmtState::Operational => self.on_sync(),
+            CobKind::Heartbeat(n) if self.report.consumer.is_some_and(|(m, _)| m == n) => {
+                self.report.master_heartbeats += 1;
+                self.last_master_hb = Some(Instant::now());
+            }
             CobKind::Rpdo(1, n) if n == self.node => {
-                if self.nmt == NmtState::Operational
-                    && let Ok((_, r)) = DriveRpdo1::decode(&f)
-                {
-                    self.rpdo = Some(r);
+                if self.nmt != NmtState::Operational {
+                    return;
+                }
+                let torque_mapped = self.od.get(&(od::RPDO_MAP, 2)).map(|d| d.to_u32())
+                    == Some(firmware_protocol::pdo::rpdo1_target(
+                        firmware_protocol::DriveMode::CyclicSyncTorque,
+                    ));
+                let r = if torque_mapped {
+                    DriveRpdo1Torque::decode(&f).ok().map(|(_, r)| Rpdo::Torque(r))
+                } else {
+                    DriveRpdo1::decode(&f).ok().map(|(_, r)| Rpdo::Velocity(r))
+                };
+                if r.is_some() {
+                    self.rpdo = r;
                 }
             }
             CobKind::SdoRx(n) if n == self.node => {
@@ -549,6 +627,17 @@ impl<'a> Session<'a> {
                 }
             }
             _ => {}
+        }
+    }
+
+    /// What the daemon configured, as of NMT start.
+    fn note_config(&mut self) {
+        self.report.mode = self.mode().code();
+        for (k, idx) in [od::RPDO_MAP, od::TPDO_MAP, od::TPDO_MAP + 1].into_iter().enumerate() {
+            let n = self.od.get(&(idx, 0)).map_or(0, |d| d.to_u32() as u8);
+            self.report.pdo_maps[k] = (1..=n)
+                .map(|sub| self.od.get(&(idx, sub)).map_or(0, |d| d.to_u32()))
+                .collect();
         }
     }
 
@@ -622,16 +711,23 @@ impl<'a> Session<'a> {
     fn on_sync(&mut self) {
         let t0 = self.syncs * self.period_us;
         if let Some(r) = self.rpdo.take() {
-            self.apply_cw(r.controlword);
-            let v = if self.cia == State::OperationEnabled {
-                self.scaling.velocity_mm_s(r.target_velocity)
-            } else {
-                0.0
+            self.apply_cw(r.controlword());
+            // The mode of operation decides what the drive acts on: a
+            // velocity target into its velocity loop, or a torque target
+            // straight to the motor; a target the mode does not use is 0.
+            let torque_mode = !self.mode().is_velocity();
+            self.rig.set_torque_mode(torque_mode);
+            let on = self.cia == State::OperationEnabled;
+            let (v, t) = match r {
+                Rpdo::Velocity(r) if on && !torque_mode => (self.scaling.velocity_mm_s(r.target_velocity), 0.0),
+                Rpdo::Torque(r) if on && torque_mode => (0.0, self.scaling.torque_nm(r.target_torque)),
+                _ => (0.0, 0.0),
             };
             self.rig.command(&ActuatorCommand {
                 seq: self.syncs as u32,
                 t_us: t0,
                 velocity_mm_s: v,
+                torque_nm: t,
             });
         }
         self.syncs += 1;
@@ -794,10 +890,16 @@ impl<'a> Session<'a> {
         let hb_thread = self.spawn_heartbeat().ok();
         while !stop.load(Ordering::Relaxed) {
             self.publish_heartbeat();
+            // Only with every queued frame taken: after a stall of this
+            // thread the heartbeats that did arrive are in the queue.
+            if self.emu.events.is_empty() {
+                self.check_guard(true);
+            }
             match self.emu.events.recv_timeout(Duration::from_millis(20)) {
                 Ok(Ev::Can(f)) => self.on_can(f),
                 Ok(Ev::CanClosed(why)) => {
                     tracing::info!(reason = %why, "emulator: daemon disconnected");
+                    self.bus_silent(stop);
                     break;
                 }
                 Ok(Ev::Serial(i, seq, msg)) => match msg {
