@@ -1,5 +1,5 @@
-//! The command line (clap): `run`, `tune`, `emulate`, `faults`, `bench`,
-//! `inspect`, `export`, `recover`, `check`.
+//! The command line (clap): `run`, `sim`, `tune`, `emulate`, `faults`,
+//! `bench`, `inspect`, `export`, `recover`, `check`.
 
 use crate::config::ClockMode;
 use clap::{Args, Parser, Subcommand};
@@ -20,6 +20,10 @@ pub struct Cli {
 pub enum Command {
     /// Run the daemon: backend, control loop, recording and HTTP API.
     Run(RunArgs),
+    /// The study's protocols on the full knee model, through the daemon's
+    /// own control loop on the lockstep clock: recordings and results.
+    #[command(subcommand)]
+    Sim(SimCommand),
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -162,6 +166,97 @@ pub struct TuneArgs {
     pub no_step_report: bool,
 }
 
+/// `kneerig sim …`
+#[derive(Debug, Subcommand)]
+pub enum SimCommand {
+    /// Isolated quadriceps loading: flexion held at each angle in turn,
+    /// quadriceps cosine 100 → 1000 N, 200 N compression, the other DoFs at
+    /// zero load; the P-F force at the quadriceps peaks, averaged over cycles.
+    Isolated(SimIsolatedArgs),
+    /// The simple deep knee bend: 500 N quadriceps while the VIVO flexes
+    /// 0 → max → 0° along a cosine at 0.015 Hz, 200 N compression, I-E held
+    /// at 0°; every degree and direction averaged over the cycles.
+    Dkb(SimDkbArgs),
+}
+
+/// Options every `kneerig sim` command takes.
+#[derive(Debug, Args)]
+pub struct SimCommonArgs {
+    /// Config (TOML) of the study's rig; default the built-in
+    /// `configs/study/full-knee.toml` (simulated rig, full knee, lockstep).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Recording folder, overriding the config's `recording.data_dir`.
+    #[arg(long, value_name = "DIR")]
+    pub data_dir: Option<PathBuf>,
+    /// Print one JSON object on stdout instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `kneerig sim isolated`
+#[derive(Debug, Args)]
+pub struct SimIsolatedArgs {
+    /// Flexions held in turn (degrees, comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "15,30,45,60")]
+    pub flexions: Vec<f64>,
+    /// Patella height (patellar tendon 40 / 60 / 80 mm).
+    #[arg(long, value_enum, default_value = "neutral")]
+    pub patella: crate::study::Patella,
+    /// Quadriceps cycles per flexion.
+    #[arg(long, default_value_t = 3)]
+    pub cycles: u32,
+    /// Quadriceps cycles per second (default one 20 s cycle).
+    #[arg(long, default_value_t = crate::study::setup::ISOLATED_FREQUENCY_HZ)]
+    pub frequency_hz: f64,
+    /// Common options.
+    #[command(flatten)]
+    pub common: SimCommonArgs,
+}
+
+/// `kneerig sim dkb`
+#[derive(Debug, Args)]
+pub struct SimDkbArgs {
+    /// Patella height (patellar tendon 40 / 60 / 80 mm).
+    #[arg(long, value_enum)]
+    pub patella: crate::study::Patella,
+    /// Peak flexion (degrees): 80 in the study, 120 in the sensitivity runs.
+    #[arg(long, default_value_t = 80.0)]
+    pub max_flexion: f64,
+    /// Cycles.
+    #[arg(long, default_value_t = 5)]
+    pub cycles: u32,
+    /// Flexion cycles per second (the study: 0.015 Hz).
+    #[arg(long, default_value_t = crate::study::setup::DKB_FREQUENCY_HZ)]
+    pub frequency_hz: f64,
+    /// Table rows every this many degrees (the CSV and JSON have every degree).
+    #[arg(long, default_value_t = 5)]
+    pub table_step: usize,
+    /// Common options.
+    #[command(flatten)]
+    pub common: SimCommonArgs,
+}
+
+/// `kneerig bench dkb`
+#[derive(Debug, Args)]
+pub struct BenchDkbArgs {
+    /// Config of the study's rig; default the built-in one.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Patella height.
+    #[arg(long, value_enum, default_value = "neutral")]
+    pub patella: crate::study::Patella,
+    /// DKB cycles.
+    #[arg(long, default_value_t = 5)]
+    pub cycles: u32,
+    /// Folder for the recorded run.
+    #[arg(long, value_name = "DIR", default_value = "data/bench")]
+    pub data_dir: PathBuf,
+    /// Print the results as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
 /// `kneerig bench …`
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
@@ -171,6 +266,10 @@ pub enum BenchCommand {
     /// Load test of the API on loopback (bounded in count and time): GET
     /// /status and GET /stream while a paced simulated run goes on.
     Http(BenchHttpArgs),
+    /// The closed-loop DKB with the full knee through the daemon's loop in
+    /// lockstep: real-time factor on one core and where the time goes
+    /// (knee step, loop and rig, recorder).
+    Dkb(BenchDkbArgs),
 }
 
 /// `kneerig bench http`

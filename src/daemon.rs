@@ -497,11 +497,25 @@ pub fn run(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSummary, Dae
 
 /// Run a prepared run on the calling thread's behalf to its end.
 pub fn run_to_end(p: PreparedRun, stop: Arc<AtomicBool>) -> Result<RunSummary, DaemonError> {
+    run_to_end_with(p, stop, &mut |_| {})
+}
+
+/// How often [`run_to_end_with`] looks at the loop's status.
+const PROGRESS_POLL: std::time::Duration = std::time::Duration::from_millis(20);
+
+/// [`run_to_end`], handing the loop's latest status to `progress` about
+/// every 20 ms of wall time while it runs (progress bars of long lockstep
+/// runs).
+pub fn run_to_end_with(
+    p: PreparedRun,
+    stop: Arc<AtomicBool>,
+    progress: &mut dyn FnMut(&LoopStatus),
+) -> Result<RunSummary, DaemonError> {
     let initial = LoopStatus {
         state: p.setup.sequencer.state(),
         ..LoopStatus::default()
     };
-    let (status_in, _status_out) = triple_buffer::triple_buffer(&initial);
+    let (status_in, mut status_out) = triple_buffer::triple_buffer(&initial);
     let (_cmd_tx, cmd_rx) = crossbeam_channel::bounded(4);
     let io = LoopIo {
         sink: p.sink,
@@ -512,6 +526,10 @@ pub fn run_to_end(p: PreparedRun, stop: Arc<AtomicBool>) -> Result<RunSummary, D
         latency_log: None,
     };
     let h = runner::spawn(p.backend, p.setup, io, || {}).map_err(io_err("starting the loop thread"))?;
+    while !h.is_finished() {
+        std::thread::sleep(PROGRESS_POLL);
+        progress(status_out.read());
+    }
     let joined = h.join();
     // The recording is finished whatever happened to the loop.
     let rec = p.recorder.finish();

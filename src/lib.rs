@@ -12,6 +12,7 @@
 //! and the rig emulator), [`record`] and [`recorder`] (MCAP),
 //! [`safety`] (the supervisor: limits, watchdogs, reactions),
 //! [`status`] and [`http`] (the API), [`daemon`] (wiring), [`mod@bench`],
+//! [`study`] (the study's protocols on the full knee, `kneerig sim`),
 //! [`tune`] (Ziegler–Nichols tuning of the force loop), and [`cli`].
 
 pub mod backend;
@@ -35,4 +36,5 @@ pub mod runs;
 pub mod safety;
 pub mod serve;
 pub mod status;
+pub mod study;
 pub mod tune;

@@ -3,7 +3,7 @@
 
 use anyhow::Context;
 use clap::Parser;
-use kneerig::cli::{BenchCommand, Cli, Command};
+use kneerig::cli::{BenchCommand, Cli, Command, SimCommand};
 use kneerig::config::LoadedConfig;
 use kneerig::daemon::{self, RunOverrides};
 use kneerig::profile::LoadedProfile;
@@ -83,6 +83,45 @@ fn real_main() -> anyhow::Result<ExitCode> {
             } else {
                 ExitCode::SUCCESS
             })
+        }
+        Command::Sim(cmd) => sim_command(cmd),
+        Command::Bench(BenchCommand::Dkb(args)) => {
+            let rig = kneerig::study::StudyRig::from_option(args.config.as_deref())?;
+            let r = kneerig::study::bench::bench_dkb(&rig, args.patella, args.cycles, &args.data_dir)
+                .context("bench dkb failed")?;
+            if args.json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                for m in &r.measured {
+                    println!(
+                        "{:<40} {:>8} ticks {:>7.1} s rig  {:>6.2} s wall ({:>5.0}x)  {:>6.2} s CPU ({:>5.0}x, {:.2} µs/tick)",
+                        m.what,
+                        m.ticks,
+                        m.rig_time_s,
+                        m.wall_s,
+                        m.realtime_factor_wall,
+                        m.cpu_s,
+                        m.realtime_factor_cpu,
+                        m.cpu_us_per_tick
+                    );
+                }
+                let b = &r.breakdown;
+                println!(
+                    "per tick: knee step {:.2} µs (alone), full knee in the loop {:.2} µs, loop + rest of rig {:.2} µs, recorder {:.2} µs",
+                    b.knee_step_us, b.full_knee_in_loop_us, b.loop_and_rig_us, b.recorder_us
+                );
+                println!(
+                    "closed-loop {}-cycle DKB at {} µs, recorded: {:.0}x real time on one core (target {:.0}x: {}); geometry build {:.2} s; quadriceps RMSE {:.2} N",
+                    r.cycles,
+                    r.period_us,
+                    r.realtime_factor_one_core,
+                    kneerig::study::bench::TARGET_FACTOR,
+                    if r.meets_target { "met" } else { "NOT met" },
+                    r.geometry_build_s,
+                    r.quad_rmse_n
+                );
+            }
+            Ok(ExitCode::SUCCESS)
         }
         Command::Bench(BenchCommand::Loop(args)) => {
             let r = kneerig::bench::bench_loop(&args)?;
@@ -300,4 +339,54 @@ fn print_tuning(r: &kneerig::tune::TuningResult, out: &std::path::Path) {
         );
     }
     println!("tuning file: {}", out.display());
+}
+
+fn sim_command(cmd: SimCommand) -> anyhow::Result<ExitCode> {
+    use kneerig::study::execute::RunContext;
+    let common = match &cmd {
+        SimCommand::Isolated(a) => &a.common,
+        SimCommand::Dkb(a) => &a.common,
+    };
+    let rig = kneerig::study::StudyRig::from_option(common.config.as_deref())?;
+    let ctx = RunContext {
+        data_dir: common.data_dir.clone(),
+        progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        stop: daemon::signal_flag()?,
+    };
+    let json = common.json;
+    let ok = match cmd {
+        SimCommand::Isolated(a) => {
+            let opts = kneerig::study::isolated::IsolatedOptions {
+                flexions_deg: a.flexions,
+                patella: a.patella,
+                cycles: a.cycles,
+                frequency_hz: a.frequency_hz,
+            };
+            let r = kneerig::study::isolated::run_isolated(&rig, &opts, &ctx).context("sim isolated failed")?;
+            if json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                print!("{}", kneerig::study::table::isolated_text(&r));
+            }
+            r.all_completed()
+        }
+        SimCommand::Dkb(a) => {
+            let opts = kneerig::study::dkb::DkbOptions {
+                patella: a.patella,
+                max_flexion_deg: a.max_flexion,
+                cycles: a.cycles,
+                frequency_hz: a.frequency_hz,
+            };
+            let r = kneerig::study::dkb::run_dkb(&rig, &opts, &ctx).context("sim dkb failed")?;
+            if json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                print!("{}", kneerig::study::table::dkb_text(&r, a.table_step));
+            }
+            r.all_completed()
+        }
+    };
+    // A run that did not reach its end (fault, stop, error) still reports
+    // what it recorded, but a script must not take it for a clean study.
+    Ok(if ok { ExitCode::SUCCESS } else { ExitCode::from(3) })
 }

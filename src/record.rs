@@ -378,6 +378,7 @@ pub fn json_schema(name: &str) -> serde_json::Value {
             ("tf_contact_n", json!({"type": "array", "items": num})),
             ("flexion_deg", num.clone()),
             ("carriage_mm", num.clone()),
+            ("tf_compression_n", json!({"type": ["number", "null"]})),
         ]),
         "foxglove.FrameTransform" => {
             let time = obj(&[("sec", int.clone()), ("nsec", int.clone())]);

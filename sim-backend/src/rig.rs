@@ -10,6 +10,7 @@ use crate::chain::ChainParams;
 use crate::delay::DelayLine;
 use crate::drive::{self, DriveState};
 use crate::faults::{FaultInjector, FaultKind, FaultSpec};
+use crate::knee::full::FullKnee;
 use crate::knee::reduced::ReducedKnee;
 use crate::knee::{KneeModel, KneeOutputs};
 use crate::noise::{Gaussian, stream};
@@ -67,6 +68,48 @@ pub struct SimTruth {
     pub drive: DriveState,
     /// The knee model's outputs.
     pub knee: KneeOutputs,
+    /// T-F compressive load (N): the contact force along the tibia's −z,
+    /// reported by the full knee only.
+    pub tf_compression_n: Option<f64>,
+}
+
+/// The rig's knee: any model behind the trait, or the full knee kept as
+/// itself so that its model-only details stay reachable.
+enum RigKnee {
+    Any(Box<dyn KneeModel>),
+    Full(Box<FullKnee>),
+}
+
+impl RigKnee {
+    fn full(&self) -> Option<&FullKnee> {
+        match self {
+            RigKnee::Any(_) => None,
+            RigKnee::Full(k) => Some(k),
+        }
+    }
+}
+
+impl KneeModel for RigKnee {
+    fn name(&self) -> &'static str {
+        match self {
+            RigKnee::Any(k) => k.name(),
+            RigKnee::Full(k) => k.name(),
+        }
+    }
+
+    fn step(&mut self, targets: &crate::knee::VivoTargets, quad_tension_n: f64, dt_s: f64) -> KneeOutputs {
+        match self {
+            RigKnee::Any(k) => k.step(targets, quad_tension_n, dt_s),
+            RigKnee::Full(k) => k.step(targets, quad_tension_n, dt_s),
+        }
+    }
+
+    fn outputs(&self) -> &KneeOutputs {
+        match self {
+            RigKnee::Any(k) => k.outputs(),
+            RigKnee::Full(k) => k.outputs(),
+        }
+    }
 }
 
 /// A periodic sample clock on integer microseconds without drift.
@@ -99,7 +142,7 @@ pub struct SimRig {
     p: RigParams,
     t_us: u64,
     drive: DriveState,
-    knee: Box<dyn KneeModel>,
+    knee: RigKnee,
     vivo: VivoRunner,
     quad_cell: LoadCell,
     pf_cells: [LoadCell; 3],
@@ -137,6 +180,10 @@ pub const STRAP_SLIP_US: u64 = 100_000;
 /// disables itself (µs).
 pub const DRIVE_GUARD_US: u64 = 20_000;
 
+/// Strap tension of the knee model's first step at the start pose, which
+/// fixes the taut strap path the chain's slack is measured from (N).
+pub const GEOMETRY_TENSION_N: f64 = 20.0;
+
 impl std::fmt::Debug for SimRig {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("SimRig")
@@ -153,14 +200,13 @@ impl SimRig {
         params.validate()?;
         program.validate()?;
         let flexion0 = program.flexion_deg(0.0);
-        let knee: Box<dyn KneeModel> = match params.knee_model {
-            KneeKind::Reduced => Box::new(ReducedKnee::new(params.reduced_knee, flexion0)),
-            KneeKind::Full => Box::new(
-                crate::knee::full::FullKnee::new(params.full_knee.clone())
-                    .map_err(|e| ParamError::Model(e.to_string()))?,
-            ),
+        let knee = match params.knee_model {
+            KneeKind::Reduced => RigKnee::Any(Box::new(ReducedKnee::new(params.reduced_knee, flexion0))),
+            KneeKind::Full => RigKnee::Full(Box::new(
+                FullKnee::new(params.full_knee.clone()).map_err(|e| ParamError::Model(e.to_string()))?,
+            )),
         };
-        Self::with_knee(params, program, seed, knee)
+        Self::build(params, program, seed, knee)
     }
 
     /// A rig around a given knee model.
@@ -170,6 +216,10 @@ impl SimRig {
         seed: u64,
         knee: Box<dyn KneeModel>,
     ) -> Result<Self, ParamError> {
+        Self::build(params, program, seed, RigKnee::Any(knee))
+    }
+
+    fn build(params: RigParams, program: VivoProgram, seed: u64, knee: RigKnee) -> Result<Self, ParamError> {
         params.validate()?;
         program.validate()?;
         let cell = |p: LoadCellParams, id: u64| LoadCell::new(p, Gaussian::new(seed, id));
@@ -183,10 +233,17 @@ impl SimRig {
             ..tib
         };
         let tr = params.tracker;
-        // One unloaded step at the program's start pose, so every model
-        // reports its real geometry (path length, poses) before the first tick.
+        // One step at the program's start pose, so every model reports its
+        // real geometry (path length, poses) before the first tick. The strap
+        // is pulled with a nominal tension: a path length is that of the taut
+        // strap, and with no pull at all the full knee's patella is
+        // indeterminate (its first equilibrium solve cannot converge).
         let mut knee = knee;
-        knee.step(&program.targets(0.0), 0.0, params.knee_dt_us as f64 * 1e-6);
+        knee.step(
+            &program.targets(0.0),
+            GEOMETRY_TENSION_N,
+            params.knee_dt_us as f64 * 1e-6,
+        );
         let path_mm = knee.outputs().quad_path_mm;
         let latency_slots = (params.command_latency_us / params.physics_dt_us.max(1)) as usize + 8;
         Ok(SimRig {
@@ -285,6 +342,7 @@ impl SimRig {
             chain_stretch_mm: self.stretch_mm,
             drive: self.drive,
             knee: *self.knee.outputs(),
+            tf_compression_n: self.knee.full().map(|k| k.details().tf_compression_n),
         }
     }
 

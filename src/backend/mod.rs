@@ -70,6 +70,9 @@ pub struct Truth {
     pub flexion_deg: f64,
     /// Carriage position (mm).
     pub carriage_mm: f64,
+    /// T-F compressive load: the T-F contact force along the tibia's −z (N;
+    /// the full knee only, else `null`).
+    pub tf_compression_n: Option<f64>,
 }
 
 /// A backend failure.

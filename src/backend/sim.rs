@@ -96,6 +96,7 @@ impl RigBackend for SimBackend {
             tf_contact_n: k.tf_contact_n,
             flexion_deg: k.tf_kinematics[0],
             carriage_mm: t.drive.position_mm(&self.rig.params().drive),
+            tf_compression_n: t.tf_compression_n,
         })
     }
 }

@@ -1,0 +1,256 @@
+//! `kneerig bench dkb`: the closed-loop deep knee bend with the full knee
+//! through the daemon's loop at its period, and where the time goes. Four
+//! measurements, one after the other on the calling process:
+//!
+//! 1. the knee model alone over the same DKB (`protocols::deep_knee_bend`,
+//!    tension imposed, one step per tick): the knee step;
+//! 2. the daemon's loop against the simulated rig with the reduced knee,
+//!    nothing recorded: the loop, PID, supervisor and the rest of the rig;
+//! 3. the same with the full knee, nothing recorded;
+//! 4. the same with the recorder: the study's run as `sim dkb` makes it.
+//!
+//! CPU time is the process's user + system time (`/proc/self/stat`, all
+//! threads, 10 ms resolution), so rig time over CPU time is the real-time
+//! factor on one core whatever the scheduler does; wall time is the loop's.
+
+use super::StudyError;
+use super::execute::completed;
+use super::setup::{self, Patella, StudyRig};
+use crate::daemon::{self, RunOverrides};
+use crate::recorder::RecordSink;
+use serde::Serialize;
+use sim_backend::knee::full::protocols::{DkbConfig, deep_knee_bend};
+use sim_backend::knee::full::{FullKneeParams, KneeGeometry};
+use sim_backend::params::KneeKind;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+/// The target: rig time over CPU time of the recorded closed loop.
+pub const TARGET_FACTOR: f64 = 100.0;
+
+/// CPU time of this process so far (s): user + system of every thread,
+/// dead or alive, from `/proc/self/stat` (USER_HZ = 100).
+pub fn process_cpu_s() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
+        return f64::NAN;
+    };
+    // Fields after the command name's closing parenthesis; utime and stime
+    // are fields 14 and 15 of the whole line.
+    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(f64::NAN);
+    (tick(11) + tick(12)) / 100.0
+}
+
+/// One measurement.
+#[derive(Debug, Clone, Serialize)]
+pub struct Measured {
+    /// What ran.
+    pub what: &'static str,
+    /// Ticks (loop periods or knee steps).
+    pub ticks: u64,
+    /// Rig time covered (s).
+    pub rig_time_s: f64,
+    /// Wall time (s).
+    pub wall_s: f64,
+    /// CPU time, all threads (s).
+    pub cpu_s: f64,
+    /// Rig time over wall time.
+    pub realtime_factor_wall: f64,
+    /// Rig time over CPU time: the factor on one core.
+    pub realtime_factor_cpu: f64,
+    /// CPU time per tick (µs).
+    pub cpu_us_per_tick: f64,
+}
+
+impl Measured {
+    fn new(what: &'static str, ticks: u64, rig_time_s: f64, wall_s: f64, cpu_s: f64) -> Self {
+        Measured {
+            what,
+            ticks,
+            rig_time_s,
+            wall_s,
+            cpu_s,
+            realtime_factor_wall: rig_time_s / wall_s,
+            realtime_factor_cpu: rig_time_s / cpu_s,
+            cpu_us_per_tick: cpu_s / ticks.max(1) as f64 * 1e6,
+        }
+    }
+}
+
+/// Where the recorded closed loop's CPU time goes, per tick (µs).
+#[derive(Debug, Clone, Serialize)]
+pub struct Breakdown {
+    /// The full knee's step (measurement 1).
+    pub knee_step_us: f64,
+    /// Loop, PID, supervisor, drive, chain, sensors, reduced knee
+    /// (measurement 2).
+    pub loop_and_rig_us: f64,
+    /// What the full knee adds inside the loop (3 − 2).
+    pub full_knee_in_loop_us: f64,
+    /// The recorder thread: JSON, derived channels, zstd, file (4 − 3).
+    pub recorder_us: f64,
+}
+
+/// What `bench dkb` measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct DkbBench {
+    /// Cycles of the DKB.
+    pub cycles: u32,
+    /// Patella height.
+    pub patella: Patella,
+    /// Loop period (µs).
+    pub period_us: u32,
+    /// Building the parametric implant geometry and distance fields (s,
+    /// wall; once per run, before the loop starts, not in the figures).
+    pub geometry_build_s: f64,
+    /// The four measurements, in order.
+    pub measured: Vec<Measured>,
+    /// Per-tick split of the recorded run.
+    pub breakdown: Breakdown,
+    /// Rig time over CPU time of the recorded closed loop.
+    pub realtime_factor_one_core: f64,
+    /// Whether it reaches [`TARGET_FACTOR`].
+    pub meets_target: bool,
+    /// The recorded run's quadriceps RMSE (N).
+    pub quad_rmse_n: f64,
+    /// The recorded run's recording.
+    pub recording: Option<PathBuf>,
+}
+
+fn closed_loop(
+    cfg: &crate::config::LoadedConfig,
+    profile: &crate::profile::LoadedProfile,
+    data_dir: &std::path::Path,
+    record: bool,
+    what: &'static str,
+) -> Result<(Measured, daemon::RunSummary), StudyError> {
+    let overrides = RunOverrides {
+        clock: Some(crate::config::ClockMode::Lockstep),
+        data_dir: Some(data_dir.to_path_buf()),
+        ..RunOverrides::default()
+    };
+    let mut p = daemon::prepare(cfg, profile, &overrides)?;
+    let unrecorded = if record {
+        None
+    } else {
+        // The recorder's own end of the queue goes away: it finishes an
+        // empty file at once, and the loop pushes into nothing.
+        p.sink = RecordSink::disabled();
+        Some(p.recorder.path().to_path_buf())
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let cpu0 = process_cpu_s();
+    let s = daemon::run_to_end(p, stop)?;
+    let cpu = process_cpu_s() - cpu0;
+    if let Some(path) = unrecorded {
+        let _ = std::fs::remove_file(path);
+    }
+    if !completed(&s) {
+        tracing::warn!(
+            what,
+            state = s.state,
+            supervisor = s.supervisor_state,
+            "bench run did not complete cleanly"
+        );
+    }
+    Ok((Measured::new(what, s.ticks, s.rig_time_s, s.wall_time_s, cpu), s))
+}
+
+/// Run the benchmark: `cycles` of the DKB, `patella`, recordings under
+/// `data_dir`.
+pub fn bench_dkb(
+    rig: &StudyRig,
+    patella: Patella,
+    cycles: u32,
+    data_dir: &std::path::Path,
+) -> Result<DkbBench, StudyError> {
+    setup::check_common(cycles, setup::DKB_FREQUENCY_HZ)?;
+    let cfg = rig.config_for(patella)?;
+    let period_us = cfg.config.loop_.period_us;
+    let profile = setup::dkb_profile(80.0, cycles, setup::DKB_FREQUENCY_HZ, patella);
+
+    // 1. The knee alone.
+    let params: FullKneeParams = cfg.config.sim.full_knee.clone();
+    let t = Instant::now();
+    let geo = Arc::new(KneeGeometry::parametric(&params).map_err(|e| StudyError::Rig {
+        file: cfg.path.clone(),
+        key: "sim.full_knee",
+        value: e.to_string(),
+        reason: "the knee's geometry could not be built",
+    })?);
+    let geometry_build_s = t.elapsed().as_secs_f64();
+    let dkb = DkbConfig {
+        cycles: cycles as usize,
+        dt_s: period_us as f64 * 1e-6,
+        ..DkbConfig::default()
+    };
+    let steps = (cycles as f64 / dkb.frequency_hz / dkb.dt_s).round() as u64 + 1;
+    let (t, cpu0) = (Instant::now(), process_cpu_s());
+    deep_knee_bend(&params, Some(geo), &dkb).map_err(|e| StudyError::Rig {
+        file: cfg.path.clone(),
+        key: "sim.full_knee",
+        value: e.to_string(),
+        reason: "the knee model could not run",
+    })?;
+    let knee = Measured::new(
+        "knee model alone",
+        steps,
+        steps as f64 * dkb.dt_s,
+        t.elapsed().as_secs_f64(),
+        process_cpu_s() - cpu0,
+    );
+
+    // 2. Loop and rig with the reduced knee, unrecorded.
+    let mut reduced = cfg.clone();
+    reduced.config.sim.knee_model = KneeKind::Reduced;
+    let (loop_rig, _) = closed_loop(
+        &reduced,
+        &profile,
+        data_dir,
+        false,
+        "loop + rig, reduced knee, unrecorded",
+    )?;
+    // 3. and 4. The full knee, unrecorded and recorded.
+    let (full, _) = closed_loop(&cfg, &profile, data_dir, false, "loop + rig, full knee, unrecorded")?;
+    let (rec, s) = closed_loop(&cfg, &profile, data_dir, true, "loop + rig, full knee, recorded")?;
+
+    let breakdown = Breakdown {
+        knee_step_us: knee.cpu_us_per_tick,
+        loop_and_rig_us: loop_rig.cpu_us_per_tick,
+        full_knee_in_loop_us: full.cpu_us_per_tick - loop_rig.cpu_us_per_tick,
+        recorder_us: rec.cpu_us_per_tick - full.cpu_us_per_tick,
+    };
+    let factor = rec.realtime_factor_cpu;
+    Ok(DkbBench {
+        cycles,
+        patella,
+        period_us,
+        geometry_build_s,
+        measured: vec![knee, loop_rig, full, rec],
+        breakdown,
+        realtime_factor_one_core: factor,
+        meets_target: factor >= TARGET_FACTOR,
+        quad_rmse_n: s.quad_rmse_n,
+        recording: s.recording,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cpu_time_is_read_and_grows() {
+        let a = process_cpu_s();
+        let mut x = 0u64;
+        for i in 0..20_000_000u64 {
+            x = x.wrapping_mul(31).wrapping_add(i);
+        }
+        std::hint::black_box(x);
+        let b = process_cpu_s();
+        assert!(a.is_finite() && b >= a, "{a} {b}");
+    }
+}
