@@ -84,6 +84,10 @@ impl std::fmt::Debug for RecordSink {
     }
 }
 
+/// How long a blocking (lockstep) sink sleeps on a full queue before trying
+/// again: the recorder drains hundreds of records meanwhile.
+const FULL_QUEUE_WAIT: Duration = Duration::from_micros(200);
+
 impl RecordSink {
     /// A sink that records nothing (benchmarks without a recording).
     pub fn disabled() -> Self {
@@ -112,7 +116,10 @@ impl RecordSink {
                         return;
                     }
                     r = back;
-                    std::thread::yield_now();
+                    // Lockstep only: wait for the recorder to drain part of
+                    // the queue, asleep rather than spinning on a core it
+                    // could use.
+                    std::thread::sleep(FULL_QUEUE_WAIT);
                 }
             }
         }
@@ -207,6 +214,10 @@ pub fn start(path: &Path, meta: RunMetadata, opts: RecorderOptions) -> Result<(R
     let mut w = WriteOptions::new()
         .compression(Some(Compression::Zstd))
         .compression_level(zstd_level)
+        // Compress in the recorder thread itself: zstd's worker threads
+        // (one per physical CPU by default) cost more CPU in hand-offs and
+        // locks than they save at level 1 (`kneerig bench dkb`).
+        .compression_threads(0)
         .chunk_size(Some(1 << 20))
         .profile("kneerig")
         .library(concat!("kneerig ", env!("CARGO_PKG_VERSION")))

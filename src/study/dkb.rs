@@ -5,7 +5,7 @@
 //! averaged over all cycles.
 
 use super::StudyError;
-use super::execute::{RunContext, run_lockstep};
+use super::execute::{RunContext, completed, run_lockstep};
 use super::report::{Coords, LowestPoints, PfForce, RunInfo};
 use super::series::{Mean, Sample, read_series};
 use super::setup::{self, Patella, StudyRig};
@@ -184,6 +184,7 @@ pub fn run_dkb(rig: &StudyRig, opts: &DkbOptions, ctx: &RunContext) -> Result<Dk
     let profile = setup::dkb_profile(opts.max_flexion_deg, opts.cycles, opts.frequency_hz, opts.patella);
     let summary = run_lockstep(&cfg, &profile, ctx)?;
     let runs = vec![RunInfo::new(&profile.profile.name, &summary)];
+    let ended_cleanly = completed(&summary);
     let mut report = DkbReport {
         protocol: "dkb",
         patella: opts.patella,
@@ -197,7 +198,15 @@ pub fn run_dkb(rig: &StudyRig, opts: &DkbOptions, ctx: &RunContext) -> Result<Dk
     };
     if let Some(path) = summary.recording {
         let series = read_series(&path)?;
-        report.samples = analyse(&series, opts.max_flexion_deg, &path)?;
+        match analyse(&series, opts.max_flexion_deg, &path) {
+            Ok(samples) => report.samples = samples,
+            // A run that ended early (fault, stop) may hold no sample: the
+            // run entry says how it ended, and the command fails.
+            Err(e) if !ended_cleanly => {
+                tracing::warn!(error = %e, "no samples: the run ended early");
+            }
+            Err(e) => return Err(e),
+        }
         let csv = path.with_extension("dkb.csv");
         super::table::write_dkb_csv(&report, &csv)?;
         report.table_csv = Some(csv);

@@ -4,7 +4,7 @@
 //! averaged per cycle and then over the cycles.
 
 use super::StudyError;
-use super::execute::{RunContext, run_lockstep};
+use super::execute::{RunContext, completed, run_lockstep};
 use super::report::{PfForce, RunInfo};
 use super::series::{Mean, Sample, read_series};
 use super::setup::{self, Patella, StudyRig};
@@ -180,9 +180,18 @@ pub fn run_isolated(rig: &StudyRig, opts: &IsolatedOptions, ctx: &RunContext) ->
             continue;
         };
         let series = read_series(&path)?;
-        let mut r = analyse(&series, flex, &path)?;
-        r.quad_rmse_n = summary.quad_rmse_n;
-        results.push(r);
+        match analyse(&series, flex, &path) {
+            Ok(mut r) => {
+                r.quad_rmse_n = summary.quad_rmse_n;
+                results.push(r);
+            }
+            // A run that ended early (fault, stop) may hold no peak: its
+            // run entry says how it ended, and the command fails.
+            Err(e) if !completed(&summary) => {
+                tracing::warn!(error = %e, state = summary.state, "no result at {flex}°: the run ended early");
+            }
+            Err(e) => return Err(e),
+        }
     }
     let mut report = IsolatedReport {
         protocol: "isolated",

@@ -1,0 +1,176 @@
+//! The study commands (`kneerig sim isolated|dkb`): their library entry
+//! points on shortened protocols (one flexion, one fast cycle; a shallow
+//! fast DKB) and the binary with `--json`. They check the output's shape,
+//! the sign conventions (the femur's force on the patella in the patella's
+//! frame: anterior positive; friction makes the S-I component more superior
+//! while flexing than while extending) and physically sane values, not the
+//! published numbers. The full knee is slow in the dev profile: rig time is
+//! kept to a few seconds per test.
+
+mod common;
+
+use kneerig::study::dkb::{Direction, DkbOptions, run_dkb};
+use kneerig::study::execute::RunContext;
+use kneerig::study::isolated::{IsolatedOptions, run_isolated};
+use kneerig::study::{Patella, StudyRig};
+use serde_json::Value;
+
+fn ctx(dir: &std::path::Path) -> RunContext {
+    RunContext {
+        data_dir: Some(dir.to_path_buf()),
+        ..RunContext::default()
+    }
+}
+
+fn force_keys(v: &Value) {
+    for k in ["ml", "ap", "si", "resultant"] {
+        assert!(v[k].is_f64(), "pf_force_n.{k} missing in {v}");
+    }
+}
+
+#[test]
+fn isolated_loading_at_one_flexion_gives_an_anterior_pf_force_below_the_quadriceps_load() {
+    let dir = tempfile::tempdir().unwrap();
+    let opts = IsolatedOptions {
+        flexions_deg: vec![30.0],
+        patella: Patella::Neutral,
+        cycles: 1,
+        frequency_hz: 0.5,
+    };
+    let r = run_isolated(&StudyRig::builtin().unwrap(), &opts, &ctx(dir.path())).unwrap();
+    assert!(r.all_completed(), "{:?}", r.runs);
+    assert_eq!(r.results.len(), 1);
+    let e = &r.results[0];
+    assert_eq!((e.flexion_deg, e.cycles), (30.0, 1));
+    assert!((e.measured_flexion_deg - 30.0).abs() < 0.5, "{e:?}");
+    // The peak is the profile's 1000 N, tracked by the loop.
+    assert!((e.quad_force_n - 1000.0).abs() < 20.0, "{e:?}");
+    assert!(e.quad_rmse_n < 10.0, "{e:?}");
+    // The femur pushes the patella anteriorly, with less than the
+    // quadriceps load at 30°; the other components are small.
+    let f = e.pf_force_n;
+    assert!(f.ap > 100.0 && f.ap < e.quad_force_n, "{f:?}");
+    assert!(f.ml.abs() < 0.3 * f.ap && f.si.abs() < 0.5 * f.ap, "{f:?}");
+    assert!((f.resultant - (f.ml * f.ml + f.ap * f.ap + f.si * f.si).sqrt()).abs() < 1e-9);
+    // The tendon carries about the quadriceps load; the T-F joint the
+    // compression plus the extensor mechanism's pull.
+    assert!(
+        e.patellar_tendon_n > 0.5 * e.quad_force_n && e.patellar_tendon_n < 1.5 * e.quad_force_n,
+        "{e:?}"
+    );
+    assert!(e.tf_compression_n > 200.0 && e.tf_compression_n < 3000.0, "{e:?}");
+    assert!(e.wrap_force_n >= 0.0);
+    let rec = e.recording.as_ref().unwrap();
+    assert!(rec.exists() && rec.starts_with(dir.path()), "{rec:?}");
+    assert!(r.table_csv.as_ref().unwrap().exists());
+
+    let v = serde_json::to_value(&r).unwrap();
+    assert_eq!(v["protocol"], "isolated");
+    assert_eq!(v["patella"], "neutral");
+    force_keys(&v["results"][0]["pf_force_n"]);
+    assert!(v["results"][0]["flexion_deg"].is_f64());
+    assert!(v["runs"][0]["quad_rmse_n"].is_f64());
+    assert!(v["runs"][0]["recording"].is_string());
+}
+
+#[test]
+fn a_short_dkb_bins_every_degree_in_both_directions_with_sane_signs() {
+    let dir = tempfile::tempdir().unwrap();
+    let opts = DkbOptions {
+        patella: Patella::Neutral,
+        max_flexion_deg: 40.0,
+        cycles: 1,
+        frequency_hz: 0.2,
+    };
+    let r = run_dkb(&StudyRig::builtin().unwrap(), &opts, &ctx(dir.path())).unwrap();
+    assert!(r.all_completed(), "{:?}", r.runs);
+    let at = |d: Direction, f: f64| {
+        r.samples
+            .iter()
+            .find(|s| s.phase == d && s.flexion_deg == f)
+            .unwrap_or_else(|| panic!("no {d:?} sample at {f}°"))
+    };
+    for d in [Direction::Flexing, Direction::Extending] {
+        for f in 0..=40 {
+            let s = at(d, f as f64);
+            assert!((s.quad_force_n - 500.0).abs() < 15.0, "{s:?}");
+            // The tracker's T-F flexion is the VIVO's, within the binning.
+            assert!((s.tf_kinematics.flexion_deg - f as f64).abs() < 1.5, "{s:?}");
+            assert!(s.tf_compression_n > 150.0 && s.patellar_tendon_n > 0.0, "{s:?}");
+        }
+        // The P-F force grows with flexion and points anteriorly; the
+        // patella flexes with the knee, less than it.
+        let (a, b) = (at(d, 20.0), at(d, 40.0));
+        assert!(
+            a.pf_force_n.ap > 20.0 && b.pf_force_n.ap > a.pf_force_n.ap,
+            "{a:?} {b:?}"
+        );
+        assert!(
+            b.pf_kinematics.flexion_deg > 0.0 && b.pf_kinematics.flexion_deg < 40.0,
+            "{b:?}"
+        );
+    }
+    // Friction on the patella opposes its sliding: superior while the knee
+    // flexes (the patella slides distally), less so while it extends.
+    let (fl, ex) = (at(Direction::Flexing, 30.0), at(Direction::Extending, 30.0));
+    assert!(fl.pf_force_n.si > ex.pf_force_n.si, "{fl:?} {ex:?}");
+
+    let v = serde_json::to_value(&r).unwrap();
+    assert_eq!(v["protocol"], "dkb");
+    let s = &v["samples"][0];
+    assert_eq!(s["phase"], "flexing");
+    force_keys(&s["pf_force_n"]);
+    for k in [
+        "flexion_deg",
+        "quad_force_n",
+        "tf_compression_n",
+        "patellar_tendon_n",
+        "wrap_force_n",
+    ] {
+        assert!(s[k].is_f64(), "{k} missing in {s}");
+    }
+    for kin in ["tf_kinematics", "pf_kinematics"] {
+        for k in ["flexion_deg", "varus_deg", "internal_deg", "ml_mm", "ap_mm", "si_mm"] {
+            assert!(s[kin][k].is_f64(), "{kin}.{k} missing in {s}");
+        }
+    }
+    assert!(
+        v["samples"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|s| s["phase"] == "extending")
+    );
+    assert!(v["runs"][0]["recording"].is_string() && v["runs"][0]["quad_rmse_n"].is_f64());
+}
+
+#[test]
+fn the_binary_prints_one_json_object() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = common::kneerig()
+        .args([
+            "sim",
+            "isolated",
+            "--flexions",
+            "15",
+            "--cycles",
+            "1",
+            "--frequency-hz",
+            "0.5",
+            "--json",
+        ])
+        .arg("--data-dir")
+        .arg(dir.path())
+        .output()
+        .expect("kneerig runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{}\n{stderr}", out.status);
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    assert_eq!(stdout.trim().lines().count(), 1, "{stdout}");
+    let v: Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(v["results"].as_array().unwrap().len(), 1);
+    force_keys(&v["results"][0]["pf_force_n"]);
+    assert!(v["results"][0]["pf_force_n"]["ap"].as_f64().unwrap() > 0.0);
+    let rec = v["runs"][0]["recording"].as_str().unwrap();
+    assert!(std::path::Path::new(rec).exists(), "{rec}");
+}
