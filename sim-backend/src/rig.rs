@@ -180,9 +180,10 @@ pub const STRAP_SLIP_US: u64 = 100_000;
 /// disables itself (µs).
 pub const DRIVE_GUARD_US: u64 = 20_000;
 
-/// Strap tension of the knee model's first step at the start pose, which
-/// fixes the taut strap path the chain's slack is measured from (N).
-pub const GEOMETRY_TENSION_N: f64 = 20.0;
+/// Strap tension of the full knee's first step at the start pose (N), which
+/// seats the patella and fixes the taut strap path the chain's slack is
+/// measured from.
+pub const FULL_KNEE_SEAT_N: f64 = 20.0;
 
 impl std::fmt::Debug for SimRig {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -233,17 +234,14 @@ impl SimRig {
             ..tib
         };
         let tr = params.tracker;
-        // One step at the program's start pose, so every model reports its
-        // real geometry (path length, poses) before the first tick. The strap
-        // is pulled with a nominal tension: a path length is that of the taut
-        // strap, and with no pull at all the full knee's patella is
-        // indeterminate (its first equilibrium solve cannot converge).
+        // One unloaded step at the program's start pose, so every model
+        // reports its real geometry (path length, poses) before the first
+        // tick. The full knee takes it under a nominal pull: with none its
+        // patella is indeterminate and the first equilibrium solve cannot
+        // converge.
         let mut knee = knee;
-        knee.step(
-            &program.targets(0.0),
-            GEOMETRY_TENSION_N,
-            params.knee_dt_us as f64 * 1e-6,
-        );
+        let pull = if knee.full().is_some() { FULL_KNEE_SEAT_N } else { 0.0 };
+        knee.step(&program.targets(0.0), pull, params.knee_dt_us as f64 * 1e-6);
         let path_mm = knee.outputs().quad_path_mm;
         let latency_slots = (params.command_latency_us / params.physics_dt_us.max(1)) as usize + 8;
         Ok(SimRig {

@@ -243,14 +243,23 @@ mod tests {
     use super::*;
 
     #[test]
-    fn cpu_time_is_read_and_grows() {
+    fn cpu_time_is_read_and_grows_while_spinning() {
         let a = process_cpu_s();
+        assert!(a.is_finite() && a >= 0.0, "{a}");
+        // Spin until 20 ms of CPU time have been counted (two USER_HZ
+        // ticks), however loaded the machine; give up after 30 s of wall.
+        let t = Instant::now();
         let mut x = 0u64;
-        for i in 0..20_000_000u64 {
-            x = x.wrapping_mul(31).wrapping_add(i);
+        while process_cpu_s() < a + 0.02 && t.elapsed().as_secs() < 30 {
+            for i in 0..100_000u64 {
+                x = std::hint::black_box(x.wrapping_mul(31).wrapping_add(i));
+            }
         }
-        std::hint::black_box(x);
         let b = process_cpu_s();
-        assert!(a.is_finite() && b >= a, "{a} {b}");
+        assert!(
+            b >= a + 0.02,
+            "CPU time {a} s → {b} s after {:?} of spinning",
+            t.elapsed()
+        );
     }
 }
