@@ -16,7 +16,7 @@
 //! - [`isolated`], [`dkb`]: the two protocols and their analyses.
 //! - [`report`]: the JSON shapes shared by both.
 //! - [`table`]: the human-readable tables and the CSV files.
-//! - [`bench`]: where the time of the closed-loop DKB goes.
+//! - [`mod@bench`]: where the time of the closed-loop DKB goes.
 
 pub mod bench;
 pub mod dkb;
