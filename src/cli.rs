@@ -252,6 +252,10 @@ pub struct BenchDkbArgs {
     /// Folder for the recorded run.
     #[arg(long, value_name = "DIR", default_value = "data/bench")]
     pub data_dir: PathBuf,
+    /// Pin the bench and every thread it starts (loop, recorder) to this
+    /// CPU: wall time on one core.
+    #[arg(long)]
+    pub cpu: Option<usize>,
     /// Print the results as one JSON object.
     #[arg(long)]
     pub json: bool,

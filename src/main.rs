@@ -87,7 +87,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
         Command::Sim(cmd) => sim_command(cmd),
         Command::Bench(BenchCommand::Dkb(args)) => {
             let rig = kneerig::study::StudyRig::from_option(args.config.as_deref())?;
-            let r = kneerig::study::bench::bench_dkb(&rig, args.patella, args.cycles, &args.data_dir)
+            let r = kneerig::study::bench::bench_dkb_on(&rig, args.patella, args.cycles, &args.data_dir, args.cpu)
                 .context("bench dkb failed")?;
             if args.json {
                 println!("{}", serde_json::to_string(&r)?);
@@ -111,12 +111,15 @@ fn real_main() -> anyhow::Result<ExitCode> {
                     b.knee_step_us, b.full_knee_in_loop_us, b.loop_and_rig_us, b.recorder_us
                 );
                 println!(
-                    "closed-loop {}-cycle DKB at {} µs, recorded: {:.0}x real time on one core (target {:.0}x: {}); geometry build {:.2} s; quadriceps RMSE {:.2} N",
+                    "closed-loop {}-cycle DKB at {} µs, recorded: {:.0}x real time on one core (CPU time; target {:.0}x: {}){}; geometry build {:.2} s; quadriceps RMSE {:.2} N",
                     r.cycles,
                     r.period_us,
                     r.realtime_factor_one_core,
                     kneerig::study::bench::TARGET_FACTOR,
                     if r.meets_target { "met" } else { "NOT met" },
+                    r.pinned_cpu
+                        .map(|c| format!(", every thread pinned to CPU {c}"))
+                        .unwrap_or_default(),
                     r.geometry_build_s,
                     r.quad_rmse_n
                 );

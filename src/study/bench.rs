@@ -118,6 +118,9 @@ pub struct DkbBench {
     pub quad_rmse_n: f64,
     /// The recorded run's recording.
     pub recording: Option<PathBuf>,
+    /// The CPU every thread of the bench was pinned to, if any: then wall
+    /// time is one core's too.
+    pub pinned_cpu: Option<usize>,
 }
 
 fn closed_loop(
@@ -159,8 +162,50 @@ fn closed_loop(
     Ok((Measured::new(what, s.ticks, s.rig_time_s, s.wall_time_s, cpu), s))
 }
 
+/// Run the benchmark on a thread of its own, pinned with every thread it
+/// starts (loop, recorder) to `cpu` if given: one core, whatever else the
+/// machine runs.
+pub fn bench_dkb_on(
+    rig: &StudyRig,
+    patella: Patella,
+    cycles: u32,
+    data_dir: &std::path::Path,
+    cpu: Option<usize>,
+) -> Result<DkbBench, StudyError> {
+    std::thread::scope(|s| {
+        let h = s.spawn(|| {
+            let mut pinned = None;
+            if let Some(c) = cpu {
+                let r = crate::rt::apply_to_current_thread(&crate::rt::RtRequest {
+                    priority: 0,
+                    cpu: Some(c),
+                    lock_memory: false,
+                });
+                if r.any_refused() {
+                    return Err(StudyError::Option {
+                        option: "--cpu",
+                        value: c.to_string(),
+                        reason: "the bench could not be pinned to this CPU",
+                    });
+                }
+                pinned = Some(c);
+            }
+            let mut b = bench_dkb(rig, patella, cycles, data_dir)?;
+            b.pinned_cpu = pinned;
+            Ok(b)
+        });
+        h.join().unwrap_or_else(|_| {
+            Err(StudyError::Option {
+                option: "bench dkb",
+                value: String::new(),
+                reason: "the bench thread panicked",
+            })
+        })
+    })
+}
+
 /// Run the benchmark: `cycles` of the DKB, `patella`, recordings under
-/// `data_dir`.
+/// `data_dir`, on the calling thread (and the threads it starts).
 pub fn bench_dkb(
     rig: &StudyRig,
     patella: Patella,
@@ -235,6 +280,7 @@ pub fn bench_dkb(
         meets_target: factor >= TARGET_FACTOR,
         quad_rmse_n: s.quad_rmse_n,
         recording: s.recording,
+        pinned_cpu: None,
     })
 }
 
