@@ -7,18 +7,84 @@
 use crate::backend::RigEvent;
 use crate::kinematics::{CondyleParams, grood_suntay, isometry, lowest_points};
 use crate::record::{CH_LOG, CH_LOWEST, CH_PF_KIN, CH_TF, CH_TF_KIN, Record};
-use firmware_protocol::{RigidBody, TrackerFrame};
-use serde_json::{Value, json};
+use firmware_protocol::{JointCoords, RigidBody, TrackerFrame};
+use serde::Serialize;
 
-/// The deriver's state: the latest frame of each body.
+/// The deriver's state: the latest frame of each body, and the buffer the
+/// derived messages are serialised into.
 #[derive(Debug, Clone)]
 pub struct Deriver {
     condyles: CondyleParams,
     latest: [Option<TrackerFrame>; 3],
+    buf: Vec<u8>,
 }
 
-fn stamp(t_us: u64) -> Value {
-    json!({"sec": t_us / 1_000_000, "nsec": (t_us % 1_000_000) * 1000})
+#[derive(Serialize)]
+struct Stamp {
+    sec: u64,
+    nsec: u64,
+}
+
+fn stamp(t_us: u64) -> Stamp {
+    Stamp {
+        sec: t_us / 1_000_000,
+        nsec: (t_us % 1_000_000) * 1000,
+    }
+}
+
+#[derive(Serialize)]
+struct Vec3 {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+#[derive(Serialize)]
+struct Quat {
+    x: f32,
+    y: f32,
+    z: f32,
+    w: f32,
+}
+
+/// `foxglove.FrameTransform`.
+#[derive(Serialize)]
+struct FrameTransform<'a> {
+    timestamp: Stamp,
+    parent_frame_id: &'a str,
+    child_frame_id: &'a str,
+    translation: Vec3,
+    rotation: Quat,
+}
+
+/// `foxglove.Log`.
+#[derive(Serialize)]
+struct Log<'a> {
+    timestamp: Stamp,
+    level: u8,
+    message: &'a str,
+    name: &'a str,
+    file: &'a str,
+    line: u32,
+}
+
+/// `kneerig.JointKinematics`.
+#[derive(Serialize)]
+struct Kinematics<'a> {
+    t_us: u64,
+    frame: u32,
+    body: &'a str,
+    relative_to: &'a str,
+    coords: JointCoords,
+}
+
+/// `kneerig.LowestPoints`.
+#[derive(Serialize)]
+struct Lowest {
+    t_us: u64,
+    frame: u32,
+    medial_mm: [f64; 3],
+    lateral_mm: [f64; 3],
 }
 
 impl Deriver {
@@ -27,42 +93,63 @@ impl Deriver {
         Deriver {
             condyles,
             latest: [None; 3],
+            buf: Vec::with_capacity(512),
         }
     }
 
-    /// The derived messages of `record`: (channel index, rig time µs, payload).
-    pub fn derive(&mut self, record: &Record, out: &mut impl FnMut(usize, u64, Value)) {
+    /// The derived messages of `record`, each handed to `out` as (channel
+    /// index, rig time µs, its JSON payload). Typed payloads serialised
+    /// straight into one reused buffer: nothing is allocated per message.
+    pub fn derive(&mut self, record: &Record, out: &mut impl FnMut(usize, u64, serde_json::Result<&[u8]>)) {
         match record {
             Record::Rig(RigEvent::Tracker(f)) => self.tracker(f, out),
             Record::Event(e) => {
                 let level = if e.kind.is_warning() { 3 } else { 2 };
                 let message = format!("{:?} (state {}, value {})", e.kind, e.state.name(), e.value);
-                out(
-                    CH_LOG,
-                    e.t_us,
-                    json!({"timestamp": stamp(e.t_us), "level": level, "message": message,
-                           "name": "kneerig.loop", "file": "", "line": 0}),
-                );
+                let log = Log {
+                    timestamp: stamp(e.t_us),
+                    level,
+                    message: &message,
+                    name: "kneerig.loop",
+                    file: "",
+                    line: 0,
+                };
+                self.emit(CH_LOG, e.t_us, &log, out);
             }
             _ => {}
         }
     }
 
-    fn tracker(&mut self, f: &TrackerFrame, out: &mut impl FnMut(usize, u64, Value)) {
+    fn emit(
+        &mut self,
+        ch: usize,
+        t_us: u64,
+        msg: &impl Serialize,
+        out: &mut impl FnMut(usize, u64, serde_json::Result<&[u8]>),
+    ) {
+        self.buf.clear();
+        match serde_json::to_writer(&mut self.buf, msg) {
+            Ok(()) => out(ch, t_us, Ok(&self.buf)),
+            Err(e) => out(ch, t_us, Err(e)),
+        }
+    }
+
+    fn tracker(&mut self, f: &TrackerFrame, out: &mut impl FnMut(usize, u64, serde_json::Result<&[u8]>)) {
         if f.visible {
             let [w, x, y, z] = f.pose.q_wxyz;
             let [tx, ty, tz] = f.pose.t_mm;
-            out(
-                CH_TF,
-                f.t_us,
-                json!({
-                    "timestamp": stamp(f.t_us),
-                    "parent_frame_id": "tracker",
-                    "child_frame_id": f.body.name(),
-                    "translation": {"x": tx as f64 * 1e-3, "y": ty as f64 * 1e-3, "z": tz as f64 * 1e-3},
-                    "rotation": {"x": x, "y": y, "z": z, "w": w},
-                }),
-            );
+            let tf = FrameTransform {
+                timestamp: stamp(f.t_us),
+                parent_frame_id: "tracker",
+                child_frame_id: f.body.name(),
+                translation: Vec3 {
+                    x: tx as f64 * 1e-3,
+                    y: ty as f64 * 1e-3,
+                    z: tz as f64 * 1e-3,
+                },
+                rotation: Quat { x, y, z, w },
+            };
+            self.emit(CH_TF, f.t_us, &tf, out);
         }
         self.latest[f.body.index()] = Some(*f);
         // Kinematics once every body of this frame is in and visible.
@@ -75,15 +162,23 @@ impl Deriver {
         }
         let pose = |b: RigidBody| isometry(&frames[b.index()].expect("complete frame").pose);
         let (femur, tibia, patella) = (pose(RigidBody::Femur), pose(RigidBody::Tibia), pose(RigidBody::Patella));
-        let kin = |body: &str, c: firmware_protocol::JointCoords| json!({"t_us": f.t_us, "frame": f.frame, "body": body, "relative_to": "femur", "coords": c});
-        out(CH_TF_KIN, f.t_us, kin("tibia", grood_suntay(&femur, &tibia)));
-        out(CH_PF_KIN, f.t_us, kin("patella", grood_suntay(&femur, &patella)));
+        let kin = |body, coords| Kinematics {
+            t_us: f.t_us,
+            frame: f.frame,
+            body,
+            relative_to: "femur",
+            coords,
+        };
+        self.emit(CH_TF_KIN, f.t_us, &kin("tibia", grood_suntay(&femur, &tibia)), out);
+        self.emit(CH_PF_KIN, f.t_us, &kin("patella", grood_suntay(&femur, &patella)), out);
         let [m, l] = lowest_points(&femur, &tibia, &self.condyles);
-        out(
-            CH_LOWEST,
-            f.t_us,
-            json!({"t_us": f.t_us, "frame": f.frame, "medial_mm": m, "lateral_mm": l}),
-        );
+        let lowest = Lowest {
+            t_us: f.t_us,
+            frame: f.frame,
+            medial_mm: m,
+            lateral_mm: l,
+        };
+        self.emit(CH_LOWEST, f.t_us, &lowest, out);
     }
 }
 
@@ -114,7 +209,9 @@ mod tests {
                 },
                 rms_mm: 0.1,
             };
-            d.derive(&Record::Rig(RigEvent::Tracker(f)), &mut |ch, t, v| got.push((ch, t, v)));
+            d.derive(&Record::Rig(RigEvent::Tracker(f)), &mut |ch, t, v| {
+                got.push((ch, t, serde_json::from_slice::<serde_json::Value>(v.unwrap()).unwrap()))
+            });
         }
         let chans: Vec<usize> = got.iter().map(|g| g.0).collect();
         assert_eq!(chans, vec![CH_TF, CH_TF, CH_TF, CH_TF_KIN, CH_PF_KIN, CH_LOWEST]);

@@ -264,7 +264,6 @@ pub fn start(path: &Path, meta: RunMetadata, opts: RecorderOptions) -> Result<(R
                 first_error: None,
             };
             let mut deriver = Deriver::new(condyles);
-            let mut derived = Vec::new();
             let mut last_flush = Instant::now();
             loop {
                 let mut drained = 0u64;
@@ -281,14 +280,10 @@ pub fn start(path: &Path, meta: RunMetadata, opts: RecorderOptions) -> Result<(R
                         Ok(()) => out.write(&mut w, ch, t_us, &buf),
                         Err(e) => out.fail(mcap::McapError::Io(std::io::Error::other(e))),
                     }
-                    deriver.derive(&r, &mut |ch, t, v| derived.push((ch, t, v)));
-                    for (ch, t, v) in derived.drain(..) {
-                        buf.clear();
-                        match serde_json::to_writer(&mut buf, &v) {
-                            Ok(()) => out.write(&mut w, ch, t, &buf),
-                            Err(e) => out.fail(mcap::McapError::Io(std::io::Error::other(e))),
-                        }
-                    }
+                    deriver.derive(&r, &mut |ch, t, payload| match payload {
+                        Ok(bytes) => out.write(&mut w, ch, t, bytes),
+                        Err(e) => out.fail(mcap::McapError::Io(std::io::Error::other(e))),
+                    });
                     if drained.is_multiple_of(4096) && last_flush.elapsed() >= FLUSH_EVERY {
                         break;
                     }
