@@ -84,6 +84,10 @@ impl std::fmt::Debug for RecordSink {
     }
 }
 
+/// How long a blocking (lockstep) sink sleeps on a full queue before trying
+/// again: the recorder drains hundreds of records meanwhile.
+const FULL_QUEUE_WAIT: Duration = Duration::from_micros(200);
+
 impl RecordSink {
     /// A sink that records nothing (benchmarks without a recording).
     pub fn disabled() -> Self {
@@ -112,7 +116,10 @@ impl RecordSink {
                         return;
                     }
                     r = back;
-                    std::thread::yield_now();
+                    // Lockstep only: wait for the recorder to drain part of
+                    // the queue, asleep rather than spinning on a core it
+                    // could use.
+                    std::thread::sleep(FULL_QUEUE_WAIT);
                 }
             }
         }
@@ -207,6 +214,10 @@ pub fn start(path: &Path, meta: RunMetadata, opts: RecorderOptions) -> Result<(R
     let mut w = WriteOptions::new()
         .compression(Some(Compression::Zstd))
         .compression_level(zstd_level)
+        // Compress in the recorder thread itself: zstd's worker threads
+        // (one per physical CPU by default) cost more CPU in hand-offs and
+        // locks than they save at level 1 (`kneerig bench dkb`).
+        .compression_threads(0)
         .chunk_size(Some(1 << 20))
         .profile("kneerig")
         .library(concat!("kneerig ", env!("CARGO_PKG_VERSION")))
@@ -253,7 +264,6 @@ pub fn start(path: &Path, meta: RunMetadata, opts: RecorderOptions) -> Result<(R
                 first_error: None,
             };
             let mut deriver = Deriver::new(condyles);
-            let mut derived = Vec::new();
             let mut last_flush = Instant::now();
             loop {
                 let mut drained = 0u64;
@@ -270,14 +280,10 @@ pub fn start(path: &Path, meta: RunMetadata, opts: RecorderOptions) -> Result<(R
                         Ok(()) => out.write(&mut w, ch, t_us, &buf),
                         Err(e) => out.fail(mcap::McapError::Io(std::io::Error::other(e))),
                     }
-                    deriver.derive(&r, &mut |ch, t, v| derived.push((ch, t, v)));
-                    for (ch, t, v) in derived.drain(..) {
-                        buf.clear();
-                        match serde_json::to_writer(&mut buf, &v) {
-                            Ok(()) => out.write(&mut w, ch, t, &buf),
-                            Err(e) => out.fail(mcap::McapError::Io(std::io::Error::other(e))),
-                        }
-                    }
+                    deriver.derive(&r, &mut |ch, t, payload| match payload {
+                        Ok(bytes) => out.write(&mut w, ch, t, bytes),
+                        Err(e) => out.fail(mcap::McapError::Io(std::io::Error::other(e))),
+                    });
                     if drained.is_multiple_of(4096) && last_flush.elapsed() >= FLUSH_EVERY {
                         break;
                     }
