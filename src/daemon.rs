@@ -568,20 +568,8 @@ pub fn run_to_end_with(
     stop: Arc<AtomicBool>,
     progress: &mut dyn FnMut(&LoopStatus),
 ) -> Result<RunSummary, DaemonError> {
-    let initial = LoopStatus {
-        state: p.setup.sequencer.state(),
-        ..LoopStatus::default()
-    };
-    let (status_in, mut status_out) = triple_buffer::triple_buffer(&initial);
-    let (_cmd_tx, cmd_rx) = crossbeam_channel::bounded(4);
-    let io = LoopIo {
-        sink: p.sink,
-        status: status_in,
-        commands: cmd_rx,
-        stop,
-        rt_report: p.info.rt.clone(),
-        latency_log: None,
-    };
+    let first = p.setup.sequencer.state();
+    let (io, mut status_out, _cmd_tx) = LoopIo::new(p.sink, stop, p.info.rt.clone(), first, 4);
     let h = runner::spawn(p.backend, p.setup, io, || {}).map_err(io_err("starting the loop thread"))?;
     while !h.is_finished() {
         std::thread::sleep(PROGRESS_POLL);

@@ -197,20 +197,8 @@ impl RunManager {
         // A faulted run stays up, drive disabled, so a reset can see its
         // cause clear.
         p.setup.stay_after_fault = true;
-        let initial = LoopStatus {
-            state: p.setup.sequencer.state(),
-            ..LoopStatus::default()
-        };
-        let (status_in, status_out) = triple_buffer::triple_buffer(&initial);
-        let (cmd_tx, cmd_rx) = crossbeam_channel::bounded(64);
-        let io = LoopIo {
-            sink: p.sink,
-            status: status_in,
-            commands: cmd_rx,
-            stop: self.stop.clone(),
-            rt_report: p.info.rt.clone(),
-            latency_log: None,
-        };
+        let first = p.setup.sequencer.state();
+        let (io, status_out, cmd_tx) = LoopIo::new(p.sink, self.stop.clone(), p.info.rt.clone(), first, 64);
         let ended = Arc::new(AtomicBool::new(false));
         let e = ended.clone();
         let handle =
@@ -231,7 +219,7 @@ impl RunManager {
             profile: lp.profile.name.clone(),
             recording: p.info.recording_path.as_ref().map(|x| x.display().to_string()),
             started_at: chrono::Utc::now().to_rfc3339(),
-            state: initial.state.name().to_string(),
+            state: first.name().to_string(),
             summary: None,
         };
         tracing::info!(run = %info.id, profile = %info.profile, "run started");

@@ -95,6 +95,39 @@ pub struct LoopIo {
     pub latency_log: Option<Vec<TickTrace>>,
 }
 
+impl LoopIo {
+    /// The loop's ends of fresh channels: `sink`, a status buffer starting
+    /// at `initial`, a command queue of `queue` commands, no latency log;
+    /// with the API's ends (status reader, command sender).
+    pub fn new(
+        sink: RecordSink,
+        stop: Arc<AtomicBool>,
+        rt_report: Arc<OnceLock<RtReport>>,
+        initial: RunState,
+        queue: usize,
+    ) -> (
+        Self,
+        triple_buffer::Output<LoopStatus>,
+        crossbeam_channel::Sender<LoopCommand>,
+    ) {
+        let initial = LoopStatus {
+            state: initial,
+            ..LoopStatus::default()
+        };
+        let (status_in, status_out) = triple_buffer::triple_buffer(&initial);
+        let (cmd_tx, cmd_rx) = crossbeam_channel::bounded(queue);
+        let io = LoopIo {
+            sink,
+            status: status_in,
+            commands: cmd_rx,
+            stop,
+            rt_report,
+            latency_log: None,
+        };
+        (io, status_out, cmd_tx)
+    }
+}
+
 /// One paced tick's timing, as `bench loop` logs it.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct TickTrace {
