@@ -35,6 +35,12 @@ pub(super) const STRAP_W: f64 = 0.002;
 /// Flexion from which the initial solve is continued to the requested one
 /// (degrees).
 pub(super) const INIT_FLEXION_DEG: f64 = 30.0;
+/// Quadriceps tension under which the initial state is found (N): a slack
+/// strap leaves the patella's position undetermined (no load holds it
+/// anywhere out of contact), so the start state is the limit of the loaded
+/// equilibrium, seated in the groove with the patellar tendon just taut,
+/// before the requested tension (often zero) is applied.
+pub(super) const SEAT_TENSION_N: f64 = 10.0;
 /// Distance a vertex may move from where its local contact model was built
 /// before the model is rebuilt (mm).
 pub(super) const REBUILD_MM: f64 = 0.25;
@@ -436,7 +442,8 @@ impl KneeModel for FullKnee {
             t0.dofs[dof::FLEXION] = DofTarget::Displacement(start);
             self.initial_guess(&t0);
             self.refresh_active(true);
-            self.solve(&t0, tension, 60 * self.p.max_iterations);
+            let seat = tension.max(SEAT_TENSION_N);
+            self.solve(&t0, seat, 60 * self.p.max_iterations);
             let mut f = start;
             let mut prev: Option<([f64; 6], Rotation3<f64>, Vector3<f64>)> = None;
             while f > flex {
@@ -454,7 +461,7 @@ impl KneeModel for FullKnee {
                 }
                 prev = Some(here);
                 self.refresh_active(true);
-                self.solve(&t0, tension, 10 * self.p.max_iterations);
+                self.solve(&t0, seat, 10 * self.p.max_iterations);
             }
             self.refresh_active(true);
             let ev2 = self.solve(targets, tension, 10 * self.p.max_iterations);
