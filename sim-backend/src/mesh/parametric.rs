@@ -146,7 +146,7 @@ impl Default for PatellaDims {
         PatellaDims {
             r_dome: 19.0,
             dome_height: 9.4,
-            medialisation: 1.0,
+            medialisation: 0.0,
         }
     }
 }

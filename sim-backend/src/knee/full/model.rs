@@ -478,7 +478,17 @@ impl KneeModel for FullKnee {
             if self.details.converged {
                 self.predict();
             }
-            let ev = self.solve(targets, tension, self.p.max_iterations);
+            let mut ev = self.solve(targets, tension, self.p.max_iterations);
+            if !self.details.converged {
+                // Retry once from fresh contact sets and local models: a
+                // vertex entering contact outside the active band, or a
+                // model built far from where the contact now sits, makes
+                // the residual jump under Newton's feet.
+                self.refresh_active(true);
+                self.planes_tf = contact::LocalModels::default();
+                self.planes_pf = contact::LocalModels::default();
+                ev = self.solve(targets, tension, 4 * self.p.max_iterations);
+            }
             self.record_solved();
             let y = self.outputs_of(&ev, tension);
             self.snaps = [self.snaps[1], (self.time, y)];
