@@ -1,0 +1,47 @@
+//! The deep knee bend to 120° of the sensitivity study (`--max-flexion
+//! 120`): every equilibrium solve past 80° is checked, and the quadriceps
+//! strap must wrap the trochlea in deep flexion.
+
+use sim_backend::knee::full::{FullKnee, FullKneeParams};
+use sim_backend::knee::{KneeModel, VivoTargets};
+
+#[test]
+fn dkb_to_120_degrees_converges_and_wraps() {
+    let mut k = FullKnee::new(FullKneeParams::default()).expect("model");
+    let (mut solves, mut failed, mut worst, mut last) = (0usize, 0usize, 0.0_f64, 0u64);
+    let (mut max_flex, mut wrap_at_top, mut pf_at_top) = (0.0_f64, 0.0, 0.0);
+    let steps = (1.0 / 0.015 / 0.001) as usize;
+    for i in 0..=steps {
+        let t = i as f64 * 0.001;
+        let flex = 60.0 * (1.0 - (std::f64::consts::TAU * 0.015 * t).cos());
+        let o = k.step(&VivoTargets::study(flex, 200.0, true), 500.0, 0.001);
+        assert!(o.pf_force_n.iter().all(|v| v.is_finite()), "finite at {flex:.1}°");
+        let d = *k.details();
+        if d.solves == last {
+            continue;
+        }
+        last = d.solves;
+        if flex > flex.max(max_flex) - 1e-9 {
+            max_flex = flex;
+            wrap_at_top = o.wrap_force_n;
+            pf_at_top = (o.pf_force_n[0].powi(2) + o.pf_force_n[1].powi(2) + o.pf_force_n[2].powi(2)).sqrt();
+        }
+        if flex < 80.0 {
+            continue;
+        }
+        solves += 1;
+        if !d.converged {
+            failed += 1;
+        }
+        worst = worst.max(d.patella_residual_n).max(d.tibia_residual);
+    }
+    println!(
+        "80–120°: {solves} solves, {failed} not converged, worst residual {worst:.2} N; \
+         at {max_flex:.1}°: wrap {wrap_at_top:.1} N, |P-F| {pf_at_top:.1} N"
+    );
+    assert!(max_flex > 119.9, "reached {max_flex:.1}°");
+    assert!(failed * 100 <= solves, "{failed} of {solves} solves failed");
+    assert!(worst < 10.0, "worst residual {worst:.1} N (quadriceps 500 N)");
+    assert!(wrap_at_top > 50.0, "strap wraps at 120°: {wrap_at_top:.1} N");
+    assert!((250.0..1000.0).contains(&pf_at_top), "|P-F| at 120°: {pf_at_top:.1} N");
+}
