@@ -46,7 +46,16 @@ pub struct SignedDistanceField {
     band: f64,
     /// Per node: signed distance and its gradient, interleaved for locality.
     nodes: Vec<[f32; 4]>,
+    /// Per block of `COARSE`³ cells: the smallest node value of the block
+    /// (its boundary nodes included), a lower bound of the trilinear field
+    /// anywhere inside it.
+    coarse: Vec<f32>,
+    /// Blocks per axis.
+    nc: [usize; 3],
 }
+
+/// Cells per axis of a [`SignedDistanceField`] lower-bound block.
+const COARSE: usize = 4;
 
 impl SignedDistanceField {
     /// Build the field of `mesh` with grid spacing `h` and an exact band of
@@ -121,6 +130,7 @@ impl SignedDistanceField {
             }
         }
         let nodes = values.iter().zip(&grads).map(|(v, g)| [*v, g[0], g[1], g[2]]).collect();
+        let (coarse, nc) = block_minima(&values, n);
         Ok(SignedDistanceField {
             origin,
             h,
@@ -128,6 +138,8 @@ impl SignedDistanceField {
             n,
             band,
             nodes,
+            coarse,
+            nc,
         })
     }
 
@@ -141,10 +153,34 @@ impl SignedDistanceField {
         self.band
     }
 
-    /// Signed distance at `p` (mesh units): `+band` outside the grid.
+    /// A lower bound of [`Self::distance`] at `p` from one table lookup (the
+    /// smallest node value of the block of cells holding `p`; the band
+    /// beyond the grid): scans that only want points closer than some
+    /// margin reject most points with it.
+    #[inline]
+    pub fn lower_bound(&self, p: &Vector3<f64>) -> f64 {
+        let g = (p - self.origin) * self.inv_h;
+        let lim = |x: f64, n: usize| x >= 0.0 && x < (n - 1) as f64;
+        if !(lim(g.x, self.n[0]) && lim(g.y, self.n[1]) && lim(g.z, self.n[2])) {
+            return self.band;
+        }
+        let (i, j, k) = (g.x as usize / COARSE, g.y as usize / COARSE, g.z as usize / COARSE);
+        self.coarse[i + self.nc[0] * (j + self.nc[1] * k)] as f64
+    }
+
+    /// Signed distance at `p` (mesh units): `+band` outside the grid. The
+    /// same trilinear value as [`Self::sample`], without the gradient (the
+    /// active-set scans only need the value).
     #[inline]
     pub fn distance(&self, p: &Vector3<f64>) -> f64 {
-        self.sample(p).0
+        let Some((idx, w)) = self.cell(p) else {
+            return self.band;
+        };
+        let mut val = 0.0;
+        for (wk, &ik) in w.iter().zip(&idx) {
+            val += self.nodes[ik][0] as f64 * wk;
+        }
+        val
     }
 
     /// Signed distance (trilinear) and gradient (trilinear interpolation of
@@ -152,15 +188,35 @@ impl SignedDistanceField {
     /// grid returns `(band, 0)`.
     #[inline]
     pub fn sample(&self, p: &Vector3<f64>) -> (f64, Vector3<f64>) {
+        let Some((idx, w)) = self.cell(p) else {
+            return (self.band, Vector3::zeros());
+        };
+        // Trilinear value; trilinear interpolation of the central-difference
+        // node gradients (a continuous normal field; the value's own
+        // gradient jumps across cells).
+        let mut val = 0.0;
+        let mut grad = Vector3::zeros();
+        for (wk, &ik) in w.iter().zip(&idx) {
+            let nd = self.nodes[ik];
+            val += nd[0] as f64 * wk;
+            grad += Vector3::new(nd[1] as f64, nd[2] as f64, nd[3] as f64) * *wk;
+        }
+        (val, grad)
+    }
+
+    /// The eight nodes of the grid cell holding `p` and their trilinear
+    /// weights; `None` outside the grid (or for a non-finite `p`).
+    #[inline]
+    fn cell(&self, p: &Vector3<f64>) -> Option<([usize; 8], [f64; 8])> {
         let g = (p - self.origin) * self.inv_h;
         // Float bounds first (also rejects NaN and huge values).
         let lim = |x: f64, n: usize| x >= 0.0 && x < (n - 1) as f64;
         if !(lim(g.x, self.n[0]) && lim(g.y, self.n[1]) && lim(g.z, self.n[2])) {
-            return (self.band, Vector3::zeros());
+            return None;
         }
         let (i, j, k) = (g.x as usize, g.y as usize, g.z as usize);
         if i + 1 >= self.n[0] || j + 1 >= self.n[1] || k + 1 >= self.n[2] {
-            return (self.band, Vector3::zeros());
+            return None;
         }
         let (fx, fy, fz) = (g.x - i as f64, g.y - j as f64, g.z - k as f64);
         let nx = self.n[0];
@@ -186,18 +242,37 @@ impl SignedDistanceField {
             (1.0 - fx) * fy * fz,
             fx * fy * fz,
         ];
-        // Trilinear value; trilinear interpolation of the central-difference
-        // node gradients (a continuous normal field; the value's own
-        // gradient jumps across cells).
-        let mut val = 0.0;
-        let mut grad = Vector3::zeros();
-        for (wk, &ik) in w.iter().zip(&idx) {
-            let nd = self.nodes[ik];
-            val += nd[0] as f64 * wk;
-            grad += Vector3::new(nd[1] as f64, nd[2] as f64, nd[3] as f64) * *wk;
-        }
-        (val, grad)
+        Some((idx, w))
     }
+}
+
+/// Minimum node value of each block of `COARSE`³ cells (nodes
+/// `COARSE·b ..= COARSE·(b+1)` per axis, clamped to the grid).
+fn block_minima(values: &[f32], n: [usize; 3]) -> (Vec<f32>, [usize; 3]) {
+    let nc = [0, 1, 2].map(|a| (n[a] - 1).div_ceil(COARSE).max(1));
+    let mut out = vec![f32::INFINITY; nc[0] * nc[1] * nc[2]];
+    for k in 0..n[2] {
+        for j in 0..n[1] {
+            for i in 0..n[0] {
+                let v = values[i + n[0] * (j + n[1] * k)];
+                // a node on a block boundary belongs to both blocks
+                let blocks = |x: usize, m: usize| {
+                    let hi = (x / COARSE).min(m - 1);
+                    let lo = if x % COARSE == 0 && x > 0 { x / COARSE - 1 } else { hi };
+                    lo..=hi
+                };
+                for bk in blocks(k, nc[2]) {
+                    for bj in blocks(j, nc[1]) {
+                        for bi in blocks(i, nc[0]) {
+                            let c = &mut out[bi + nc[0] * (bj + nc[1] * bk)];
+                            *c = c.min(v);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    (out, nc)
 }
 
 fn idx_floor(p: Vector3<f64>, o: Vector3<f64>, inv_h: f64, n: [usize; 3]) -> [usize; 3] {

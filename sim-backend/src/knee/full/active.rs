@@ -7,6 +7,11 @@ use super::grood_suntay as gs;
 use super::model::{ACTIVE_MARGIN, CANDIDATE_MARGIN, FullKnee, REBUILD_MM};
 use nalgebra::{Rotation3, Vector3};
 
+/// Lipschitz bound of the interpolated distance field used for the
+/// odometer skips: each axis derivative of the trilinear field is a node
+/// difference over the spacing (≤ 1 for a distance), so |∇φ| ≤ √3.
+const LIPSCHITZ: f64 = 1.732_050_807_568_877_2;
+
 impl FullKnee {
     pub(super) fn moved_since(&self, pose: &([f64; 6], Vector3<f64>, Rotation3<f64>)) -> f64 {
         let (r, t) = gs::pose(&self.q);
@@ -27,61 +32,132 @@ impl FullKnee {
     pub(super) fn refresh_active(&mut self, force: bool) {
         let (r, t) = gs::pose(&self.q);
         if force || self.moved_since(&self.cand_pose) > 0.5 * (CANDIDATE_MARGIN - ACTIVE_MARGIN) {
-            let all_tf: Vec<u32> = (0..self.geo.insert.points.len() as u32).collect();
-            let all_pf: Vec<u32> = (0..self.geo.button.points.len() as u32).collect();
-            self.cand_tf = Self::within(&self.geo.femur_tf, &self.geo.insert, &all_tf, &r, &t, CANDIDATE_MARGIN);
-            self.cand_pf = Self::within(
+            let n_tf = self.geo.insert.points.len() as u32;
+            let n_pf = self.geo.button.points.len() as u32;
+            Self::within_into(
+                &mut self.cand_tf,
+                &self.geo.femur_tf,
+                &self.geo.insert,
+                0..n_tf,
+                &r,
+                &t,
+                CANDIDATE_MARGIN,
+            );
+            Self::within_into(
+                &mut self.cand_pf,
                 &self.geo.femur_pf,
                 &self.geo.button,
-                &all_pf,
+                0..n_pf,
                 &self.pat_r,
                 &self.pat_t,
                 CANDIDATE_MARGIN,
             );
             self.cand_pose = (self.q, self.pat_t, self.pat_r);
             self.refresh_pose = ([f64::NAN; 6], Vector3::zeros(), Rotation3::identity());
+            self.cand_next[0].clear();
+            self.cand_next[1].clear();
         }
-        if force || self.moved_since(&self.refresh_pose) > 0.5 * ACTIVE_MARGIN {
+        let moved = self.moved_since(&self.refresh_pose);
+        if force || moved > 0.5 * ACTIVE_MARGIN {
+            // Odometer of the motion bound since the candidates were
+            // scanned: a candidate found at distance d cannot come within
+            // the margin before the bound has grown by (d − margin)/L, so
+            // it is skipped until then. The active set is the same as a
+            // full pick's.
+            if moved.is_finite() && !force {
+                self.pick_odometer += moved;
+            } else {
+                self.pick_odometer = 0.0;
+                self.cand_next[0].clear();
+                self.cand_next[1].clear();
+            }
+            self.cand_next[0].resize(self.cand_tf.len(), 0.0);
+            self.cand_next[1].resize(self.cand_pf.len(), 0.0);
             let mut c = self.counters.get();
-            c[3] += self.cand_tf.len() as u64 + self.cand_pf.len() as u64;
-            self.counters.set(c);
-            self.active_tf = Self::within(
+            c[3] += Self::pick_into(
+                &mut self.active_tf,
+                &mut self.cand_next[0],
+                self.pick_odometer,
                 &self.geo.femur_tf,
                 &self.geo.insert,
                 &self.cand_tf,
                 &r,
                 &t,
-                ACTIVE_MARGIN,
             );
-            self.active_pf = Self::within(
+            c[3] += Self::pick_into(
+                &mut self.active_pf,
+                &mut self.cand_next[1],
+                self.pick_odometer,
                 &self.geo.femur_pf,
                 &self.geo.button,
                 &self.cand_pf,
                 &self.pat_r,
                 &self.pat_t,
-                ACTIVE_MARGIN,
             );
+            self.counters.set(c);
             self.refresh_pose = (self.q, self.pat_t, self.pat_r);
         }
     }
 
-    pub(super) fn within(
+    /// The candidates within `ACTIVE_MARGIN`, written into `out`; `next[k]`
+    /// is the odometer reading before which candidate `k` need not be
+    /// checked again. Returns how many distances were evaluated.
+    #[allow(clippy::too_many_arguments)]
+    fn pick_into(
+        out: &mut Vec<u32>,
+        next: &mut [f64],
+        odometer: f64,
         sdf: &crate::mesh::SignedDistanceField,
         surf: &contact::ContactSurface,
-        from: &[u32],
+        cand: &[u32],
+        r: &Rotation3<f64>,
+        t: &Vector3<f64>,
+    ) -> u64 {
+        out.clear();
+        let mut evaluated = 0;
+        for (&i, nx) in cand.iter().zip(next.iter_mut()) {
+            if odometer < *nx {
+                continue;
+            }
+            let p = r * surf.points[i as usize] + t;
+            let lb = sdf.lower_bound(&p);
+            let d = if lb >= ACTIVE_MARGIN {
+                lb
+            } else {
+                evaluated += 1;
+                sdf.distance(&p)
+            };
+            if d < ACTIVE_MARGIN {
+                out.push(i);
+            } else {
+                *nx = odometer + (d - ACTIVE_MARGIN) / LIPSCHITZ;
+            }
+        }
+        evaluated
+    }
+
+    /// The vertices of `from` (posed by `r`, `t`) closer than `margin` to
+    /// the femur, written into `out` (its allocation is reused).
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn within_into(
+        out: &mut Vec<u32>,
+        sdf: &crate::mesh::SignedDistanceField,
+        surf: &contact::ContactSurface,
+        from: impl Iterator<Item = u32>,
         r: &Rotation3<f64>,
         t: &Vector3<f64>,
         margin: f64,
-    ) -> Vec<u32> {
-        from.iter()
-            .copied()
-            .filter(|&i| sdf.distance(&(r * surf.points[i as usize] + t)) < margin)
-            .collect()
+    ) {
+        out.clear();
+        out.extend(from.filter(|&i| {
+            let p = r * surf.points[i as usize] + t;
+            sdf.lower_bound(&p) < margin && sdf.distance(&p) < margin
+        }));
     }
 
     pub(super) fn build_planes(&mut self) {
         let (r, t) = gs::pose(&self.q);
-        let mut scratch = std::mem::take(&mut self.scratch);
+        let [mut s_tf, mut s_pf] = std::mem::take(&mut self.scratch);
         let mut c = self.counters.get();
         c[2] += self.planes_tf.update(
             &self.geo.femur_tf,
@@ -90,7 +166,7 @@ impl FullKnee {
             &r,
             &t,
             REBUILD_MM,
-            &mut scratch,
+            &mut s_tf,
         ) as u64;
         c[2] += self.planes_pf.update(
             &self.geo.femur_pf,
@@ -99,9 +175,9 @@ impl FullKnee {
             &self.pat_r,
             &self.pat_t,
             REBUILD_MM,
-            &mut scratch,
+            &mut s_pf,
         ) as u64;
         self.counters.set(c);
-        self.scratch = scratch;
+        self.scratch = [s_tf, s_pf];
     }
 }

@@ -83,25 +83,33 @@ impl Default for ContactEval {
     }
 }
 
+/// One vertex's second-order Taylor model of the femur's distance field:
+/// value, gradient and curvature (Hessian) at the point where it was built.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LocalModel {
+    /// Vertex index.
+    pub idx: u32,
+    /// Build point (femur frame).
+    pub p0: Vector3<f64>,
+    /// Distance at the build point.
+    pub phi0: f64,
+    /// Gradient at the build point.
+    pub g0: Vector3<f64>,
+    /// Hessian at the build point.
+    pub hess: nalgebra::Matrix3<f64>,
+}
+
 /// Second-order Taylor models of the femur's distance field at the
-/// candidate vertices of one polyethylene surface: value, gradient and
-/// curvature (Hessian) at the point where each model was built. Within a
+/// candidate vertices of one polyethylene surface ([`LocalModel`]). Within a
 /// solve the contact is evaluated on these smooth models, so the residual is
 /// C¹ and its tangent exact, curvature (conformity) stiffness included; a
 /// vertex's model is rebuilt when it has moved more than `rebuild` from its
-/// build point.
+/// build point. Updates reuse their buffers (no allocation once warm).
 #[derive(Debug, Clone, Default)]
 pub struct LocalModels {
-    /// Vertex index.
-    pub idx: Vec<u32>,
-    /// Build point (femur frame).
-    pub p0: Vec<Vector3<f64>>,
-    /// Distance at the build point.
-    pub phi0: Vec<f64>,
-    /// Gradient at the build point.
-    pub g0: Vec<Vector3<f64>>,
-    /// Hessian at the build point.
-    pub hess: Vec<nalgebra::Matrix3<f64>>,
+    /// The models, in the order of the active vertices.
+    pub models: Vec<LocalModel>,
+    spare: Vec<LocalModel>,
 }
 
 fn build_one(sdf: &SignedDistanceField, p: &Vector3<f64>) -> (f64, Vector3<f64>, nalgebra::Matrix3<f64>) {
@@ -120,9 +128,21 @@ fn build_one(sdf: &SignedDistanceField, p: &Vector3<f64>) -> (f64, Vector3<f64>,
 }
 
 impl LocalModels {
+    /// Number of models.
+    pub fn len(&self) -> usize {
+        self.models.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.models.is_empty()
+    }
+
     /// Bring the models of `active` vertices (posed by `r`, `t`) up to
     /// date: keep those within `rebuild` of their build point, rebuild the
-    /// others, drop vertices no longer active. Returns how many were rebuilt.
+    /// others, drop vertices no longer active. `scratch` maps vertices to
+    /// old slots (kept all `u32::MAX` between calls). Returns how many were
+    /// rebuilt.
     #[allow(clippy::too_many_arguments)]
     pub fn update(
         &mut self,
@@ -134,36 +154,39 @@ impl LocalModels {
         rebuild: f64,
         scratch: &mut Vec<u32>,
     ) -> usize {
-        // map vertex -> slot of the old models
-        scratch.clear();
-        scratch.resize(surf.points.len(), u32::MAX);
-        for (k, &i) in self.idx.iter().enumerate() {
-            scratch[i as usize] = k as u32;
+        if scratch.len() != surf.points.len() {
+            scratch.clear();
+            scratch.resize(surf.points.len(), u32::MAX);
         }
-        let mut out = LocalModels::default();
+        for (k, m) in self.models.iter().enumerate() {
+            scratch[m.idx as usize] = k as u32;
+        }
+        let mut out = std::mem::take(&mut self.spare);
+        out.clear();
         let mut rebuilt = 0;
         let r2 = rebuild * rebuild;
         for &i in active {
             let p = r * surf.points[i as usize] + t;
             let old = scratch[i as usize];
-            let keep = old != u32::MAX && (p - self.p0[old as usize]).norm_squared() <= r2;
-            out.idx.push(i);
-            if keep {
-                let k = old as usize;
-                out.p0.push(self.p0[k]);
-                out.phi0.push(self.phi0[k]);
-                out.g0.push(self.g0[k]);
-                out.hess.push(self.hess[k]);
-            } else {
-                let (phi, g, h) = build_one(sdf, &p);
-                out.p0.push(p);
-                out.phi0.push(phi);
-                out.g0.push(g);
-                out.hess.push(h);
-                rebuilt += 1;
+            match self.models.get(old as usize) {
+                Some(m) if (p - m.p0).norm_squared() <= r2 => out.push(*m),
+                _ => {
+                    let (phi0, g0, hess) = build_one(sdf, &p);
+                    out.push(LocalModel {
+                        idx: i,
+                        p0: p,
+                        phi0,
+                        g0,
+                        hess,
+                    });
+                    rebuilt += 1;
+                }
             }
         }
-        *self = out;
+        for m in &self.models {
+            scratch[m.idx as usize] = u32::MAX;
+        }
+        self.spare = std::mem::replace(&mut self.models, out);
         rebuilt
     }
 }
@@ -210,16 +233,16 @@ pub fn evaluate_models(
     let mut kmt = nalgebra::Matrix3::zeros();
     let id = nalgebra::Matrix3::identity();
     let use_fric = fric.mu > 0.0 && prev.is_some_and(|p| p.dt > 0.0);
-    for k in 0..m.idx.len() {
-        let i = m.idx[k] as usize;
+    for lm in &m.models {
+        let i = lm.idx as usize;
         let p = r * surf.points[i] + t;
-        let dl = p - m.p0[k];
-        let hd = m.hess[k] * dl;
-        let phi = m.phi0[k] + m.g0[k].dot(&dl) + 0.5 * dl.dot(&hd);
+        let dl = p - lm.p0;
+        let hd = lm.hess * dl;
+        let phi = lm.phi0 + lm.g0.dot(&dl) + 0.5 * dl.dot(&hd);
         if phi >= 0.0 {
             continue;
         }
-        let g = m.g0[k] + hd;
+        let g = lm.g0 + hd;
         let gn = g.norm();
         if gn < 1e-9 {
             continue;
@@ -255,7 +278,7 @@ pub fn evaluate_models(
         out.in_contact += 1;
         if want_stiffness {
             // A = ∂f/∂p = dir·(p'a)·(−gᵀ) + p·a·[(I − n nᵀ)·H/|g| + ∂τ/∂p]
-            let amat = dir * g.transpose() * (-dpr * a) + proj * m.hess[k] * (fnorm / gn) + dtau * fnorm;
+            let amat = dir * g.transpose() * (-dpr * a) + proj * lm.hess * (fnorm / gn) + dtau * fnorm;
             let sa = skew(&arm);
             let sf = skew(&f);
             kff -= amat;

@@ -86,7 +86,7 @@ impl FullKnee {
     ) -> Eval {
         let mut c = self.counters.get();
         c[0] += 1;
-        c[1] += (self.planes_tf.idx.len() + self.planes_pf.idx.len()) as u64;
+        c[1] += (self.planes_tf.len() + self.planes_pf.len()) as u64;
         self.counters.set(c);
         let (rt, ot) = gs::pose(q);
         let tf = contact::evaluate_models(

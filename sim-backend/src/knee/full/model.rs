@@ -135,8 +135,15 @@ pub struct FullKnee {
     pub(super) cand_pose: ([f64; 6], Vector3<f64>, Rotation3<f64>),
     pub(super) planes_tf: contact::LocalModels,
     pub(super) planes_pf: contact::LocalModels,
-    pub(super) scratch: Vec<u32>,
+    /// Vertex → model slot maps of the insert and the button (all
+    /// `u32::MAX` between updates).
+    pub(super) scratch: [Vec<u32>; 2],
     pub(super) refresh_pose: ([f64; 6], Vector3<f64>, Rotation3<f64>),
+    /// Motion bound accumulated over the picks since the last candidate scan (mm).
+    pub(super) pick_odometer: f64,
+    /// Per candidate (insert, button): odometer reading from which it must be
+    /// checked again.
+    pub(super) cand_next: [Vec<f64>; 2],
     pub(super) snaps: [(f64, [f64; NY]); 2],
     pub(super) jac: Mat12,
     pub(super) counters: std::cell::Cell<[u64; 4]>,
@@ -233,8 +240,10 @@ impl FullKnee {
             cand_pose: ([f64::NAN; 6], Vector3::zeros(), Rotation3::identity()),
             planes_tf: contact::LocalModels::default(),
             planes_pf: contact::LocalModels::default(),
-            scratch: Vec::new(),
+            scratch: [Vec::new(), Vec::new()],
             refresh_pose: ([f64::NAN; 6], Vector3::zeros(), Rotation3::identity()),
+            pick_odometer: 0.0,
+            cand_next: [Vec::new(), Vec::new()],
             snaps: [(0.0, [0.0; NY]); 2],
             jac: Mat12::zeros(),
             counters: std::cell::Cell::new([0; 4]),
