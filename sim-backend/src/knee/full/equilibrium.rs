@@ -224,9 +224,17 @@ impl FullKnee {
         let start = (self.q, self.pat_r, self.pat_t, ev, Self::merit(&ev.r));
         let mut lambda = 0.0;
         let mut moved = 0.0;
+        // Line-search trials skip the contact tangent (most accepted trials
+        // end the solve); it is evaluated when an iteration needs it. The
+        // residual is the same either way.
+        let mut ev_has_tangent = true;
         while !conv && iters < max_iter {
             iters += 1;
             let g = Self::gs_jacobian(&self.q);
+            if !ev_has_tangent {
+                ev = self.evaluate(&self.q, &self.pat_r, &self.pat_t, tension, &fixed, &g, true);
+                ev_has_tangent = true;
+            }
             self.jac = self.jacobian(&ev, &fixed, &g, tension);
             let Some(dx) = self.damped(lambda, &fixed).lu().solve(&(-ev.r)) else {
                 lambda = if lambda == 0.0 { 1e-4 } else { lambda * 10.0 };
@@ -244,7 +252,7 @@ impl FullKnee {
                 let (mut q, mut pr, mut pt) = (self.q, self.pat_r, self.pat_t);
                 self.apply(&mut q, &mut pr, &mut pt, &(dx * step));
                 let g1 = Self::gs_jacobian(&q);
-                let ev1 = self.evaluate(&q, &pr, &pt, tension, &fixed, &g1, true);
+                let ev1 = self.evaluate(&q, &pr, &pt, tension, &fixed, &g1, false);
                 let m1 = Self::merit(&ev1.r);
                 if m1 < m0 {
                     accepted = Some((q, pr, pt, ev1));
@@ -258,6 +266,7 @@ impl FullKnee {
                     self.pat_r = pr;
                     self.pat_t = pt;
                     ev = ev1;
+                    ev_has_tangent = false;
                     lambda = if lambda < 1e-3 { 0.0 } else { lambda * 0.1 };
                     moved += step * (tmax + 40.0 * rmax);
                     if moved > 0.2 {
@@ -266,6 +275,7 @@ impl FullKnee {
                         self.build_planes();
                         let g = Self::gs_jacobian(&self.q);
                         ev = self.evaluate(&self.q, &self.pat_r, &self.pat_t, tension, &fixed, &g, true);
+                        ev_has_tangent = true;
                     }
                 }
                 None => {
