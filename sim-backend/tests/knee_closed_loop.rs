@@ -1,59 +1,120 @@
 //! The full knee in the simulated rig under a closed quadriceps force loop
-//! (lockstep, 1 kHz): the force must track from the start of the VIVO's
-//! motion, with no start-up transient from the knee's initial state.
+//! (lockstep, 1 kHz): the force must track from the first tick, with no
+//! start-up transient from the knee's initial state, for the DKB (I-E
+//! locked, from extension) and for isolated loading (I-E free, held at 60°).
 
 use firmware_protocol::ActuatorCommand;
+use sim_backend::knee::KneeModel;
+use sim_backend::knee::full::{FullKnee, FullKneeParams, KneeGeometry};
 use sim_backend::params::KneeKind;
 use sim_backend::{RigParams, SimRig, VivoProgram};
+use std::sync::{Arc, OnceLock};
 
-/// A plain PI force loop with a setpoint ramp, as the daemon runs it:
-/// returns the tracking errors (N) of every tick from `from_s` on, the
-/// setpoint and the measured force of the last tick.
-fn run_dkb(seconds: f64, from_s: f64) -> (Vec<f64>, f64, f64) {
+fn geometry() -> Arc<KneeGeometry> {
+    static G: OnceLock<Arc<KneeGeometry>> = OnceLock::new();
+    G.get_or_init(|| Arc::new(KneeGeometry::parametric(&FullKneeParams::default()).expect("geometry")))
+        .clone()
+}
+
+/// Tracking of a force-loop run from `from_s` on.
+struct Tracking {
+    rmse: f64,
+    max_error: f64,
+    /// Largest change of the knee's quadriceps strap path between two ticks
+    /// (mm): what the strap chain (250 N/mm) turns into a force step.
+    max_path_step: f64,
+    last_force: f64,
+}
+
+/// A plain PI force loop with a setpoint ramp to `target_n`, as the daemon
+/// runs it, for `seconds` of rig time.
+fn run(program: VivoProgram, target_n: f64, seconds: f64, from_s: f64) -> Tracking {
     let params = RigParams {
         knee_model: KneeKind::Full,
         ..RigParams::default()
     };
-    let mut rig = SimRig::new(params, VivoProgram::deep_knee_bend(), 7).expect("rig");
+    let knee: Box<dyn KneeModel> =
+        Box::new(FullKnee::with_geometry(params.full_knee.clone(), geometry()).expect("knee"));
+    let mut rig = SimRig::with_knee(params, program, 7, knee).expect("rig");
     rig.set_enabled(true);
-    let (kp, ki, ramp, target) = (0.2, 4.0, 250.0, 500.0);
+    let (kp, ki, ramp) = (0.2, 4.0, 250.0);
     let mut integral = 0.0;
-    let mut errors = Vec::new();
-    let (mut set, mut force) = (0.0, 0.0);
-    let ticks = (seconds * 1000.0) as u64;
-    for k in 1..=ticks {
+    let (mut sum2, mut n, mut max_error, mut max_step) = (0.0, 0.0_f64, 0.0_f64, 0.0_f64);
+    let mut last = 0.0;
+    let mut last_path = rig.truth().knee.quad_path_mm;
+    for k in 1..=(seconds * 1000.0) as u64 {
         let t_us = k * 1000;
         rig.advance_to(t_us, &mut |_| {});
         let t = t_us as f64 * 1e-6;
-        set = (ramp * t).min(target);
-        force = rig.latest().quad.force_n as f64;
+        let set = (ramp * t).min(target_n);
+        let force = rig.latest().quad.force_n as f64;
         let e = set - force;
         integral += ki * e * 1e-3;
-        let ff = if set < target { ramp / 250.0 } else { 0.0 };
+        let ff = if set < target_n { ramp / 250.0 } else { 0.0 };
         let v = (ff + kp * e + integral).clamp(-50.0, 50.0);
         rig.command(&ActuatorCommand {
             seq: k as u32,
             t_us,
             velocity_mm_s: v as f32,
         });
+        let path = rig.truth().knee.quad_path_mm;
+        max_step = max_step.max((path - last_path).abs());
+        last_path = path;
+        last = force;
         if t >= from_s {
-            errors.push(e);
+            sum2 += e * e;
+            n += 1.0;
+            max_error = max_error.max(e.abs());
         }
     }
-    (errors, set, force)
+    Tracking {
+        rmse: (sum2 / n.max(1.0)).sqrt(),
+        max_error,
+        max_path_step: max_step,
+        last_force: last,
+    }
 }
 
 /// The VIVO starts its DKB 3 s after the rig; the setpoint reaches 500 N
 /// after 2 s. From 2.5 s to 14 s (flexion 0 → 13°) the force stays on the
-/// setpoint. Before the knee's initial state was found under a seating
-/// tension, the patella started out of contact with a slack tendon and the
-/// force collapsed to ≈ 250 N for ≈ 8 s once the VIVO moved.
+/// setpoint. With the patella's start state found at zero tension, the
+/// patella started out of contact with a slack tendon and the force
+/// collapsed to ≈ 250 N for ≈ 8 s once the VIVO moved.
 #[test]
 fn force_tracks_through_the_start_of_a_dkb() {
-    let (errors, set, force) = run_dkb(14.0, 2.5);
-    let max = errors.iter().fold(0.0_f64, |m, e| m.max(e.abs()));
-    let rmse = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
-    println!("start-up tracking: RMSE {rmse:.3} N, max {max:.2} N; last set {set:.1} N, force {force:.1} N");
-    assert!(max < 20.0, "tracking error up to {max:.1} N after the ramp");
-    assert!(rmse < 5.0, "RMSE {rmse:.2} N");
+    let r = run(VivoProgram::deep_knee_bend(), 500.0, 14.0, 2.5);
+    println!(
+        "DKB start-up: RMSE {:.3} N, max {:.2} N, largest strap path step {:.4} mm; last force {:.1} N",
+        r.rmse, r.max_error, r.max_path_step, r.last_force
+    );
+    assert!(
+        r.max_error < 20.0,
+        "tracking error up to {:.1} N after the ramp",
+        r.max_error
+    );
+    assert!(r.rmse < 5.0, "RMSE {:.2} N", r.rmse);
+}
+
+/// Isolated loading's boundary conditions at 60° (I-E, varus, M-L, A-P at
+/// zero load): the ramp from a slack strap is smooth. When the start state
+/// was solved at the requested (zero) tension the patella wandered 3 mm and
+/// jumped back once the strap pulled: a 0.23 mm step of the strap path,
+/// ≈ 60 N in one tick through the strap chain (the daemon's supervisor
+/// faulted on the force rate).
+#[test]
+fn force_ramps_smoothly_in_isolated_loading_at_60_degrees() {
+    let r = run(VivoProgram::hold(60.0, 0.05, 1), 300.0, 3.0, 1.5);
+    println!(
+        "isolated 60° start-up: RMSE {:.3} N, max {:.2} N, largest strap path step {:.4} mm",
+        r.rmse, r.max_error, r.max_path_step
+    );
+    // 0.04 mm remain: the first-order extrapolation between solves missing
+    // the path's curvature while the force rises fast after the slack is
+    // taken up (0.2 s, ≈ 75 N).
+    assert!(
+        r.max_path_step < 0.1,
+        "strap path jumped {:.3} mm in one tick",
+        r.max_path_step
+    );
+    assert!(r.max_error < 10.0, "tracking error up to {:.1} N", r.max_error);
 }

@@ -258,7 +258,11 @@ fn block_minima(values: &[f32], n: [usize; 3]) -> (Vec<f32>, [usize; 3]) {
                 // a node on a block boundary belongs to both blocks
                 let blocks = |x: usize, m: usize| {
                     let hi = (x / COARSE).min(m - 1);
-                    let lo = if x.is_multiple_of(COARSE) && x > 0 { x / COARSE - 1 } else { hi };
+                    let lo = if x.is_multiple_of(COARSE) && x > 0 {
+                        x / COARSE - 1
+                    } else {
+                        hi
+                    };
                     lo..=hi
                 };
                 for bk in blocks(k, nc[2]) {

@@ -1,13 +1,58 @@
 //! The initial state of a [`FullKnee`]: the tibia brought onto the insert
 //! under the femoral lowest points and the patella placed along the groove
-//! where its tendon is just taut, before the first equilibrium solve.
+//! where its tendon is just taut, then the first equilibrium found by
+//! continuation in flexion and in quadriceps tension.
 
 use super::grood_suntay as gs;
-use super::model::{FullKnee, dof_target_value};
+use super::model::{Eval, FullKnee, INIT_FLEXION_DEG, INIT_TENSION_N, dof_target_value};
 use crate::knee::{DofTarget, VivoTargets, dof};
 use nalgebra::{Rotation3, Vector3};
 
 impl FullKnee {
+    /// The first equilibrium at `targets` and `tension` (already floored at
+    /// the seating tension): solved at 30° flexion (patella engaged; the
+    /// extended knee alone is near-degenerate, straps almost collinear) and
+    /// at least `INIT_TENSION_N`, continued in 0.25° flexion steps with a
+    /// secant predictor to the requested flexion, then in tension steps of
+    /// ×0.8 down to the requested tension.
+    pub(super) fn initial_solve(&mut self, targets: &VivoTargets, tension: f64) -> Eval {
+        let iters = 10 * self.p.max_iterations;
+        let flex = targets.flexion_deg().unwrap_or(0.0);
+        let start = flex.max(INIT_FLEXION_DEG);
+        let mut t0 = *targets;
+        t0.dofs[dof::FLEXION] = DofTarget::Displacement(start);
+        self.initial_guess(&t0);
+        self.refresh_active(true);
+        let high = tension.max(INIT_TENSION_N);
+        self.solve(&t0, high, 6 * iters);
+        let mut f = start;
+        let mut prev: Option<([f64; 6], Rotation3<f64>, Vector3<f64>)> = None;
+        while f > flex {
+            let step = (f - flex).min(0.25);
+            f -= step;
+            t0.dofs[dof::FLEXION] = DofTarget::Displacement(f);
+            let here = (self.q, self.pat_r, self.pat_t);
+            if let Some((q0, r0, p0)) = prev {
+                for (q, (a, b)) in self.q.iter_mut().zip(here.0.iter().zip(&q0)) {
+                    *q = a + (a - b);
+                }
+                self.pat_t = here.2 + (here.2 - p0);
+                self.pat_r = Rotation3::new(gs::small_rotvec(&(here.1 * r0.inverse()))) * here.1;
+            }
+            prev = Some(here);
+            self.refresh_active(true);
+            self.solve(&t0, high, iters);
+        }
+        let mut t = high;
+        while t > tension {
+            t = (t * 0.8).max(tension);
+            self.refresh_active(true);
+            self.solve(targets, t, iters);
+        }
+        self.refresh_active(true);
+        self.solve(targets, tension, iters)
+    }
+
     pub(super) fn initial_guess(&mut self, targets: &VivoTargets) {
         let theta = targets.flexion_deg().unwrap_or(0.0).to_radians();
         self.q = [theta, 0.0, 0.0, 0.0, 0.0, 0.0];

@@ -10,7 +10,7 @@ use super::geometry::{GeometryError, KneeGeometry};
 use super::grood_suntay as gs;
 use super::params::FullKneeParams;
 use super::straps::QuadPath;
-use crate::knee::{DofTarget, KneeModel, KneeOutputs, VivoTargets, dof};
+use crate::knee::{DofTarget, KneeModel, KneeOutputs, VivoTargets};
 use nalgebra::{Isometry3, Rotation3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3};
 use std::sync::Arc;
 
@@ -35,11 +35,17 @@ pub(super) const STRAP_W: f64 = 0.002;
 /// Flexion from which the initial solve is continued to the requested one
 /// (degrees).
 pub(super) const INIT_FLEXION_DEG: f64 = 30.0;
-/// Quadriceps tension under which the initial state is found (N): a slack
+/// Quadriceps tension the initial state is found at before the tension is
+/// continued down to the requested one (N): at the rig's smallest loads
+/// (100 N) the first solve converges from the geometric guess with any
+/// boundary conditions, at the seating tension alone it may not (I-E free).
+pub(super) const INIT_TENSION_N: f64 = 100.0;
+/// Smallest quadriceps tension the equilibrium is solved at (N): a slack
 /// strap leaves the patella's position undetermined (no load holds it
-/// anywhere out of contact), so the start state is the limit of the loaded
-/// equilibrium, seated in the groove with the patellar tendon just taut,
-/// before the requested tension (often zero) is applied.
+/// anywhere out of contact, and Newton wanders or diverges), so below this
+/// tension the patella is held in its seat — the loaded equilibrium's
+/// limit, in the groove with the patellar tendon just taut — and forces are
+/// those of this tension (the rig's loads start at 100 N or more).
 pub(super) const SEAT_TENSION_N: f64 = 10.0;
 /// Distance a vertex may move from where its local contact model was built
 /// before the model is rebuilt (mm).
@@ -433,10 +439,14 @@ impl KneeModel for FullKnee {
 
     fn step(&mut self, targets: &VivoTargets, quad_tension_n: f64, dt_s: f64) -> KneeOutputs {
         let dt = if dt_s.is_finite() && dt_s > 0.0 { dt_s } else { 0.0 };
+        // Below the seating tension the patella stays in its seat (see
+        // `SEAT_TENSION_N`): the equilibrium is solved at the seating
+        // tension, so a slack or barely taut strap leaves the state (and the
+        // strap path the rig sees) where the loaded knee has it.
         let tension = if quad_tension_n.is_finite() {
-            quad_tension_n.max(0.0)
+            quad_tension_n.max(SEAT_TENSION_N)
         } else {
-            0.0
+            SEAT_TENSION_N
         };
         self.time += dt;
         self.update_vivo(targets, dt);
@@ -445,35 +455,7 @@ impl KneeModel for FullKnee {
             // Continuation from a flexion where the patella is engaged in
             // the groove down (or up) to the requested one: the extended
             // knee alone is near-degenerate (straps almost collinear).
-            let flex = targets.flexion_deg().unwrap_or(0.0);
-            let start = flex.max(INIT_FLEXION_DEG);
-            let mut t0 = *targets;
-            t0.dofs[dof::FLEXION] = DofTarget::Displacement(start);
-            self.initial_guess(&t0);
-            self.refresh_active(true);
-            let seat = tension.max(SEAT_TENSION_N);
-            self.solve(&t0, seat, 60 * self.p.max_iterations);
-            let mut f = start;
-            let mut prev: Option<([f64; 6], Rotation3<f64>, Vector3<f64>)> = None;
-            while f > flex {
-                let step = (f - flex).min(0.25);
-                f -= step;
-                t0.dofs[dof::FLEXION] = DofTarget::Displacement(f);
-                // secant predictor along the continuation path
-                let here = (self.q, self.pat_r, self.pat_t);
-                if let Some((q0, r0, p0)) = prev {
-                    for (q, (a, b)) in self.q.iter_mut().zip(here.0.iter().zip(&q0)) {
-                        *q = a + (a - b);
-                    }
-                    self.pat_t = here.2 + (here.2 - p0);
-                    self.pat_r = Rotation3::new(gs::small_rotvec(&(here.1 * r0.inverse()))) * here.1;
-                }
-                prev = Some(here);
-                self.refresh_active(true);
-                self.solve(&t0, seat, 10 * self.p.max_iterations);
-            }
-            self.refresh_active(true);
-            let ev2 = self.solve(targets, tension, 10 * self.p.max_iterations);
+            let ev2 = self.initial_solve(targets, tension);
             let y = self.outputs_of(&ev2, tension);
             self.snaps = [(self.time - period, y), (self.time, y)];
             self.write_outputs(&y);
