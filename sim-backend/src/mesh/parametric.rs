@@ -82,7 +82,7 @@ impl Default for FemurDims {
             alpha_distal_mid_deg: 8.0,
             alpha_mid_posterior_deg: 74.0,
             alpha_start_deg: -30.0,
-            alpha_end_deg: 125.0,
+            alpha_end_deg: 140.0,
             condyle_ml: 22.0,
             r_coronal: 25.0,
             coronal_half_angle_deg: 28.0,
