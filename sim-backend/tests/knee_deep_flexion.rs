@@ -1,8 +1,10 @@
 //! The deep knee bend to 120° of the sensitivity study (`--max-flexion
 //! 120`): every equilibrium solve past 80° is checked, and the quadriceps
-//! strap must wrap the trochlea in deep flexion, for the neutral set and
-//! for the quadriceps sagittal angle at +2 SD (the case that lost the T-F
-//! contact when the condylar surface ended at 125°).
+//! strap must wrap the trochlea in deep flexion, for the neutral set, for
+//! the quadriceps sagittal angle at +2 SD (the case that lost the T-F
+//! contact when the condylar surface ended at 125°) and for the patellar
+//! tendon at −2 SD (50 mm: the patella ran off the end of a 100° trochlear
+//! arc).
 
 use sim_backend::knee::full::{FullKnee, FullKneeParams, KneeGeometry};
 use sim_backend::knee::{KneeModel, VivoTargets};
@@ -61,7 +63,12 @@ fn dkb_to_120_degrees_converges_and_wraps() {
     dkb_to_120(p.clone(), geo.clone(), "neutral");
     let steep = FullKneeParams {
         quad_sagittal_deg: p.quad_sagittal_deg + 5.0,
+        ..p.clone()
+    };
+    dkb_to_120(steep, geo.clone(), "quadriceps sagittal +2 SD");
+    let short = FullKneeParams {
+        patellar_tendon_mm: p.patellar_tendon_mm - 10.0,
         ..p
     };
-    dkb_to_120(steep, geo, "quadriceps sagittal +2 SD");
+    dkb_to_120(short, geo, "patellar tendon −2 SD");
 }

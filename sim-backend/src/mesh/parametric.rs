@@ -91,7 +91,7 @@ impl Default for FemurDims {
             groove_arc_top: 5.0,
             groove_top: 30.0,
             anterior_extension: 30.0,
-            groove_arc_deg: 100.0,
+            groove_arc_deg: 130.0,
             groove_depth: 5.3,
             sulcus_angle_deg: 148.0,
             groove_rounding: 5.0,
