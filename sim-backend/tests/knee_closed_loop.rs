@@ -97,10 +97,10 @@ fn force_tracks_through_the_start_of_a_dkb() {
 
 /// Isolated loading's boundary conditions at 60° (I-E, varus, M-L, A-P at
 /// zero load): the ramp from a slack strap is smooth. When the start state
-/// was solved at the requested (zero) tension the patella wandered 3 mm and
-/// jumped back once the strap pulled: a 0.23 mm step of the strap path,
-/// ≈ 60 N in one tick through the strap chain (the daemon's supervisor
-/// faulted on the force rate).
+/// was solved at the requested (zero) tension the patella snapped back to
+/// its loaded seat once the strap pulled: a 0.28 mm step of the strap path,
+/// ≈ 70 N in one tick through the strap chain, beyond the supervisor's
+/// force-rate limit.
 #[test]
 fn force_ramps_smoothly_in_isolated_loading_at_60_degrees() {
     let r = run(VivoProgram::hold(60.0, 0.05, 1), 300.0, 3.0, 1.5);
