@@ -115,6 +115,38 @@ fn sdf_matches_the_analytic_sphere_distance() {
     assert_eq!(sdf.distance(&Vector3::new(100.0, 0.0, 0.0)), 2.0);
 }
 
+/// The per-block lower bound the active-set scans reject vertices with
+/// never exceeds the field (else a vertex in contact could be skipped), and
+/// is tight enough to reject points beyond the band.
+#[test]
+fn sdf_block_lower_bound_never_exceeds_the_field() {
+    let m = sphere(20.0, Vector3::zeros(), 60);
+    let sdf = SignedDistanceField::from_mesh(&m, 0.5, 2.0).expect("sdf");
+    let (mut rejected, mut far) = (0, 0);
+    for k in 0..5000 {
+        let f = k as f64;
+        let p = Vector3::new(
+            23.0 * (f * 0.377).sin(),
+            23.0 * (f * 0.711).cos(),
+            23.0 * (f * 0.131).sin(),
+        );
+        let (lb, d) = (sdf.lower_bound(&p), sdf.distance(&p));
+        assert!(lb <= d + 1e-6, "lower bound {lb} above the field {d} at {p:?}");
+        if d >= 1.5 {
+            far += 1;
+            if lb >= 1.5 {
+                rejected += 1;
+            }
+        }
+    }
+    assert!(far > 500, "enough far points: {far}");
+    assert!(
+        rejected * 2 > far,
+        "the bound rejects most far points: {rejected} of {far}"
+    );
+    assert_eq!(sdf.lower_bound(&Vector3::new(100.0, 0.0, 0.0)), 2.0);
+}
+
 #[test]
 fn parametric_implant_set_is_sane() {
     let d = ImplantDims::default();
