@@ -82,7 +82,7 @@ impl Default for FemurDims {
             alpha_distal_mid_deg: 8.0,
             alpha_mid_posterior_deg: 74.0,
             alpha_start_deg: -30.0,
-            alpha_end_deg: 125.0,
+            alpha_end_deg: 140.0,
             condyle_ml: 22.0,
             r_coronal: 25.0,
             coronal_half_angle_deg: 28.0,
@@ -91,7 +91,7 @@ impl Default for FemurDims {
             groove_arc_top: 5.0,
             groove_top: 30.0,
             anterior_extension: 30.0,
-            groove_arc_deg: 100.0,
+            groove_arc_deg: 130.0,
             groove_depth: 5.3,
             sulcus_angle_deg: 148.0,
             groove_rounding: 5.0,
@@ -146,7 +146,7 @@ impl Default for PatellaDims {
         PatellaDims {
             r_dome: 19.0,
             dome_height: 9.4,
-            medialisation: 1.0,
+            medialisation: 0.0,
         }
     }
 }

@@ -10,7 +10,7 @@ use super::geometry::{GeometryError, KneeGeometry};
 use super::grood_suntay as gs;
 use super::params::FullKneeParams;
 use super::straps::QuadPath;
-use crate::knee::{DofTarget, KneeModel, KneeOutputs, VivoTargets, dof};
+use crate::knee::{DofTarget, KneeModel, KneeOutputs, VivoTargets};
 use nalgebra::{Isometry3, Rotation3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3};
 use std::sync::Arc;
 
@@ -35,6 +35,18 @@ pub(super) const STRAP_W: f64 = 0.002;
 /// Flexion from which the initial solve is continued to the requested one
 /// (degrees).
 pub(super) const INIT_FLEXION_DEG: f64 = 30.0;
+/// Quadriceps tension the initial state is found at before the tension is
+/// continued down to the requested one (N): at the rig's smallest loads
+/// (100 N) the first solve converges from the geometric guess with any
+/// boundary conditions, at the seating tension alone it may not (I-E free).
+pub(super) const INIT_TENSION_N: f64 = 100.0;
+/// Smallest quadriceps tension the equilibrium is solved at (N): a slack
+/// strap leaves the patella's position undetermined (no load holds it
+/// anywhere out of contact, and Newton wanders or diverges), so below this
+/// tension the patella is held in its seat — the loaded equilibrium's
+/// limit, in the groove with the patellar tendon just taut — and forces are
+/// those of this tension (the rig's loads start at 100 N or more).
+pub(super) const SEAT_TENSION_N: f64 = 10.0;
 /// Distance a vertex may move from where its local contact model was built
 /// before the model is rebuilt (mm).
 pub(super) const REBUILD_MM: f64 = 0.25;
@@ -129,8 +141,15 @@ pub struct FullKnee {
     pub(super) cand_pose: ([f64; 6], Vector3<f64>, Rotation3<f64>),
     pub(super) planes_tf: contact::LocalModels,
     pub(super) planes_pf: contact::LocalModels,
-    pub(super) scratch: Vec<u32>,
+    /// Vertex → model slot maps of the insert and the button (all
+    /// `u32::MAX` between updates).
+    pub(super) scratch: [Vec<u32>; 2],
     pub(super) refresh_pose: ([f64; 6], Vector3<f64>, Rotation3<f64>),
+    /// Motion bound accumulated over the picks since the last candidate scan (mm).
+    pub(super) pick_odometer: f64,
+    /// Per candidate (insert, button): odometer reading from which it must be
+    /// checked again.
+    pub(super) cand_next: [Vec<f64>; 2],
     pub(super) snaps: [(f64, [f64; NY]); 2],
     pub(super) jac: Mat12,
     pub(super) counters: std::cell::Cell<[u64; 4]>,
@@ -227,8 +246,10 @@ impl FullKnee {
             cand_pose: ([f64::NAN; 6], Vector3::zeros(), Rotation3::identity()),
             planes_tf: contact::LocalModels::default(),
             planes_pf: contact::LocalModels::default(),
-            scratch: Vec::new(),
+            scratch: [Vec::new(), Vec::new()],
             refresh_pose: ([f64::NAN; 6], Vector3::zeros(), Rotation3::identity()),
+            pick_odometer: 0.0,
+            cand_next: [Vec::new(), Vec::new()],
             snaps: [(0.0, [0.0; NY]); 2],
             jac: Mat12::zeros(),
             counters: std::cell::Cell::new([0; 4]),
@@ -418,10 +439,14 @@ impl KneeModel for FullKnee {
 
     fn step(&mut self, targets: &VivoTargets, quad_tension_n: f64, dt_s: f64) -> KneeOutputs {
         let dt = if dt_s.is_finite() && dt_s > 0.0 { dt_s } else { 0.0 };
+        // Below the seating tension the patella stays in its seat (see
+        // `SEAT_TENSION_N`): the equilibrium is solved at the seating
+        // tension, so a slack or barely taut strap leaves the state (and the
+        // strap path the rig sees) where the loaded knee has it.
         let tension = if quad_tension_n.is_finite() {
-            quad_tension_n.max(0.0)
+            quad_tension_n.max(SEAT_TENSION_N)
         } else {
-            0.0
+            SEAT_TENSION_N
         };
         self.time += dt;
         self.update_vivo(targets, dt);
@@ -430,34 +455,7 @@ impl KneeModel for FullKnee {
             // Continuation from a flexion where the patella is engaged in
             // the groove down (or up) to the requested one: the extended
             // knee alone is near-degenerate (straps almost collinear).
-            let flex = targets.flexion_deg().unwrap_or(0.0);
-            let start = flex.max(INIT_FLEXION_DEG);
-            let mut t0 = *targets;
-            t0.dofs[dof::FLEXION] = DofTarget::Displacement(start);
-            self.initial_guess(&t0);
-            self.refresh_active(true);
-            self.solve(&t0, tension, 60 * self.p.max_iterations);
-            let mut f = start;
-            let mut prev: Option<([f64; 6], Rotation3<f64>, Vector3<f64>)> = None;
-            while f > flex {
-                let step = (f - flex).min(0.25);
-                f -= step;
-                t0.dofs[dof::FLEXION] = DofTarget::Displacement(f);
-                // secant predictor along the continuation path
-                let here = (self.q, self.pat_r, self.pat_t);
-                if let Some((q0, r0, p0)) = prev {
-                    for (q, (a, b)) in self.q.iter_mut().zip(here.0.iter().zip(&q0)) {
-                        *q = a + (a - b);
-                    }
-                    self.pat_t = here.2 + (here.2 - p0);
-                    self.pat_r = Rotation3::new(gs::small_rotvec(&(here.1 * r0.inverse()))) * here.1;
-                }
-                prev = Some(here);
-                self.refresh_active(true);
-                self.solve(&t0, tension, 10 * self.p.max_iterations);
-            }
-            self.refresh_active(true);
-            let ev2 = self.solve(targets, tension, 10 * self.p.max_iterations);
+            let ev2 = self.initial_solve(targets, tension);
             let y = self.outputs_of(&ev2, tension);
             self.snaps = [(self.time - period, y), (self.time, y)];
             self.write_outputs(&y);
@@ -471,7 +469,17 @@ impl KneeModel for FullKnee {
             if self.details.converged {
                 self.predict();
             }
-            let ev = self.solve(targets, tension, self.p.max_iterations);
+            let mut ev = self.solve(targets, tension, self.p.max_iterations);
+            if !self.details.converged {
+                // Retry once from fresh contact sets and local models: a
+                // vertex entering contact outside the active band, or a
+                // model built far from where the contact now sits, makes
+                // the residual jump under Newton's feet.
+                self.refresh_active(true);
+                self.planes_tf = contact::LocalModels::default();
+                self.planes_pf = contact::LocalModels::default();
+                ev = self.solve(targets, tension, 4 * self.p.max_iterations);
+            }
             self.record_solved();
             let y = self.outputs_of(&ev, tension);
             self.snaps = [self.snaps[1], (self.time, y)];
