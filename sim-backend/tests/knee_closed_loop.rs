@@ -56,6 +56,7 @@ fn run(program: VivoProgram, target_n: f64, seconds: f64, from_s: f64) -> Tracki
             seq: k as u32,
             t_us,
             velocity_mm_s: v as f32,
+            torque_nm: 0.0,
         });
         let path = rig.truth().knee.quad_path_mm;
         max_step = max_step.max((path - last_path).abs());
