@@ -30,8 +30,10 @@ def pct(sorted_us, q):
 
 def summary(samples):
     s = sorted(samples)
+    late = {f"over_{t}us": sum(1 for x in s if x > t) / len(s) if s else 0.0 for t in (100, 1000)}
     return {
         "n": len(s),
+        **late,
         "p50_us": pct(s, 0.5),
         "p99_us": pct(s, 0.99),
         "p999_us": pct(s, 0.999),
