@@ -5,7 +5,7 @@
 #![no_main]
 
 use firmware_protocol::can::{self, CanFrame};
-use firmware_protocol::pdo::{DaqPdo, DriveRpdo1, DriveTpdo1, DriveTpdo2};
+use firmware_protocol::pdo::{DaqPdo, DriveRpdo1, DriveRpdo1Torque, DriveTpdo1, DriveTpdo2};
 use libfuzzer_sys::fuzz_target;
 
 /// Same id, kind and data bytes (bytes past `len` of a hand-built frame
@@ -45,6 +45,9 @@ fuzz_target!(|data: &[u8]| {
         );
     }
     if let Ok((node, p)) = DriveRpdo1::decode(&f) {
+        same_frame(&p.encode(node).unwrap(), &f);
+    }
+    if let Ok((node, p)) = DriveRpdo1Torque::decode(&f) {
         same_frame(&p.encode(node).unwrap(), &f);
     }
     if let Ok((node, p)) = DriveTpdo1::decode(&f) {
