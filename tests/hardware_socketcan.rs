@@ -10,16 +10,22 @@ use kneerig::hardware::can::CanBus;
 use kneerig::hardware::can::socketcan::{SocketCan, is_unavailable};
 use std::time::Duration;
 
-#[test]
-fn socketcan_round_trip_or_skip() {
+/// The interface to test on, or `None` (said) where the kernel has no
+/// AF_CAN.
+fn can_interface() -> Option<String> {
     if let Err(e) = SocketCan::probe() {
         if is_unavailable(&e) {
             println!("SKIPPED: no SocketCAN here: creating an AF_CAN socket failed: {e} (this kernel has no AF_CAN)");
-            return;
+            return None;
         }
         panic!("AF_CAN socket failed unexpectedly: {e}");
     }
-    let iface = std::env::var("KNEERIG_CAN_IF").unwrap_or_else(|_| "vcan0".into());
+    Some(std::env::var("KNEERIG_CAN_IF").unwrap_or_else(|_| "vcan0".into()))
+}
+
+#[test]
+fn socketcan_round_trip_or_skip() {
+    let Some(iface) = can_interface() else { return };
     let (a, b) = match (SocketCan::open(&iface), SocketCan::open(&iface)) {
         (Ok(a), Ok(b)) => (a, b),
         (Err(e), _) | (_, Err(e)) => {
@@ -39,14 +45,7 @@ fn socketcan_round_trip_or_skip() {
 fn socketcan_bit_rate_is_checked_or_skip() {
     use kneerig::hardware::can::bitrate;
     use kneerig::hardware::canopen::BringUpAction;
-    if let Err(e) = SocketCan::probe() {
-        if is_unavailable(&e) {
-            println!("SKIPPED: no SocketCAN here: creating an AF_CAN socket failed: {e} (this kernel has no AF_CAN)");
-            return;
-        }
-        panic!("AF_CAN socket failed unexpectedly: {e}");
-    }
-    let iface = std::env::var("KNEERIG_CAN_IF").unwrap_or_else(|_| "vcan0".into());
+    let Some(iface) = can_interface() else { return };
     // Read only (set_bitrate = false): a vcan has no bit timing, a real
     // interface must already be at 1 Mbit/s, else the error names both.
     match bitrate::ensure(&iface, 1_000_000, false) {

@@ -113,6 +113,20 @@ struct Rx {
 }
 
 impl Rx {
+    /// A fresh receiver for `kind`, counting into `counters`.
+    fn new(kind: LinkKind, counters: Arc<SerialCounters>, cal: CalibrationSection) -> Self {
+        Rx {
+            kind,
+            decoder: FrameDecoder::new(),
+            frames: SeqTracker::frames(),
+            samples: SeqTracker::samples(),
+            counters,
+            cal,
+            buf: [0; 4096],
+            last_fault_ns: 0,
+        }
+    }
+
     /// One read of the port; every outcome goes to `on`.
     fn pump(&mut self, port: &mut dyn Read, on: &mut dyn FnMut(&mut Rx, u16, Message)) -> std::io::Result<usize> {
         let n = match port.read(&mut self.buf) {
@@ -261,16 +275,7 @@ impl SerialLink {
                 HardwareError::Serial(format!("{} at {}: cannot open: {e}", kind.name(), cfg.port.display()))
             })?;
         let counters = Arc::new(SerialCounters::default());
-        let mut rx = Rx {
-            kind,
-            decoder: FrameDecoder::new(),
-            frames: SeqTracker::frames(),
-            samples: SeqTracker::samples(),
-            counters: counters.clone(),
-            cal,
-            buf: [0; 4096],
-            last_fault_ns: 0,
-        };
+        let mut rx = Rx::new(kind, counters.clone(), cal);
         let mut tx_seq = 0u16;
         let timeout = Duration::from_millis(cfg.timeout_ms);
         port.write_all(&[0]).map_err(io("write"))?;
@@ -366,16 +371,7 @@ impl SerialLink {
         sock.set_read_timeout(Some(Duration::from_millis(50)))
             .map_err(|e| HardwareError::Serial(format!("{} on UDP {bind}: {e}", kind.name())))?;
         let counters = Arc::new(SerialCounters::default());
-        let rx = Rx {
-            kind,
-            decoder: FrameDecoder::new(),
-            frames: SeqTracker::frames(),
-            samples: SeqTracker::samples(),
-            counters: counters.clone(),
-            cal,
-            buf: [0; 4096],
-            last_fault_ns: 0,
-        };
+        let rx = Rx::new(kind, counters.clone(), cal);
         let local = sock.local_addr().ok();
         tracing::info!(link = kind.name(), udp = ?local, "UDP link open");
         let (q_rx, stop, thread) = spawn_reader(rx, Box::new(UdpRead(sock)), cfg.queue_capacity)?;

@@ -109,8 +109,19 @@ pub fn spawn_daemon(
     s: &Setup,
     data_dir: &Path,
 ) -> (Proc, std::thread::JoinHandle<String>, std::thread::JoinHandle<String>) {
+    spawn_daemon_with(s, data_dir, &[])
+}
+
+/// [`spawn_daemon`] with extra `kneerig run` arguments.
+fn spawn_daemon_with(
+    s: &Setup,
+    data_dir: &Path,
+    extra: &[&str],
+) -> (Proc, std::thread::JoinHandle<String>, std::thread::JoinHandle<String>) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_kneerig"))
-        .args(["run", "--json", "--config"])
+        .args(["run", "--json"])
+        .args(extra)
+        .arg("--config")
         .arg(&s.config)
         .arg("--data-dir")
         .arg(data_dir)
@@ -158,18 +169,7 @@ pub struct Run {
 /// then SIGTERM it (a run ended by an error exits by itself) and collect the
 /// summary.
 pub fn run_daemon(s: &Setup, data_dir: &Path) -> Run {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_kneerig"))
-        .args(["run", "--json", "--config"])
-        .arg(&s.config)
-        .arg("--data-dir")
-        .arg(data_dir)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("daemon starts");
-    let out_t = drain(child.stdout.take().unwrap());
-    let err_t = drain(child.stderr.take().unwrap());
-    let mut p = Proc(Some(child));
+    let (mut p, out_t, err_t) = spawn_daemon(s, data_dir);
     let url = format!("http://127.0.0.1:{}/api/v1/status", s.http);
     let deadline = Instant::now() + Duration::from_secs(240);
     let mut statuses: Vec<Value> = Vec::new();
@@ -224,18 +224,7 @@ pub fn run_daemon(s: &Setup, data_dir: &Path) -> Run {
 /// Run the daemon on the lockstep clock (`hardware.lockstep`): it runs the
 /// profile to its end as fast as the emulator answers and exits.
 pub fn run_daemon_lockstep(s: &Setup, data_dir: &Path) -> Run {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_kneerig"))
-        .args(["run", "--json", "--clock", "lockstep", "--config"])
-        .arg(&s.config)
-        .arg("--data-dir")
-        .arg(data_dir)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("daemon starts");
-    let out_t = drain(child.stdout.take().unwrap());
-    let err_t = drain(child.stderr.take().unwrap());
-    let mut p = Proc(Some(child));
+    let (mut p, out_t, err_t) = spawn_daemon_with(s, data_dir, &["--clock", "lockstep"]);
     let deadline = Instant::now() + Duration::from_secs(400);
     while p.0.as_mut().unwrap().try_wait().unwrap().is_none() {
         assert!(Instant::now() < deadline, "the lockstep run did not end in time");
