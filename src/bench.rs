@@ -94,6 +94,7 @@ pub fn bench_loop(args: &crate::cli::BenchLoopArgs) -> Result<LoopBench, DaemonE
         ),
         output: Default::default(),
         stay_after_fault: true,
+        script: Vec::new(),
     };
     let (status_in, _status_out) = triple_buffer::triple_buffer(&LoopStatus::default());
     let (_tx, rx) = crossbeam_channel::bounded::<LoopCommand>(1);

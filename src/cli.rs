@@ -99,6 +99,16 @@ pub struct RunArgs {
     /// (repeatable; `kneerig faults` lists the kinds).
     #[arg(long, value_name = "KIND@SECONDS", value_parser = sim_backend::FaultSpec::parse)]
     pub inject: Vec<sim_backend::FaultSpec>,
+    /// Lockstep runs: try a fault reset at this rig time (s), as `POST
+    /// /api/v1/faults/reset` would (repeatable). Refused while a cause
+    /// persists; the summary's `resets` says how each went.
+    #[arg(long, value_name = "SECONDS", value_parser = rig_time)]
+    pub reset_at: Vec<f64>,
+    /// Lockstep runs: tare the quadriceps cell at this rig time (s), as
+    /// `POST /api/v1/quad/tare` would (repeatable; refused while the drive
+    /// is enabled).
+    #[arg(long, value_name = "SECONDS", value_parser = rig_time)]
+    pub tare_at: Vec<f64>,
     /// SCHED_FIFO priority of the loop thread (1–99, 0 = normal), overriding
     /// `loop.priority`.
     #[arg(long)]
@@ -345,4 +355,17 @@ pub struct BenchLoopArgs {
     /// Print the results as one JSON object.
     #[arg(long)]
     pub json: bool,
+}
+
+/// A rig time on the command line (s): a finite number ≥ 0.
+fn rig_time(text: &str) -> Result<f64, String> {
+    let v: f64 = text
+        .trim()
+        .parse()
+        .map_err(|e| format!("{text:?} is not a number of seconds: {e}"))?;
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("{text:?}: a rig time must be a finite number of seconds ≥ 0"))
+    }
 }

@@ -8,7 +8,7 @@ use crate::backend::RigBackend;
 use crate::backend::sim::SimBackend;
 use crate::config::{BackendKind, ClockMode, ConfigError, ControlMode, LoadedConfig};
 use crate::control::phase::PhaseTracker;
-use crate::control::runner::{self, LoopIo, LoopReport, LoopSetup};
+use crate::control::runner::{self, LoopCommand, LoopIo, LoopReport, LoopSetup, ScriptedCommand};
 use crate::control::sequencer::Sequencer;
 use crate::profile::LoadedProfile;
 use crate::recorder::{self, RecordSink, Recorder, RecorderError, RecorderOptions, RecordingSummary, RunMetadata};
@@ -78,6 +78,10 @@ pub struct RunOverrides {
     /// Faults to inject into the simulated rig (`--inject`), on top of the
     /// config's `[[sim.faults]]`.
     pub inject: Vec<sim_backend::FaultSpec>,
+    /// Lockstep runs: fault resets tried at these rig times (s).
+    pub reset_at_s: Vec<f64>,
+    /// Lockstep runs: quadriceps tares at these rig times (s).
+    pub tare_at_s: Vec<f64>,
     /// SCHED_FIFO priority of the loop thread, overriding `loop.priority`.
     pub priority: Option<i32>,
     /// CPU of the loop thread, overriding `loop.cpu`.
@@ -148,6 +152,65 @@ pub fn fault_summaries(report: &LoopReport) -> Vec<FaultSummary> {
     out
 }
 
+/// A scripted command of a lockstep run and how it went (`--reset-at`,
+/// `--tare-at`).
+#[derive(Debug, Clone, Serialize)]
+pub struct ScriptSummary {
+    /// Rig time (s).
+    pub at_s: f64,
+    /// `reset` or `tare`.
+    pub command: &'static str,
+    /// `accepted`, `refused` or `nothing_to_reset`.
+    pub outcome: &'static str,
+    /// Why it was refused: the persisting cause, or `drive_enabled`.
+    pub cause: Option<&'static str>,
+}
+
+/// The scripted commands of `report`.
+pub fn script_summaries(report: &LoopReport) -> Vec<ScriptSummary> {
+    use crate::control::runner::ScriptOutcome;
+    report
+        .script
+        .iter()
+        .map(|r| {
+            let (outcome, cause) = match r.outcome {
+                ScriptOutcome::Accepted => ("accepted", None),
+                ScriptOutcome::Refused(c) => ("refused", Some(c)),
+                ScriptOutcome::NothingToDo => ("nothing_to_reset", None),
+            };
+            ScriptSummary {
+                at_s: r.t_us as f64 * 1e-6,
+                command: match r.command {
+                    LoopCommand::ResetFaults => "reset",
+                    LoopCommand::TareQuad => "tare",
+                    _ => "other",
+                },
+                outcome,
+                cause,
+            }
+        })
+        .collect()
+}
+
+/// The scripted commands of a lockstep run, in time order.
+fn script(o: &RunOverrides) -> Vec<ScriptedCommand> {
+    let us = |s: f64| (s * 1e6).round() as u64;
+    let mut v: Vec<ScriptedCommand> = o
+        .reset_at_s
+        .iter()
+        .map(|&s| ScriptedCommand {
+            at_us: us(s),
+            command: LoopCommand::ResetFaults,
+        })
+        .chain(o.tare_at_s.iter().map(|&s| ScriptedCommand {
+            at_us: us(s),
+            command: LoopCommand::TareQuad,
+        }))
+        .collect();
+    v.sort_by_key(|c| c.at_us);
+    v
+}
+
 /// The summary of a run (the `--json` output).
 #[derive(Debug, Clone, Serialize)]
 pub struct RunSummary {
@@ -193,6 +256,9 @@ pub struct RunSummary {
     pub supervisor_state: &'static str,
     /// Every fault of the run: injected, detected, reacted to.
     pub faults: Vec<FaultSummary>,
+    /// Scripted resets and tares (lockstep `--reset-at`, `--tare-at`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub resets: Vec<ScriptSummary>,
 }
 
 /// A backend per the config, with `inject` added to the simulated rig's
@@ -449,6 +515,7 @@ pub fn prepare(
             .with_force_estimate(force_estimator(c)),
         output: loop_output(c),
         stay_after_fault: false,
+        script: script(overrides),
     };
     let info = Arc::new(StaticStatus {
         backend: info.name,
@@ -511,6 +578,7 @@ pub fn summarize(
         link: report.link,
         supervisor_state: report.supervisor_state.name(),
         faults: fault_summaries(report),
+        resets: script_summaries(report),
     })
 }
 
@@ -547,6 +615,13 @@ pub fn run(mut cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSummary,
             let stop = signal_flag()?;
             let prepared = prepare(&cfg, &profiles[0], &overrides)?;
             run_to_end(prepared, stop)
+        }
+        ClockMode::Paced if !(overrides.reset_at_s.is_empty() && overrides.tare_at_s.is_empty()) => {
+            Err(DaemonError::Unsupported(
+                "--reset-at and --tare-at script a lockstep run (--clock lockstep); on the paced daemon use \
+                 POST /api/v1/faults/reset and POST /api/v1/quad/tare"
+                    .to_string(),
+            ))
         }
         ClockMode::Paced => crate::serve::serve_daemon(cfg, overrides),
     }

@@ -67,6 +67,7 @@ pub fn router(state: ApiState) -> Router {
         .route("/api/v1/tune", post(post_tune))
         .route("/api/v1/faults/reset", post(faults_reset))
         .route("/api/v1/faults/inject", post(faults_inject))
+        .route("/api/v1/quad/tare", post(quad_tare))
         .route_layer(middleware::from_fn_with_state(state.clone(), require_token));
     Router::new()
         .route("/api/v1/status", get(get_status))
@@ -260,7 +261,8 @@ fn run_error(e: RunError) -> Response {
         | RunError::NoRun
         | RunError::FaultLatched(_)
         | RunError::FaultPersists { .. }
-        | RunError::NotSim(_) => StatusCode::CONFLICT,
+        | RunError::NotSim(_)
+        | RunError::DriveEnabled => StatusCode::CONFLICT,
         RunError::UnknownProfile { .. } => StatusCode::NOT_FOUND,
         RunError::Daemon(_) => StatusCode::INTERNAL_SERVER_ERROR,
     };
@@ -394,6 +396,15 @@ async fn faults_reset(State(s): State<ApiState>) -> Response {
     let mgr = s.mgr.clone();
     match blocking("reset", move || mgr.faults_reset()).await {
         Ok(Ok(had)) => axum::Json(json!({"reset": had})).into_response(),
+        Ok(Err(e)) => run_error(e),
+        Err(resp) => resp,
+    }
+}
+
+async fn quad_tare(State(s): State<ApiState>) -> Response {
+    let mgr = s.mgr.clone();
+    match blocking("tare", move || mgr.quad_tare()).await {
+        Ok(Ok(run)) => axum::Json(json!({"tare": true, "run": run})).into_response(),
         Ok(Err(e)) => run_error(e),
         Err(resp) => resp,
     }

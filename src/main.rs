@@ -35,6 +35,8 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 data_dir: args.data_dir,
                 seed: args.seed,
                 inject: args.inject,
+                reset_at_s: args.reset_at,
+                tare_at_s: args.tare_at,
                 priority: args.priority,
                 cpu: args.cpu,
             };
@@ -78,9 +80,10 @@ fn real_main() -> anyhow::Result<ExitCode> {
             }
             Ok(if summary.error.is_some() {
                 ExitCode::from(1)
-            } else if summary.supervisor_state == "faulted" {
-                // The run ended on a fault: its recording and summary are
-                // complete, but a script must not take it for a clean run.
+            } else if summary.supervisor_state == "faulted" || summary.faults.iter().any(|f| f.cause != Some("estop")) {
+                // The run ended on a fault (reset or not): its recording and
+                // summary are complete, but a script must not take it for a
+                // clean run. An e-stop is the operator's own choice.
                 ExitCode::from(3)
             } else {
                 ExitCode::SUCCESS

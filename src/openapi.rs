@@ -63,6 +63,12 @@ pub const ROUTES: &[(&str, &str, bool, &str)] = &[
     ),
     (
         "post",
+        "/api/v1/quad/tare",
+        true,
+        "Tare the quadriceps cell (409 while the drive is enabled); after a quad_drift fault its cause clears once the tared cell reads a steady zero",
+    ),
+    (
+        "post",
         "/api/v1/faults/inject",
         true,
         "Inject a fault into the simulated rig (sim backend only)",
@@ -99,7 +105,10 @@ fn responses(method: &str, path: &str) -> Value {
         ("post", "/api/v1/faults/inject") => {
             json!({"200": ok_json("injected"), "400": err, "401": err, "409": err, "422": err})
         }
-        ("post", "/api/v1/runs/current/stop") | ("post", "/api/v1/estop/reset") | ("post", "/api/v1/faults/reset") => {
+        ("post", "/api/v1/runs/current/stop")
+        | ("post", "/api/v1/estop/reset")
+        | ("post", "/api/v1/faults/reset")
+        | ("post", "/api/v1/quad/tare") => {
             json!({"200": ok_json("done"), "401": err, "409": err})
         }
         ("get", "/api/v1/stream") => json!({

@@ -81,6 +81,13 @@ pub enum EventKind {
     /// One step of the hardware bring-up, before the loop started (`value`
     /// = the step's number, see `bringup`).
     BringUp,
+    /// The quadriceps cell was tared (`value` = its reading before, N).
+    QuadTare,
+    /// A tare was refused: the drive is enabled, or the backend cannot
+    /// (`value` = 1 drive enabled, 2 backend).
+    QuadTareRefused,
+    /// A fault reset was refused (`value` = the persisting cause's code).
+    ResetRefused,
 }
 
 impl EventKind {
@@ -95,6 +102,8 @@ impl EventKind {
                 | EventKind::DeviceFault
                 | EventKind::Overrun
                 | EventKind::EStop
+                | EventKind::QuadTareRefused
+                | EventKind::ResetRefused
         )
     }
 }

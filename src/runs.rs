@@ -65,6 +65,9 @@ pub enum RunError {
         /// Every cause present.
         active: Vec<&'static str>,
     },
+    /// A tare needs the drive disabled.
+    #[error("tare refused: the drive is enabled (the strap is under load); tare after a fault or a stop")]
+    DriveEnabled,
     /// Fault injection needs the simulated rig.
     #[error("fault injection needs the simulated rig (this run's backend is {0})")]
     NotSim(&'static str),
@@ -329,6 +332,20 @@ impl RunManager {
             tracing::info!("fault reset");
         }
         Ok(had)
+    }
+
+    /// Tare the quadriceps cell of the active run's rig (the drive must be
+    /// disabled: after a fault, before its reset). Unload the strap first:
+    /// a tare under load hides that load.
+    pub fn quad_tare(&self) -> Result<String, RunError> {
+        let inner = self.lock();
+        let a = inner.active.as_ref().ok_or(RunError::NoRun)?;
+        if a.view.snapshot().enabled {
+            return Err(RunError::DriveEnabled);
+        }
+        let _ = a.view.commands.try_send(LoopCommand::TareQuad);
+        tracing::warn!(run = %a.info.id, "quadriceps cell tare requested");
+        Ok(a.info.id.clone())
     }
 
     /// Inject a fault into the active run's simulated rig.

@@ -213,8 +213,8 @@ fn openapi_matches_the_server_and_the_token_guards_state_changes() {
         }
     }
     assert_eq!(
-        guarded, 7,
-        "setpoint, runs, stop, e-stop reset, tune, fault reset and fault injection need the token"
+        guarded, 8,
+        "setpoint, runs, stop, e-stop reset, tune, fault reset, quadriceps tare and fault injection need the token"
     );
     // Reads stay open; undocumented paths do not exist.
     assert_eq!(d.request("GET", "/status", None, None).0, 200);

@@ -104,6 +104,7 @@ fn missing_and_late_steps_are_detected_and_recorded() {
         ),
         output: Default::default(),
         stay_after_fault: false,
+        script: Vec::new(),
     };
     let io = LoopIo {
         sink,

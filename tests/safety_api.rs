@@ -34,6 +34,10 @@ fn fault_reset_is_guarded_refused_while_the_cause_persists_and_nothing_restarts(
     let dir = tempfile::tempdir().unwrap();
     let d = Daemon::start_path(&config(dir.path()));
     d.wait_for("the run", 60, |s| s["loop"]["ticks"].as_u64().unwrap_or(0) > 200);
+    // A tare under load would hide the load: refused while the drive is on.
+    let (code, body) = d.request("POST", "/quad/tare", None, Some(TOKEN));
+    assert_eq!(code, 409, "{body}");
+    assert!(body["error"].as_str().unwrap().contains("drive is enabled"), "{body}");
     let (code, body) = d.request(
         "POST",
         "/faults/inject",
@@ -51,6 +55,10 @@ fn fault_reset_is_guarded_refused_while_the_cause_persists_and_nothing_restarts(
 
     // Guarded like every state-changing route.
     assert_eq!(d.request("POST", "/faults/reset", None, None).0, 401);
+    assert_eq!(d.request("POST", "/quad/tare", None, None).0, 401);
+    // With the drive off a tare is taken (and recorded).
+    let (code, body) = d.request("POST", "/quad/tare", None, Some(TOKEN));
+    assert_eq!((code, &body["tare"]), (200, &serde_json::json!(true)), "{body}");
     // Refused while the drive still reports its fault (for 5 s of rig time).
     let before = d.status()["rig_time_s"].as_f64().unwrap();
     let (code, body) = d.request("POST", "/faults/reset", None, Some(TOKEN));
@@ -113,6 +121,7 @@ fn fault_reset_is_guarded_refused_while_the_cause_persists_and_nothing_restarts(
     let sup = json_of(&bytes, "/supervisor");
     let causes: Vec<&str> = sup.iter().map(|r| r["cause"].as_str().unwrap()).collect();
     assert!(causes.contains(&"drive_fault"), "{causes:?}");
+    assert!(causes.contains(&"quad_tare"), "{causes:?}");
     let refused = causes.iter().position(|c| *c == "reset_refused");
     let reset = causes.iter().position(|c| *c == "reset").expect("reset recorded");
     if let Some(r) = refused {

@@ -23,6 +23,10 @@ struct Outcome {
 }
 
 fn run_with(inject: &str) -> Outcome {
+    run_scripted(inject, &[])
+}
+
+fn run_scripted(inject: &str, script: &[String]) -> Outcome {
     let dir = tempfile::tempdir().unwrap();
     let out = kneerig()
         .arg("run")
@@ -31,6 +35,7 @@ fn run_with(inject: &str) -> Outcome {
         .args(["--clock", "lockstep", "--json", "--data-dir"])
         .arg(dir.path())
         .args(["--inject", inject])
+        .args(script)
         .output()
         .expect("kneerig runs");
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -69,8 +74,35 @@ fn deadline_s(c: FaultCause, s: &SafetySection) -> f64 {
     }
 }
 
+/// Reset attempts for a fault injected by `spec` (which lasts a while):
+/// one just before the injection ends, while the cause persists, and one
+/// after it has cleared (one-shot causes stay for `safety.event_clear_ms`;
+/// a drifting cell needs a tare and a steady zero). Returns the command
+/// line, the two times, and whether the first must be refused.
+fn reset_script(spec: &FaultSpec, cause: FaultCause, cfg: &SafetySection) -> (Vec<String>, f64, f64, bool) {
+    let end = spec.at_s + spec.duration_s.expect("the tests inject faults that end");
+    let refuse_at = end - 0.1;
+    let mut args = vec!["--reset-at".to_string(), format!("{refuse_at}")];
+    let accept_at = if cause == FaultCause::QuadDrift {
+        let tare_at = end + 0.5;
+        args.extend(["--tare-at".to_string(), format!("{tare_at}")]);
+        tare_at + cfg.tare_steady_ms * 1e-3 + 0.5
+    } else {
+        end + cfg.event_clear_ms * 1e-3 + 0.5
+    };
+    args.extend(["--reset-at".to_string(), format!("{accept_at}")]);
+    // Slack is judged only while the run pulls (a disabled drive cannot
+    // tell a broken strap from a braked, unloaded one): the next run's
+    // preload checks again, and the reset is not refused on its account.
+    let must_refuse = !matches!(spec.kind, FaultKind::StrapSlack | FaultKind::StrapBreak);
+    (args, refuse_at, accept_at, must_refuse)
+}
+
 fn check(kind: FaultKind, inject: &str, max_detect_s: Option<f64>) -> Outcome {
-    let o = run_with(inject);
+    let spec = FaultSpec::parse(inject).unwrap();
+    let cfg0 = SafetySection::default();
+    let (script, refuse_at, accept_at, must_refuse) = reset_script(&spec, expected_cause(kind), &cfg0);
+    let o = run_scripted(inject, &script);
     let s = &o.summary;
     let cfg = SafetySection::default();
     let cause = expected_cause(kind);
@@ -80,7 +112,6 @@ fn check(kind: FaultKind, inject: &str, max_detect_s: Option<f64>) -> Outcome {
     assert_eq!(f["injected_at_s"], INJECT_AT_S);
     assert_eq!(f["cause"], cause.name(), "{s}");
     assert_eq!(f["reaction"], cause.reaction().name());
-    assert_eq!(f["state"], "faulted");
     let detected = f["detected_at_s"].as_f64().unwrap();
     let limit = max_detect_s.unwrap_or_else(|| deadline_s(cause, &cfg)) + 2.0 * TICK_S;
     let latency = detected - INJECT_AT_S;
@@ -95,8 +126,43 @@ fn check(kind: FaultKind, inject: &str, max_detect_s: Option<f64>) -> Outcome {
         latency * 1e3,
         cause.name()
     );
-    assert_eq!(s["supervisor_state"], "faulted");
     assert_eq!(s["state"], "faulted");
+    // The reset: refused while the cause persists, accepted once cleared.
+    let resets = s["resets"].as_array().expect("scripted resets");
+    let outcome = |at: f64| {
+        resets
+            .iter()
+            .find(|r| r["command"] == "reset" && (r["at_s"].as_f64().unwrap() - at).abs() < 1e-3)
+            .unwrap_or_else(|| panic!("no reset at {at} s: {resets:?}"))
+    };
+    let first = outcome(refuse_at);
+    if must_refuse {
+        assert_eq!(
+            first["outcome"],
+            "refused",
+            "{}: reset while the fault lasts: {first}",
+            kind.name()
+        );
+    }
+    let second = if first["outcome"] == "accepted" {
+        first
+    } else {
+        outcome(accept_at)
+    };
+    assert_eq!(
+        second["outcome"],
+        "accepted",
+        "{}: reset once cleared: {resets:?}",
+        kind.name()
+    );
+    assert_eq!(s["supervisor_state"], "idle");
+    assert_eq!(f["state"], "idle");
+    eprintln!(
+        "  reset at {refuse_at:.2} s: {} ({}); at {:.2} s: accepted",
+        first["outcome"],
+        first["cause"],
+        second["at_s"].as_f64().unwrap()
+    );
 
     // The recording holds the transition with its cause.
     let sup = json_of(&o.bytes, "/supervisor");
@@ -105,7 +171,12 @@ fn check(kind: FaultKind, inject: &str, max_detect_s: Option<f64>) -> Outcome {
         .find(|r| r["cause"] == cause.name())
         .unwrap_or_else(|| panic!("no /supervisor record for {}: {sup:?}", cause.name()));
     assert_eq!(tr["t_us"].as_f64().unwrap() * 1e-6, detected);
-    assert_eq!(sup.last().unwrap()["to"], "faulted");
+    assert!(sup.iter().any(|r| r["to"] == "faulted"), "{sup:?}");
+    let last = sup.last().unwrap();
+    assert_eq!(
+        (&last["cause"], &last["to"]),
+        (&serde_json::json!("reset"), &serde_json::json!("idle"))
+    );
 
     // The reaction.
     let ctl = json_of(&o.bytes, "/control");
@@ -187,32 +258,49 @@ macro_rules! fault_test {
     };
 }
 
-fault_test!(quad_cell_dropout_is_stale, FaultKind::QuadDropout, "quad_dropout@3");
-fault_test!(quad_cell_stuck_is_frozen, FaultKind::QuadStuck, "quad_stuck@3");
+fault_test!(quad_cell_dropout_is_stale, FaultKind::QuadDropout, "quad_dropout@3+2.5");
+fault_test!(quad_cell_stuck_is_frozen, FaultKind::QuadStuck, "quad_stuck@3+2.5");
 fault_test!(
     quad_cell_spike_trips_the_rate_limit,
     FaultKind::QuadSpike,
-    "quad_spike@3"
+    "quad_spike@3+2.5"
 );
-fault_test!(quad_cell_nan_is_invalid, FaultKind::QuadNan, "quad_nan@3");
-fault_test!(pf_cell_dropout_is_stale, FaultKind::PfDropout, "pf_dropout@3");
-fault_test!(pf_drift_ends_in_overload, FaultKind::PfDrift, "pf_drift@3", Some(1.0));
-fault_test!(pf_load_spike_is_an_overload, FaultKind::PfOverload, "pf_overload@3+0.2");
-fault_test!(tracker_occlusion, FaultKind::TrackerOcclusion, "tracker_occlusion@3");
-fault_test!(tracker_dropout_is_stale, FaultKind::TrackerDropout, "tracker_dropout@3");
-fault_test!(strap_slack, FaultKind::StrapSlack, "strap_slack@3", Some(0.150));
+fault_test!(quad_cell_nan_is_invalid, FaultKind::QuadNan, "quad_nan@3+2.5");
+fault_test!(pf_cell_dropout_is_stale, FaultKind::PfDropout, "pf_dropout@3+2.5");
+fault_test!(
+    pf_drift_ends_in_overload,
+    FaultKind::PfDrift,
+    "pf_drift@3+2.5",
+    Some(1.0)
+);
+fault_test!(pf_load_spike_is_an_overload, FaultKind::PfOverload, "pf_overload@3+1.5");
+fault_test!(
+    tracker_occlusion,
+    FaultKind::TrackerOcclusion,
+    "tracker_occlusion@3+2.5"
+);
+fault_test!(
+    tracker_dropout_is_stale,
+    FaultKind::TrackerDropout,
+    "tracker_dropout@3+2.5"
+);
+fault_test!(strap_slack, FaultKind::StrapSlack, "strap_slack@3+2.5", Some(0.150));
 fault_test!(
     strap_break_is_a_sudden_load_loss,
     FaultKind::StrapBreak,
-    "strap_break@3"
+    "strap_break@3+2.5"
 );
-fault_test!(drive_fault_emcy, FaultKind::DriveFault, "drive_fault@3", Some(0.0));
-fault_test!(link_loss_is_drive_feedback_stale, FaultKind::LinkLoss, "link_loss@3");
-fault_test!(vivo_stall_is_step_sync_loss, FaultKind::VivoStall, "vivo_stall@3");
+fault_test!(drive_fault_emcy, FaultKind::DriveFault, "drive_fault@3+2.5", Some(0.0));
+fault_test!(
+    link_loss_is_drive_feedback_stale,
+    FaultKind::LinkLoss,
+    "link_loss@3+1.5"
+);
+fault_test!(vivo_stall_is_step_sync_loss, FaultKind::VivoStall, "vivo_stall@3+2.5");
 fault_test!(
     flexion_drift_leaves_the_range,
     FaultKind::FlexionDrift,
-    "flexion_drift@3",
+    "flexion_drift@3+2.5",
     Some(2.0)
 );
 
@@ -224,13 +312,13 @@ fault_test!(
 fault_test!(
     quad_cell_drift_disagrees_with_the_drive_torque,
     FaultKind::QuadDrift,
-    "quad_drift@3",
+    "quad_drift@3+2.5",
     Some(0.55 + 0.1 + 0.5)
 );
 fault_test!(
     vivo_state_stream_stale_while_steps_go_on,
     FaultKind::VivoStateStale,
-    "vivo_state_stale@3"
+    "vivo_state_stale@3+2.5"
 );
 
 #[test]
@@ -309,4 +397,67 @@ fn bad_fault_specs_name_the_problem() {
     for k in FaultKind::ALL {
         assert!(text.contains(k.name()), "{text}");
     }
+}
+
+// A tare does not clear a cell that keeps drifting: its zero leaves the
+// ±`safety.tare_steady_n` band again, and the reset stays refused.
+#[test]
+fn a_tare_does_not_clear_a_cell_that_still_drifts() {
+    let script: Vec<String> = [
+        "--reset-at",
+        "5",
+        "--tare-at",
+        "6",
+        "--reset-at",
+        "7.5",
+        "--reset-at",
+        "9",
+    ]
+    .map(String::from)
+    .to_vec();
+    let o = run_scripted("quad_drift@3", &script);
+    let s = &o.summary;
+    assert_eq!(s["faults"][0]["cause"], "quad_drift", "{s}");
+    let resets = s["resets"].as_array().unwrap();
+    let got: Vec<(&str, &str)> = resets
+        .iter()
+        .map(|r| (r["command"].as_str().unwrap(), r["outcome"].as_str().unwrap()))
+        .collect();
+    assert_eq!(
+        got,
+        [
+            ("reset", "refused"),
+            ("tare", "accepted"),
+            ("reset", "refused"),
+            ("reset", "refused")
+        ]
+    );
+    for r in resets.iter().filter(|r| r["command"] == "reset") {
+        assert_eq!(r["cause"], "quad_drift", "{r}");
+    }
+    assert_eq!(s["supervisor_state"], "faulted");
+    let ev = json_of(&o.bytes, "/events");
+    assert!(ev.iter().any(|e| e["kind"] == "quad_tare"), "the tare is recorded");
+    assert_eq!(ev.iter().filter(|e| e["kind"] == "reset_refused").count(), 3);
+}
+
+// The strap is under load while the drive is enabled: a tare then would
+// hide that load, so it is refused.
+#[test]
+fn a_tare_is_refused_while_the_drive_is_enabled() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = kneerig()
+        .arg("run")
+        .arg("--config")
+        .arg(root().join("configs/sim-safety.toml"))
+        .args(["--clock", "lockstep", "--json", "--data-dir"])
+        .arg(dir.path())
+        .args(["--tare-at", "3"])
+        .output()
+        .expect("kneerig runs");
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let s: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(s["resets"][0]["outcome"], "refused", "{s}");
+    assert_eq!(s["resets"][0]["cause"], "drive_enabled");
+    assert_eq!(s["state"], "done");
 }

@@ -143,6 +143,15 @@ pub trait RigBackend: Send {
         })
     }
 
+    /// Tare the quadriceps cell (zero its amplifier at the present
+    /// reading). The loop only asks with the drive disabled.
+    fn tare_quad(&mut self) -> Result<(), BackendError> {
+        Err(BackendError::Unsupported {
+            backend: self.info().name,
+            what: "taring the quadriceps cell",
+        })
+    }
+
     /// The faults injected so far (simulated backends); called once a run
     /// has ended, so it may allocate.
     fn injected_faults(&self) -> Vec<sim_backend::FaultSpec> {

@@ -68,6 +68,11 @@ impl RigBackend for SimBackend {
         })
     }
 
+    fn tare_quad(&mut self) -> Result<(), BackendError> {
+        self.rig.tare_quad();
+        Ok(())
+    }
+
     fn injected_faults(&self) -> Vec<FaultSpec> {
         self.rig.faults().to_vec()
     }

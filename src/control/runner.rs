@@ -44,6 +44,42 @@ pub enum LoopCommand {
     ResetFaults,
     /// Inject a fault into a simulated rig.
     Inject(FaultSpec),
+    /// Tare the quadriceps cell (refused while the drive is enabled).
+    TareQuad,
+}
+
+/// A command a lockstep run gives itself at a rig time (`kneerig run
+/// --reset-at`, `--tare-at`), so a test can try a reset while a cause
+/// persists and again once it has cleared.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScriptedCommand {
+    /// Rig time (µs).
+    pub at_us: u64,
+    /// What.
+    pub command: LoopCommand,
+}
+
+/// How a scripted command went.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScriptOutcome {
+    /// Done.
+    Accepted,
+    /// Refused, with the reason (a persisting cause's name, or
+    /// `drive_enabled` / `unsupported` for a tare).
+    Refused(&'static str),
+    /// A reset with nothing latched.
+    NothingToDo,
+}
+
+/// A scripted command and how it went.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScriptedResult {
+    /// Rig time it was given (µs).
+    pub t_us: u64,
+    /// The command.
+    pub command: LoopCommand,
+    /// How it went.
+    pub outcome: ScriptOutcome,
 }
 
 /// Everything that shapes the loop.
@@ -76,6 +112,9 @@ pub struct LoopSetup {
     /// (a paced daemon: the reset needs the supervisor to see the cause
     /// clear).
     pub stay_after_fault: bool,
+    /// Commands given at rig times, in time order (lockstep runs). While
+    /// any is still to come, a faulted run keeps ticking.
+    pub script: Vec<ScriptedCommand>,
 }
 
 /// The loop's ends of its channels.
@@ -172,6 +211,8 @@ pub struct LoopReport {
     pub supervisor_state: SupervisorState,
     /// The faults the supervisor detected.
     pub faults: Vec<FaultLogEntry>,
+    /// The scripted commands and how each went.
+    pub script: Vec<ScriptedResult>,
     /// The faults injected into a simulated rig.
     pub injected: Vec<FaultSpec>,
 }
@@ -227,6 +268,9 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
     let mut sup = setup.supervisor;
     let mut last_sp = 0.0f64;
     let mut reset_done = false;
+    let script = setup.script;
+    let mut script_next = 0usize;
+    let mut script_log = Vec::with_capacity(script.len());
     let pid_params = setup.pid;
     let mut pid = Pid::default();
     let mut tracking = TrackingStats::default();
@@ -337,33 +381,73 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
             event(sink, t_us, EventKind::StepLate, seq.state(), 0.0);
         }
 
-        // 2. What the API and the signals asked.
-        while let Ok(cmd) = io.commands.try_recv() {
-            match cmd {
+        // 2. What the API, the script and the signals asked.
+        loop {
+            let (cmd, scripted) = match script.get(script_next) {
+                Some(c) if c.at_us <= t_us => {
+                    script_next += 1;
+                    (c.command, true)
+                }
+                _ => match io.commands.try_recv() {
+                    Ok(c) => (c, false),
+                    Err(_) => break,
+                },
+            };
+            let outcome = match cmd {
                 LoopCommand::SetSetpoint(f) => {
                     if seq.set_manual_target(f) {
                         event(sink, t_us, EventKind::ManualSetpoint, seq.state(), f);
                     }
+                    ScriptOutcome::Accepted
                 }
                 LoopCommand::Stop => {
                     seq.stop(false);
                     event(sink, t_us, EventKind::StopRequested, seq.state(), 0.0);
+                    ScriptOutcome::Accepted
                 }
                 LoopCommand::EStop => {
                     seq.estop();
                     sup.estop(t_us);
                     event(sink, t_us, EventKind::EStop, seq.state(), 0.0);
+                    ScriptOutcome::Accepted
                 }
-                LoopCommand::ResetFaults => {
-                    if sup.state().latched() && sup.reset(t_us).is_ok() {
+                LoopCommand::ResetFaults if !sup.state().latched() => ScriptOutcome::NothingToDo,
+                LoopCommand::ResetFaults => match sup.reset(t_us) {
+                    Ok(()) => {
                         reset_done = true;
+                        ScriptOutcome::Accepted
+                    }
+                    Err(c) => {
+                        event(sink, t_us, EventKind::ResetRefused, seq.state(), c as u8 as f64);
+                        ScriptOutcome::Refused(c.name())
+                    }
+                },
+                LoopCommand::TareQuad => {
+                    if enabled || drive_enabled {
+                        event(sink, t_us, EventKind::QuadTareRefused, seq.state(), 1.0);
+                        ScriptOutcome::Refused("drive_enabled")
+                    } else if backend.tare_quad().is_ok() {
+                        sup.on_tare(t_us);
+                        event(sink, t_us, EventKind::QuadTare, seq.state(), latest.quad_n);
+                        ScriptOutcome::Accepted
+                    } else {
+                        event(sink, t_us, EventKind::QuadTareRefused, seq.state(), 2.0);
+                        ScriptOutcome::Refused("unsupported")
                     }
                 }
                 LoopCommand::Inject(spec) => {
                     if backend.inject_fault(&spec).is_ok() {
                         event(sink, t_us, EventKind::FaultInjected, seq.state(), spec.at_s);
                     }
+                    ScriptOutcome::Accepted
                 }
+            };
+            if scripted && script_log.len() < script_log.capacity() {
+                script_log.push(ScriptedResult {
+                    t_us,
+                    command: cmd,
+                    outcome,
+                });
             }
         }
         if !stop_seen && io.stop.load(Ordering::Relaxed) {
@@ -495,7 +579,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
         let ending = match state {
             RunState::Stopped | RunState::Error | RunState::Estopped => true,
             RunState::Done => !setup.stay_after_done || stop_seen,
-            RunState::Faulted => !setup.stay_after_fault || stop_seen || reset_done,
+            RunState::Faulted => !(setup.stay_after_fault || script_next < script.len()) || stop_seen || reset_done,
             _ => false,
         };
         if ending {
@@ -571,6 +655,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
         link,
         supervisor_state: sup.state(),
         faults: sup.log().collect(),
+        script: script_log,
         injected: backend.injected_faults(),
     }
 }

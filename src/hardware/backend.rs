@@ -326,6 +326,22 @@ impl RigBackend for HardwareBackend {
         Ok(())
     }
 
+    fn tare_quad(&mut self) -> Result<(), BackendError> {
+        let daq = self.daq.as_mut().ok_or(BackendError::Unsupported {
+            backend: "hardware",
+            what: "taring the quadriceps cell without a DAQ link",
+        })?;
+        daq.send_command(&firmware_protocol::serial::Message::Tare(
+            firmware_protocol::serial::Tare {
+                channels: firmware_protocol::serial::tare_channels::QUAD,
+            },
+        ))
+        .map_err(|e| BackendError::Link {
+            device: "daq",
+            reason: e.to_string(),
+        })
+    }
+
     fn startup_log(&self) -> Option<String> {
         let mut s = String::new();
         for step in &self.bringup {

@@ -461,6 +461,20 @@ impl SerialLink {
         self.kind
     }
 
+    /// Send one command during the run; its acknowledgement arrives with
+    /// the stream (and is not waited for). A UDP link carries no commands.
+    pub fn send_command(&mut self, msg: &Message) -> Result<(), HardwareError> {
+        let port = self.port.as_mut().ok_or_else(|| {
+            HardwareError::Serial(format!(
+                "{}: a UDP link carries no commands ({msg:?})",
+                self.kind.name()
+            ))
+        })?;
+        send(port, &mut self.tx_seq, msg)
+            .map(|_| ())
+            .map_err(|e| HardwareError::Serial(format!("{}: {msg:?}: {e}", self.kind.name())))
+    }
+
     /// Stop streaming and the reader thread.
     pub fn close(&mut self) {
         if let Some(p) = self.port.as_mut() {

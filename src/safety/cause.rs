@@ -137,6 +137,42 @@ impl FaultCause {
         FaultCause::in_set(set).next()
     }
 
+    /// Whether it is a one-shot event (a sample, a message) rather than a
+    /// condition that lasts.
+    pub fn is_event(self) -> bool {
+        matches!(
+            self,
+            FaultCause::QuadRate
+                | FaultCause::QuadInvalid
+                | FaultCause::PfInvalid
+                | FaultCause::VivoInvalid
+                | FaultCause::DriveInvalid
+                | FaultCause::DeviceFault
+                | FaultCause::BackendError
+        )
+    }
+
+    /// When the cause counts as cleared, so that a reset is accepted, as
+    /// text for the fault matrix.
+    pub fn clears(self, s: &SafetySection) -> String {
+        let quiet = format!("no recurrence for `safety.event_clear_ms` ({} ms)", s.event_clear_ms);
+        match self {
+            _ if self.is_event() => quiet,
+            FaultCause::DriveFault => format!("the drive's fault bit is clear and no EMCY for {} ms", s.event_clear_ms),
+            FaultCause::StepSync => format!("steps arrive on time again and none went missing for {} ms", s.event_clear_ms),
+            FaultCause::TrackerInvalid => format!("valid, changing poses, and no invalid one for {} ms", s.event_clear_ms),
+            FaultCause::QuadSlack | FaultCause::TrackingError => {
+                "judged only while the run pulls: the reset is not refused on its account; the next run's preload and run check again".to_string()
+            }
+            FaultCause::QuadDrift => format!(
+                "never by itself: `POST /api/v1/quad/tare` (drive disabled, strap unloaded, knee still), then the cell reads within ±{} N of zero for {} ms",
+                s.tare_steady_n, s.tare_steady_ms
+            ),
+            FaultCause::EStop => "the reset itself".to_string(),
+            _ => "the condition is gone".to_string(),
+        }
+    }
+
     /// Its detection deadline under `s` (ms), as text: how long after the
     /// fault's onset the supervisor must have seen it. `period_ms` is the
     /// loop period and the sample interval of 1 kHz inputs.

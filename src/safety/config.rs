@@ -77,6 +77,15 @@ pub struct SafetySection {
     pub drift_time_ms: f64,
     /// Corner of the residual's low-pass filter (Hz).
     pub drift_filter_hz: f64,
+    /// A one-shot cause (a spike, a NaN sample, an EMCY) counts as present
+    /// until it has not recurred for this long (ms): a reset is refused
+    /// while spikes keep coming.
+    pub event_clear_ms: f64,
+    /// After a drift fault and a tare, the cell must read within ± this of
+    /// zero (N)...
+    pub tare_steady_n: f64,
+    /// ...for this long (ms) before the drift counts as cleared.
+    pub tare_steady_ms: f64,
 }
 
 impl Default for SafetySection {
@@ -116,6 +125,9 @@ impl Default for SafetySection {
             drift_max_n: 100.0,
             drift_time_ms: 500.0,
             drift_filter_hz: 2.0,
+            event_clear_ms: 500.0,
+            tare_steady_n: 10.0,
+            tare_steady_ms: 1000.0,
         }
     }
 }
@@ -147,6 +159,9 @@ impl SafetySection {
             ("drift_max_n", self.drift_max_n),
             ("drift_time_ms", self.drift_time_ms),
             ("drift_filter_hz", self.drift_filter_hz),
+            ("event_clear_ms", self.event_clear_ms),
+            ("tare_steady_n", self.tare_steady_n),
+            ("tare_steady_ms", self.tare_steady_ms),
         ];
         let bad = |k: &str, v: f64, why: &str| Err((format!("safety.{k}"), v.to_string(), why.to_string()));
         for (k, v) in positive {

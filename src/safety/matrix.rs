@@ -59,15 +59,19 @@ pub fn markdown(s: &SafetySection) -> String {
 the default `[safety]` section; every limit is a config key. After any fault the state stays *faulted* \
 (or *estopped*) until `POST /api/v1/faults/reset`, which is refused while a cause persists.\n"
     );
-    let _ = writeln!(out, "| fault | detection | deadline | reaction |\n|---|---|---|---|");
+    let _ = writeln!(
+        out,
+        "| fault | detection | deadline | reaction | a reset is accepted once |\n|---|---|---|---|---|"
+    );
     for c in FaultCause::ALL {
         let _ = writeln!(
             out,
-            "| `{}` | {} | {} | {} |",
+            "| `{}` | {} | {} | {} | {} |",
             c.name(),
             c.detection(),
             c.deadline(s),
-            reaction_text(c.reaction(), s)
+            reaction_text(c.reaction(), s),
+            c.clears(s)
         );
     }
     let _ = writeln!(

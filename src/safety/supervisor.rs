@@ -78,6 +78,15 @@ pub struct Supervisor {
     last_levels_us: Option<u64>,
     /// Carriage acceleration from the last two drive feedbacks (mm/s²).
     drive_accel: f64,
+    /// When each one-shot cause last occurred (tick time + 1; 0 = never).
+    event_at_us: [u64; 32],
+    /// The drift check tripped: the cell's zero is not to be trusted until
+    /// it has been tared and reads a steady zero.
+    drift_latched: bool,
+    /// The cell was tared at this time, since the drift tripped.
+    tared_at_us: Option<u64>,
+    /// Since when the tared cell has read within ±`safety.tare_steady_n` of 0.
+    zero_ok_since_us: Option<u64>,
 }
 
 fn ms(v: f64) -> u64 {
@@ -146,6 +155,10 @@ impl Supervisor {
             drift: DriftMonitor::default(),
             last_levels_us: None,
             drive_accel: 0.0,
+            event_at_us: [0; 32],
+            drift_latched: false,
+            tared_at_us: None,
+            zero_ok_since_us: None,
         }
     }
 
@@ -452,9 +465,26 @@ impl Supervisor {
                 let tripped = self
                     .drift
                     .update(t_us, dt_s, raw, c.drift_filter_hz, c.drift_max_n, ms(c.drift_time_ms));
+                self.drift_latched |= tripped;
                 on(FaultCause::QuadDrift, tripped, self.drift.residual_n().unwrap_or(0.0));
             }
             _ => self.drift.reset(),
+        }
+        // Once tripped, the drift persists (the drive is off, nothing to
+        // compare with) until the cell has been tared with the strap
+        // unloaded and then reads a steady zero: a zero that still wanders
+        // leaves the band again.
+        if self.drift_latched && self.state.latched() {
+            let steady = self.tared_at_us.is_some() && self.quad_n.abs() <= c.tare_steady_n;
+            if steady {
+                let since = *self.zero_ok_since_us.get_or_insert(t_us);
+                if t_us.saturating_sub(since) >= ms(c.tare_steady_ms) {
+                    self.drift_latched = false;
+                }
+            } else {
+                self.zero_ok_since_us = None;
+            }
+            on(FaultCause::QuadDrift, self.drift_latched, self.quad_n);
         }
         (set, value)
     }
@@ -465,7 +495,21 @@ impl Supervisor {
         let (levels, level_value) = self.levels(t_us, &input);
         let events = std::mem::take(&mut self.events);
         let value = if events != 0 { self.event_value } else { level_value };
-        self.active = levels | events;
+        // One-shot causes stay present until they have not recurred for
+        // `safety.event_clear_ms`.
+        let clear_us = ms(self.cfg.event_clear_ms);
+        let mut held = 0u32;
+        for &c in FaultCause::ALL {
+            let i = c as usize;
+            if events & c.bit() != 0 {
+                self.event_at_us[i] = t_us + 1;
+            }
+            let at = self.event_at_us[i];
+            if at != 0 && (t_us + 1).saturating_sub(at) < clear_us {
+                held |= c.bit();
+            }
+        }
+        self.active = levels | events | held;
         let mut action = Action::None;
 
         // Faults: a new one latches; a disable-class one escalates a hold.
@@ -614,6 +658,18 @@ impl Supervisor {
         self.was_reset = true;
         self.refresh_status();
         Ok(())
+    }
+
+    /// The quadriceps cell was tared (the drive disabled): after a drift
+    /// fault, the cause clears once the cell then reads a steady zero.
+    pub fn on_tare(&mut self, t_us: u64) {
+        self.tared_at_us = Some(t_us);
+        self.zero_ok_since_us = None;
+        // The tare's step is no rate of force change.
+        self.quad_last = None;
+        let state = self.state;
+        self.push(t_us, state, "quad_tare", Reaction::None, self.quad_n);
+        self.refresh_status();
     }
 
     fn refuse(&mut self, t_us: u64, c: FaultCause) {

@@ -389,11 +389,44 @@ fn quad_cell_drift_against_the_drive_torque_disables() {
     assert!((2070..2090).contains(&k), "{k}");
     assert_eq!(s.status().cause, Some(FaultCause::QuadDrift));
     assert_eq!(s.state(), SupervisorState::Faulted);
-    // Judged only while loaded with the drive enabled (like slack and
-    // tracking): once the run is faulted it no longer applies, and a reset
-    // is not refused on its account; the next run checks from the start.
-    healthy(&mut s, k + 1, agree + 220.0, OFF);
-    s.tick((k + 1) * 1000, input(RunState::Faulted, 20.0));
-    assert_eq!(s.drift_residual_n(), None);
-    assert_eq!(s.reset((k + 1) * 1000), Ok(()));
+    // With the drive off there is nothing to compare with: the drift
+    // persists, and a reset is refused, until the cell is tared...
+    let mut t = k + 1;
+    for _ in 0..2000 {
+        healthy(&mut s, t, agree + 220.0, OFF);
+        s.tick(t * 1000, input(RunState::Faulted, 20.0));
+        t += 1;
+    }
+    assert_eq!(s.reset(t * 1000), Err(FaultCause::QuadDrift));
+    // ...and then reads a steady zero (±10 N for 1 s). A zero that keeps
+    // wandering (still 200 N/s) leaves the band again: refused.
+    s.on_tare(t * 1000);
+    let mut zero = 0.0f32;
+    for _ in 0..1000 {
+        zero += 0.2;
+        healthy(&mut s, t, zero, OFF);
+        s.tick(t * 1000, input(RunState::Faulted, 20.0));
+        t += 1;
+    }
+    assert_eq!(s.reset(t * 1000), Err(FaultCause::QuadDrift));
+    // Tared again, and now steady: accepted once the time is up.
+    s.on_tare(t * 1000);
+    let t_tare = t;
+    while t < t_tare + 999 {
+        healthy(&mut s, t, 3.0, OFF);
+        s.tick(t * 1000, input(RunState::Faulted, 20.0));
+        t += 1;
+    }
+    assert_eq!(s.reset(t * 1000), Err(FaultCause::QuadDrift), "before tare_steady_ms");
+    for _ in 0..3 {
+        healthy(&mut s, t, 3.0, OFF);
+        s.tick(t * 1000, input(RunState::Faulted, 20.0));
+        t += 1;
+    }
+    assert_eq!(s.reset(t * 1000), Ok(()));
+    let causes: Vec<&str> = std::iter::from_fn(|| s.pop_record()).map(|r| r.cause).collect();
+    assert!(
+        causes.ends_with(&["quad_tare", "reset_refused", "quad_tare", "reset_refused", "reset"]),
+        "{causes:?}"
+    );
 }

@@ -835,7 +835,12 @@ impl<'a> Session<'a> {
                     CommandStatus::BadArgument
                 }
             }
-            Message::Tare(_) => CommandStatus::Ok,
+            Message::Tare(t) => {
+                if i == 0 && t.channels & firmware_protocol::serial::tare_channels::QUAD != 0 {
+                    self.rig.tare_quad();
+                }
+                CommandStatus::Ok
+            }
             _ => return,
         };
         let ack = Message::CommandAck(CommandAck {
