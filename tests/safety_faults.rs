@@ -1,9 +1,11 @@
 //! One test per fault class on the simulated rig, lockstep, short profile
-//! (configs/sim-safety.toml): the fault is injected from the command line,
-//! detected within its configured deadline, the reaction happens (the force
-//! ramps down within the configured time, or the drive is disabled at
-//! once), the state ends faulted, and the recording holds the transition
-//! and stays readable. All times are rig times.
+//! (configs/sim-safety.toml; the strap faults with the knee held still,
+//! configs/sim-safety-hold.toml): the fault is injected from the command
+//! line, detected within its configured deadline, the reaction happens (the
+//! force ramps down within the configured time, or the drive is disabled at
+//! once), the state ends faulted, the recording holds the transition and
+//! stays readable, and a reset (`--reset-at`) is refused while the fault
+//! lasts and accepted once its cause has cleared. All times are rig times.
 
 mod common;
 
@@ -27,11 +29,19 @@ fn run_with(inject: &str) -> Outcome {
 }
 
 fn run_scripted(inject: &str, script: &[String]) -> Outcome {
+    // A slack or broken strap is trusted again only once it pulls: with the
+    // knee standing still a re-clamped strap does; in the knee bend the
+    // braked carriage leaves it slack as the knee extends.
+    let config = if inject.starts_with("strap_") {
+        "configs/sim-safety-hold.toml"
+    } else {
+        "configs/sim-safety.toml"
+    };
     let dir = tempfile::tempdir().unwrap();
     let out = kneerig()
         .arg("run")
         .arg("--config")
-        .arg(root().join("configs/sim-safety.toml"))
+        .arg(root().join(config))
         .args(["--clock", "lockstep", "--json", "--data-dir"])
         .arg(dir.path())
         .args(["--inject", inject])
@@ -78,8 +88,8 @@ fn deadline_s(c: FaultCause, s: &SafetySection) -> f64 {
 /// one just before the injection ends, while the cause persists, and one
 /// after it has cleared (one-shot causes stay for `safety.event_clear_ms`;
 /// a drifting cell needs a tare and a steady zero). Returns the command
-/// line, the two times, and whether the first must be refused.
-fn reset_script(spec: &FaultSpec, cause: FaultCause, cfg: &SafetySection) -> (Vec<String>, f64, f64, bool) {
+/// line and the two times.
+fn reset_script(spec: &FaultSpec, cause: FaultCause, cfg: &SafetySection) -> (Vec<String>, f64, f64) {
     let end = spec.at_s + spec.duration_s.expect("the tests inject faults that end");
     let refuse_at = end - 0.1;
     let mut args = vec!["--reset-at".to_string(), format!("{refuse_at}")];
@@ -91,17 +101,13 @@ fn reset_script(spec: &FaultSpec, cause: FaultCause, cfg: &SafetySection) -> (Ve
         end + cfg.event_clear_ms * 1e-3 + 0.5
     };
     args.extend(["--reset-at".to_string(), format!("{accept_at}")]);
-    // Slack is judged only while the run pulls (a disabled drive cannot
-    // tell a broken strap from a braked, unloaded one): the next run's
-    // preload checks again, and the reset is not refused on its account.
-    let must_refuse = !matches!(spec.kind, FaultKind::StrapSlack | FaultKind::StrapBreak);
-    (args, refuse_at, accept_at, must_refuse)
+    (args, refuse_at, accept_at)
 }
 
 fn check(kind: FaultKind, inject: &str, max_detect_s: Option<f64>) -> Outcome {
     let spec = FaultSpec::parse(inject).unwrap();
     let cfg0 = SafetySection::default();
-    let (script, refuse_at, accept_at, must_refuse) = reset_script(&spec, expected_cause(kind), &cfg0);
+    let (script, refuse_at, accept_at) = reset_script(&spec, expected_cause(kind), &cfg0);
     let o = run_scripted(inject, &script);
     let s = &o.summary;
     let cfg = SafetySection::default();
@@ -136,19 +142,13 @@ fn check(kind: FaultKind, inject: &str, max_detect_s: Option<f64>) -> Outcome {
             .unwrap_or_else(|| panic!("no reset at {at} s: {resets:?}"))
     };
     let first = outcome(refuse_at);
-    if must_refuse {
-        assert_eq!(
-            first["outcome"],
-            "refused",
-            "{}: reset while the fault lasts: {first}",
-            kind.name()
-        );
-    }
-    let second = if first["outcome"] == "accepted" {
-        first
-    } else {
-        outcome(accept_at)
-    };
+    assert_eq!(
+        first["outcome"],
+        "refused",
+        "{}: reset while the fault lasts: {first}",
+        kind.name()
+    );
+    let second = outcome(accept_at);
     assert_eq!(
         second["outcome"],
         "accepted",

@@ -159,10 +159,20 @@ impl FaultCause {
         match self {
             _ if self.is_event() => quiet,
             FaultCause::DriveFault => format!("the drive's fault bit is clear and no EMCY for {} ms", s.event_clear_ms),
-            FaultCause::StepSync => format!("steps arrive on time again and none went missing for {} ms", s.event_clear_ms),
-            FaultCause::TrackerInvalid => format!("valid, changing poses, and no invalid one for {} ms", s.event_clear_ms),
-            FaultCause::QuadSlack | FaultCause::TrackingError => {
-                "judged only while the run pulls: the reset is not refused on its account; the next run's preload and run check again".to_string()
+            FaultCause::StepSync => format!(
+                "steps arrive on time again and none went missing for {} ms",
+                s.event_clear_ms
+            ),
+            FaultCause::TrackerInvalid => {
+                format!("valid, changing poses, and no invalid one for {} ms", s.event_clear_ms)
+            }
+            FaultCause::QuadSlack => format!(
+                "the cell reads ≥ {} N again (strap re-clamped, its slack taken up; also after a `quad_rate` fall, a break)",
+                s.quad_min_n
+            ),
+            FaultCause::TrackingError => {
+                "judged only while the run pulls: the reset is not refused on its account; the next run checks again"
+                    .to_string()
             }
             FaultCause::QuadDrift => format!(
                 "never by itself: `POST /api/v1/quad/tare` (drive disabled, strap unloaded, knee still), then the cell reads within ±{} N of zero for {} ms",

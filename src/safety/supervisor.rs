@@ -80,6 +80,11 @@ pub struct Supervisor {
     drive_accel: f64,
     /// When each one-shot cause last occurred (tick time + 1; 0 = never).
     event_at_us: [u64; 32],
+    /// A slack or broken strap latched the fault: it persists while the
+    /// cell reads below `safety.quad_min_n`.
+    slack_latched: bool,
+    /// The rate event of this tick was a fall (a break), not a rise.
+    rate_fall: bool,
     /// The drift check tripped: the cell's zero is not to be trusted until
     /// it has been tared and reads a steady zero.
     drift_latched: bool,
@@ -156,6 +161,8 @@ impl Supervisor {
             last_levels_us: None,
             drive_accel: 0.0,
             event_at_us: [0; 32],
+            slack_latched: false,
+            rate_fall: false,
             drift_latched: false,
             tared_at_us: None,
             zero_ok_since_us: None,
@@ -199,6 +206,9 @@ impl Supervisor {
         {
             let rate = (f - f0).abs() / ((s.t_us - t0) as f64 * 1e-6);
             if rate > self.cfg.quad_rate_max_n_per_s {
+                if self.events & FaultCause::QuadRate.bit() == 0 {
+                    self.rate_fall = f < f0;
+                }
                 self.event(FaultCause::QuadRate, rate);
             }
         }
@@ -470,6 +480,11 @@ impl Supervisor {
             }
             _ => self.drift.reset(),
         }
+        // A slack or broken strap persists, once latched, until the strap
+        // carries a load again (re-clamped, its slack taken up).
+        if self.slack_latched && self.state.latched() {
+            on(FaultCause::QuadSlack, self.quad_n < c.quad_min_n, self.quad_n);
+        }
         // Once tripped, the drift persists (the drive is off, nothing to
         // compare with) until the cell has been tared with the strap
         // unloaded and then reads a steady zero: a zero that still wanders
@@ -608,6 +623,9 @@ impl Supervisor {
             to
         };
         self.push(t_us, to, cause.name(), reaction, value);
+        // A strap that went slack, or whose load vanished at once (a break:
+        // the rate limit sees it first), is not trusted until it pulls again.
+        self.slack_latched |= cause == FaultCause::QuadSlack || (cause == FaultCause::QuadRate && self.rate_fall);
         self.cause = Some(cause);
         self.reaction = reaction;
         self.detected_at = Some(t_us);
