@@ -343,3 +343,47 @@ fn a_killed_daemon_leaves_the_drive_to_stop_itself() {
         trip["silent_ms"]
     );
 }
+
+/// The mean quadriceps reading over the first 20 ms of a lockstep run
+/// through the emulator whose cell reads 25 N off zero, with the extra
+/// `kneerig run` arguments; the run and its recording's events.
+fn early_quad_reading(extra: &[&str]) -> (f64, Run, Vec<(String, f64)>) {
+    let dir = tempfile::tempdir().unwrap();
+    let s = setup_with(dir.path(), "hardware", |t| {
+        format!("{t}\n[sim.quad_cell]\noffset_n = 25.0\n")
+    });
+    let _emu = start_emulator(&s, &[]);
+    let run = run_daemon_lockstep_with(&s, dir.path(), extra);
+    let bytes = recording(&run.summary);
+    let early: Vec<f64> = json_of(&bytes, "/quad/load")
+        .iter()
+        .filter(|q| (2_000..20_000).contains(&q["t_us"].as_u64().unwrap()))
+        .map(|q| q["force_n"].as_f64().unwrap())
+        .collect();
+    assert!(early.len() > 10, "{} early samples", early.len());
+    let ev = events(&bytes);
+    (early.iter().sum::<f64>() / early.len() as f64, run, ev)
+}
+
+#[test]
+fn a_tare_goes_to_the_daq_board_and_zeroes_the_quadriceps_channel() {
+    // Before the drive is enabled, and again while it pulls (refused).
+    let (tared, run, ev) = early_quad_reading(&["--tare-at", "0", "--tare-at", "5"]);
+    let sum = &run.summary;
+    assert_eq!(sum["state"], "done", "{sum}\n--- daemon log ---\n{}", run.log);
+    let got: Vec<(&str, &str)> = sum["resets"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| (r["outcome"].as_str().unwrap(), r["cause"].as_str().unwrap_or("")))
+        .collect();
+    assert_eq!(got, [("accepted", ""), ("refused", "drive_enabled")], "{sum}");
+    assert!(ev.iter().any(|(k, _)| k == "quad_tare"), "{ev:?}");
+    assert!(ev.iter().any(|(k, _)| k == "quad_tare_refused"), "{ev:?}");
+    assert!(!ev.iter().any(|(k, _)| k == "device_fault"), "{ev:?}");
+    // The DAQ board took the 25 N zero error off: the same run without the
+    // tare reads it.
+    let (untared, _, _) = early_quad_reading(&[]);
+    eprintln!("early quadriceps reading: {untared:.2} N untared, {tared:.2} N tared");
+    assert!(((untared - tared) - 25.0).abs() < 3.0, "{untared} vs {tared}");
+}

@@ -172,8 +172,6 @@ pub struct SimRig {
     stuck_quad_n: Option<f32>,
     /// The quadriceps amplifier's zero set by the last tare (N).
     quad_tare_n: f32,
-    /// The last quadriceps reading before the tare's zero (N).
-    quad_untared_n: f32,
     /// Since when every link has been quiet (µs).
     link_down_since: Option<u64>,
     /// Whether the drive is in fault (power stage held off).
@@ -279,7 +277,6 @@ impl SimRig {
             pending_fault: None,
             stuck_quad_n: None,
             quad_tare_n: 0.0,
-            quad_untared_n: 0.0,
             link_down_since: None,
             drive_fault: false,
             knee,
@@ -337,12 +334,18 @@ impl SimRig {
     }
 
     /// Tare the quadriceps cell: its amplifier's zero is set so that the
-    /// present reading (drift included) reads 0 N. With the strap unloaded
-    /// that removes a zero offset; under load it hides the load, as on the
-    /// rig.
+    /// present noiseless reading (zero error and drift included) reads
+    /// 0 N. With the strap unloaded that removes a zero offset; under load
+    /// it hides the load, as on the rig.
     pub fn tare_quad(&mut self) {
-        if self.quad_untared_n.is_finite() {
-            self.quad_tare_n = self.quad_untared_n;
+        let t = self.t_us;
+        let drift = self
+            .faults
+            .active(FaultKind::QuadDrift, t)
+            .map_or(0.0, |s| s.magnitude() * t.saturating_sub(s.start_us()) as f64 * 1e-6);
+        let zero = self.quad_cell.noiseless() + drift;
+        if zero.is_finite() {
+            self.quad_tare_n = zero as f32;
         }
     }
 
@@ -516,7 +519,6 @@ impl SimRig {
             if let Some(s) = self.faults.active(FaultKind::QuadDrift, t) {
                 force_n += (s.magnitude() * since(s)) as f32;
             }
-            self.quad_untared_n = force_n;
             force_n -= self.quad_tare_n;
             if self.faults.active(FaultKind::QuadNan, t).is_some() {
                 force_n = f32::NAN;

@@ -60,6 +60,12 @@ impl LoadCell {
         self.filtered += a * (true_value - self.filtered);
     }
 
+    /// What the channel reads without noise: filtered value + offset (a
+    /// tare averages the noise away).
+    pub fn noiseless(&self) -> f64 {
+        self.filtered + self.params.offset_n
+    }
+
     /// Take one sample: filtered value + offset + noise, quantised and
     /// clipped to the range.
     pub fn sample(&mut self) -> f64 {

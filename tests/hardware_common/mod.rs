@@ -224,7 +224,14 @@ pub fn run_daemon(s: &Setup, data_dir: &Path) -> Run {
 /// Run the daemon on the lockstep clock (`hardware.lockstep`): it runs the
 /// profile to its end as fast as the emulator answers and exits.
 pub fn run_daemon_lockstep(s: &Setup, data_dir: &Path) -> Run {
-    let (mut p, out_t, err_t) = spawn_daemon_with(s, data_dir, &["--clock", "lockstep"]);
+    run_daemon_lockstep_with(s, data_dir, &[])
+}
+
+/// [`run_daemon_lockstep`] with extra `kneerig run` arguments.
+pub fn run_daemon_lockstep_with(s: &Setup, data_dir: &Path, extra: &[&str]) -> Run {
+    let mut args = vec!["--clock", "lockstep"];
+    args.extend_from_slice(extra);
+    let (mut p, out_t, err_t) = spawn_daemon_with(s, data_dir, &args);
     let deadline = Instant::now() + Duration::from_secs(400);
     while p.0.as_mut().unwrap().try_wait().unwrap().is_none() {
         assert!(Instant::now() < deadline, "the lockstep run did not end in time");
