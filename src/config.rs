@@ -394,6 +394,9 @@ impl LoadedConfig {
         if let Err((key, value, reason)) = ctl.pid.validate() {
             return Err(self.invalid(&format!("control.pid.{key}"), value, reason));
         }
+        if let Err((key, value, reason)) = c.kinematics.validate() {
+            return Err(self.invalid(&format!("kinematics.{key}"), value, reason));
+        }
         let lim = &c.limits;
         if !(lim.quad_min_n.is_finite() && lim.quad_min_n >= 0.0) {
             return Err(self.invalid("limits.quad_min_n", lim.quad_min_n, "must be ≥ 0"));

@@ -162,7 +162,7 @@ impl Recorder {
 }
 
 /// How a recording is written.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct RecorderOptions {
     /// Queue capacity (records).
     pub capacity: usize,

@@ -153,10 +153,7 @@ pub fn analyse(series: &[Sample], max_flexion_deg: f64, recording: &Path) -> Res
                 wrap_force_n: v[6],
                 tf_kinematics: Coords::new(six(8)),
                 pf_kinematics: Coords::new(six(14)),
-                lowest_points: LowestPoints {
-                    medial_mm: [v[20], v[21], v[22]],
-                    lateral_mm: [v[23], v[24], v[25]],
-                },
+                lowest_points: LowestPoints::new([v[20], v[21], v[22]], [v[23], v[24], v[25]]),
             });
         }
     }

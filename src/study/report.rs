@@ -63,13 +63,30 @@ impl Coords {
     }
 }
 
-/// The condyles' lowest points in the tibial frame `[ml, ap, si]` (mm).
+/// The condyles' lowest points in the tibial frame `[ml, ap, si]` (mm),
+/// and the axial rotation they give.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
 pub struct LowestPoints {
     /// Medial condyle.
     pub medial_mm: [f64; 3],
     /// Lateral condyle.
     pub lateral_mm: [f64; 3],
+    /// Axial rotation of the tibia relative to the femur from the line
+    /// joining the two points, as fluoroscopic TKA studies report it:
+    /// `atan2(ap_lateral − ap_medial, ml_lateral − ml_medial)`, degrees,
+    /// positive = tibia external (`kinematics::axial_rotation_deg`).
+    pub axial_rotation_deg: f64,
+}
+
+impl LowestPoints {
+    /// From the two points, with their axial rotation.
+    pub fn new(medial_mm: [f64; 3], lateral_mm: [f64; 3]) -> Self {
+        LowestPoints {
+            medial_mm,
+            lateral_mm,
+            axial_rotation_deg: crate::kinematics::axial_rotation_deg(&[medial_mm, lateral_mm]),
+        }
+    }
 }
 
 /// One run of a study command.

@@ -5,6 +5,7 @@
 
 use super::StudyError;
 use crate::config::{BackendKind, ClockMode, LoadedConfig, parse_toml};
+use crate::kinematics::CondyleParams;
 use crate::profile::{LoadedProfile, Profile, QuadProfile};
 use serde::Serialize;
 use sim_backend::knee::full::PatellaHeight;
@@ -125,7 +126,10 @@ impl StudyRig {
     }
 
     /// The config of one run: the base with the patella height set (and
-    /// said in the stored config text) and the lockstep clock.
+    /// said in the stored config text) and the lockstep clock. Without
+    /// condyle arcs in `[kinematics]`, the tracker's lowest points use the
+    /// simulated implant's own J-curves (`CondyleParams::from_parametric`),
+    /// as a lab uses its implant's geometry.
     pub fn config_for(&self, patella: Patella) -> Result<LoadedConfig, StudyError> {
         let mut cfg = self.base.clone();
         let mm = patella.height().tendon_mm();
@@ -135,6 +139,12 @@ impl StudyRig {
             "\n# kneerig sim --patella {}: sim.full_knee.patellar_tendon_mm = {mm}, loop.clock = \"lockstep\"\n",
             patella.name()
         ));
+        let k = &cfg.config.kinematics;
+        if k.medial_arcs.is_empty() && k.lateral_arcs.is_empty() {
+            cfg.config.kinematics = CondyleParams::from_parametric(&cfg.config.sim.full_knee.implant.femur);
+            cfg.text
+                .push_str("# kinematics: the condyles' J-curves of sim.full_knee.implant.femur\n");
+        }
         cfg.validate()?;
         Ok(cfg)
     }
@@ -230,6 +240,10 @@ mod tests {
         assert_eq!(cfg.config.sim.full_knee.patellar_tendon_mm, 40.0);
         assert_eq!(cfg.config.loop_.clock, ClockMode::Lockstep);
         assert!(cfg.text.contains("patellar_tendon_mm = 40"));
+        // the tracker's lowest points use the simulated implant's J-curves
+        let f = &cfg.config.sim.full_knee.implant.femur;
+        assert_eq!(cfg.config.kinematics, CondyleParams::from_parametric(f));
+        assert_eq!(cfg.config.kinematics.lateral_arcs.len(), 3);
     }
 
     #[test]

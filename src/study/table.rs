@@ -86,7 +86,7 @@ pub fn dkb_text(r: &DkbReport, step_deg: usize) -> String {
     );
     let _ = writeln!(
         out,
-        "{:>9} {:>7} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>7} {:>8} {:>8} {:>8} {:>8}",
+        "{:>9} {:>7} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
         "direction",
         "flexion",
         "quad N",
@@ -100,7 +100,10 @@ pub fn dkb_text(r: &DkbReport, step_deg: usize) -> String {
         "TF ap mm",
         "TF ie °",
         "PF ml mm",
-        "PF fl °"
+        "PF fl °",
+        "LP m ap",
+        "LP l ap",
+        "ax rot °"
     );
     for s in r
         .samples
@@ -109,7 +112,7 @@ pub fn dkb_text(r: &DkbReport, step_deg: usize) -> String {
     {
         let _ = writeln!(
             out,
-            "{:>9} {:>7.0} {:>7.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>7.1} {:>8.2} {:>8.2} {:>8.2} {:>8.2}",
+            "{:>9} {:>7.0} {:>7.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>7.1} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2}",
             match s.phase {
                 Direction::Flexing => "flexing",
                 Direction::Extending => "extending",
@@ -126,7 +129,10 @@ pub fn dkb_text(r: &DkbReport, step_deg: usize) -> String {
             s.tf_kinematics.ap_mm,
             s.tf_kinematics.internal_deg,
             s.pf_kinematics.ml_mm,
-            s.pf_kinematics.flexion_deg
+            s.pf_kinematics.flexion_deg,
+            s.lowest_points.medial_mm[1],
+            s.lowest_points.lateral_mm[1],
+            s.lowest_points.axial_rotation_deg
         );
     }
     runs_text(&mut out, &r.runs);
@@ -220,6 +226,7 @@ pub fn write_dkb_csv(r: &DkbReport, path: &Path) -> Result<(), StudyError> {
         "lowest_lateral_ml_mm",
         "lowest_lateral_ap_mm",
         "lowest_lateral_si_mm",
+        "axial_rotation_deg",
     ];
     let rows = r.samples.iter().map(|s| {
         let t = &s.tf_kinematics;
@@ -261,6 +268,7 @@ pub fn write_dkb_csv(r: &DkbReport, path: &Path) -> Result<(), StudyError> {
                 l[0],
                 l[1],
                 l[2],
+                s.lowest_points.axial_rotation_deg,
             ]
             .iter()
             .map(|x| x.to_string()),

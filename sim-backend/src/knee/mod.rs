@@ -126,6 +126,27 @@ impl Default for KneeOutputs {
     }
 }
 
+impl KneeOutputs {
+    /// Axial rotation of the tibia relative to the femur from the lowest
+    /// points (see [`axial_rotation_deg`]).
+    pub fn axial_rotation_deg(&self) -> f64 {
+        axial_rotation_deg(&self.lowest_points_mm)
+    }
+}
+
+/// Axial (I-E) rotation of the tibia relative to the femur as fluoroscopic
+/// TKA studies report it: the angle, seen from above, of the line joining
+/// the medial and lateral lowest points `[[ml, ap, si]; 2]` (tibial frame,
+/// mm, right knee: x lateral, y anterior) against the tibia's M-L axis,
+/// `atan2(ap_lateral − ap_medial, ml_lateral − ml_medial)` in degrees.
+/// Positive = tibia external relative to the femur (the femur's lateral
+/// condyle ahead of its medial one: the femur turned internally on the
+/// tibia).
+pub fn axial_rotation_deg(lowest_points_mm: &[[f64; 3]; 2]) -> f64 {
+    let [m, l] = lowest_points_mm;
+    (l[1] - m[1]).atan2(l[0] - m[0]).to_degrees()
+}
+
 /// A model of the knee, its fixtures and the VIVO stages that move them.
 ///
 /// The step is explicit: it takes the targets, the strap tension and `dt`,

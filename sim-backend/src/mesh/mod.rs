@@ -11,7 +11,7 @@ pub mod sdf;
 pub mod stl;
 pub mod trimesh;
 
-pub use parametric::{FemurDims, ImplantDims, InsertDims, PatellaDims};
+pub use parametric::{FemurDims, ImplantDims, InsertDims, LateralProfile, PatellaDims};
 pub use sdf::{SdfError, SignedDistanceField};
 pub use stl::{StlError, read_stl, read_stl_bytes};
 pub use trimesh::{Aabb, MeshError, TriMesh};

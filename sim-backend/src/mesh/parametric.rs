@@ -71,6 +71,53 @@ pub struct FemurDims {
     pub groove_inclination_deg: f64,
     /// M-L position of the groove where the straight part meets the arc.
     pub groove_ml: f64,
+    /// How the lateral condyle's sagittal J-curve differs from the medial
+    /// one (the fields above describe the medial condyle).
+    pub lateral: LateralProfile,
+}
+
+/// The lateral condyle's sagittal J-curve relative to the medial one: the
+/// medial curve offset outward by `radius_offset_mm` (every arc's radius
+/// larger by it, centres moved with it, so the transition angles and the
+/// tangency of the arcs stay) and shifted so that the lateral distal point
+/// lies `distal_ap_mm` anterior of the medial one at the same height (both
+/// condyles rest level on the insert in extension). Zero both for a
+/// symmetric set.
+///
+/// At flexion θ (I-E and Ad-Ab zero) the lateral lowest point then lies
+/// `distal_ap_mm·cos θ − radius_offset_mm·sin θ` anterior of the medial
+/// one, and `distal_ap_mm·sin θ + radius_offset_mm·(cos θ − 1)` above it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LateralProfile {
+    /// Outward offset of the lateral J-curve: each sagittal radius this
+    /// much larger than the medial one (mm).
+    pub radius_offset_mm: f64,
+    /// A-P position of the lateral distal point anterior of the medial
+    /// one (mm).
+    pub distal_ap_mm: f64,
+}
+
+impl Default for LateralProfile {
+    /// The calibrated asymmetry (docs/knee-model.md §4): fitted to the
+    /// neutral DKB's lowest-point motion; the study's implant is not public.
+    fn default() -> Self {
+        LateralProfile {
+            radius_offset_mm: 2.4,
+            distal_ap_mm: 2.1,
+        }
+    }
+}
+
+impl LateralProfile {
+    /// No asymmetry.
+    pub const SYMMETRIC: LateralProfile = LateralProfile {
+        radius_offset_mm: 0.0,
+        distal_ap_mm: 0.0,
+    };
+
+    /// Largest magnitude accepted for either offset (mm).
+    pub const MAX_OFFSET_MM: f64 = 10.0;
 }
 
 impl Default for FemurDims {
@@ -97,6 +144,7 @@ impl Default for FemurDims {
             groove_rounding: 5.0,
             groove_inclination_deg: 6.0,
             groove_ml: 0.0,
+            lateral: LateralProfile::default(),
         }
     }
 }
@@ -208,17 +256,54 @@ impl FemurDims {
         (distal_y, posterior_z)
     }
 
-    /// Centre (y, z) and radius of the sagittal arc at normal angle `a`
-    /// (radians) in the femoral frame.
+    /// Centre (y, z) and radius of the medial condyle's sagittal arc at
+    /// normal angle `a` (radians) in the femoral frame.
     pub fn arc(&self, a: f64) -> ((f64, f64), f64) {
         let (c, r) = self.arc_raw(a);
         let s = self.origin_shift();
         ((c.0 - s.0, c.1 - s.1), r)
     }
 
-    /// Sagittal condyle profile point (y, z) at normal angle `a` (radians).
+    /// Centre (y, z) and radius of the sagittal arc at normal angle `a`
+    /// (radians) of the condyle on `side` (negative medial, positive
+    /// lateral: x is lateral in this right knee).
+    pub fn arc_of(&self, side: f64, a: f64) -> ((f64, f64), f64) {
+        let ((cy, cz), r) = self.arc(a);
+        if side > 0.0 {
+            let l = &self.lateral;
+            ((cy + l.distal_ap_mm, cz + l.radius_offset_mm), r + l.radius_offset_mm)
+        } else {
+            ((cy, cz), r)
+        }
+    }
+
+    /// The sagittal arcs of the condyle on `side` (see [`Self::arc_of`]),
+    /// distal to posterior: centre (y, z), radius and the normal angles
+    /// (degrees, 0 distal, 90 posterior) where each arc ends; the first
+    /// starts at `alpha_start_deg`, the last ends at `alpha_end_deg`.
+    pub fn sagittal_arcs(&self, side: f64) -> [((f64, f64), f64, f64); 3] {
+        let ends = [self.alpha_distal_mid_deg, self.alpha_mid_posterior_deg, self.alpha_end_deg];
+        let mids = [
+            0.5 * (self.alpha_start_deg + ends[0]),
+            0.5 * (ends[0] + ends[1]),
+            0.5 * (ends[1] + ends[2]),
+        ];
+        std::array::from_fn(|k| {
+            let (c, r) = self.arc_of(side, rad(mids[k]));
+            (c, r, ends[k])
+        })
+    }
+
+    /// Sagittal medial condyle profile point (y, z) at normal angle `a`
+    /// (radians).
     pub fn profile(&self, a: f64) -> (f64, f64) {
-        let (c, r) = self.arc(a);
+        self.profile_of(-1.0, a)
+    }
+
+    /// Sagittal profile point (y, z) at normal angle `a` (radians) of the
+    /// condyle on `side`.
+    pub fn profile_of(&self, side: f64, a: f64) -> (f64, f64) {
+        let (c, r) = self.arc_of(side, a);
         let n = sag_n(a);
         (c.0 + r * n.0, c.1 + r * n.1)
     }
@@ -241,7 +326,7 @@ impl FemurDims {
     /// Condylar surface point and outward normal at sagittal normal angle
     /// `a` and coronal angle `b` (radians), for the condyle at `side`·ml.
     pub fn condyle_point(&self, side: f64, a: f64, b: f64) -> (Vector3<f64>, Vector3<f64>) {
-        let (c, r) = self.arc(a);
+        let (c, r) = self.arc_of(side, a);
         let n = sag_n(a);
         let nv = Vector3::new(0.0, n.0, n.1);
         let spine = Vector3::new(side * self.condyle_ml, c.0, c.1) + nv * (r - self.r_coronal);

@@ -61,6 +61,25 @@ impl FullKnee {
                 self.q[k] = dof_target_value(&targets.dofs[k], k);
             }
         }
+        // Ad-Ab free: tilt the tibia so that both lowest points are level
+        // (one secant step; an asymmetric set's condyles differ in height
+        // with flexion, and a start on one condyle can roll the femur off
+        // the insert's edge before the other one touches).
+        if !matches!(targets.dofs[dof::VARUS], DofTarget::Displacement(_)) {
+            let dz = |q: &[f64; 6]| {
+                let (r, t) = gs::pose(q);
+                let lp = self.geo.lowest.lowest(r.matrix(), &t);
+                lp[1][2] - lp[0][2]
+            };
+            const PROBE_RAD: f64 = 0.01;
+            let d0 = dz(&self.q);
+            let mut q1 = self.q;
+            q1[dof::VARUS] += PROBE_RAD;
+            let d1 = dz(&q1);
+            if (d1 - d0).abs() > 1e-9 {
+                self.q[dof::VARUS] -= PROBE_RAD * d0 / (d1 - d0);
+            }
+        }
         // Tibia: bring the insert to 5 µm overclosure under the lowest points.
         let (r, t) = gs::pose(&self.q);
         let lp = self.geo.lowest.lowest(r.matrix(), &t);

@@ -240,6 +240,29 @@ impl FullKneeParams {
                 why: "0 ≤ mu ≤ 1",
             });
         }
+        let lat = &self.implant.femur.lateral;
+        let max = crate::mesh::LateralProfile::MAX_OFFSET_MM;
+        for (name, value) in [
+            ("implant.femur.lateral.radius_offset_mm", lat.radius_offset_mm),
+            ("implant.femur.lateral.distal_ap_mm", lat.distal_ap_mm),
+        ] {
+            if !(value.is_finite() && value.abs() <= max) {
+                return Err(ParamError::OutOfRange {
+                    name,
+                    value,
+                    why: "must be finite, within ±10 mm of the medial condyle",
+                });
+            }
+        }
+        let f = &self.implant.femur;
+        let smallest = f.r_distal.min(f.r_mid).min(f.r_posterior) + lat.radius_offset_mm;
+        if smallest <= 0.0 {
+            return Err(ParamError::OutOfRange {
+                name: "implant.femur.lateral.radius_offset_mm",
+                value: lat.radius_offset_mm,
+                why: "every lateral sagittal radius (medial radius + offset) must stay positive",
+            });
+        }
         if self.mesh_edge_mm < 0.1 || self.sdf_spacing_mm < 0.1 {
             return Err(ParamError::OutOfRange {
                 name: "mesh_edge_mm/sdf_spacing_mm",

@@ -174,6 +174,9 @@ pub struct DkbSample {
     pub pf_kinematics: [f64; 6],
     /// Lowest points `[medial, lateral]` in the tibial frame (mm).
     pub lowest_points_mm: [[f64; 3]; 2],
+    /// Axial rotation from the averaged lowest points (degrees, + tibia
+    /// external; [`crate::knee::axial_rotation_deg`]).
+    pub axial_rotation_deg: f64,
     /// Quadriceps path length (mm).
     pub quad_path_mm: f64,
 }
@@ -236,6 +239,7 @@ pub fn deep_knee_bend(
             let m = |k: usize| a[k] / n;
             let pf = [m(1), m(2), m(3)];
             let arr6 = |k: usize| [m(k), m(k + 1), m(k + 2), m(k + 3), m(k + 4), m(k + 5)];
+            let lowest = [[m(20), m(21), m(22)], [m(23), m(24), m(25)]];
             out.push(DkbSample {
                 flexion_deg: b as f64,
                 phase: ph,
@@ -248,7 +252,8 @@ pub fn deep_knee_bend(
                 quad_path_mm: m(7),
                 tf_kinematics: arr6(8),
                 pf_kinematics: arr6(14),
-                lowest_points_mm: [[m(20), m(21), m(22)], [m(23), m(24), m(25)]],
+                lowest_points_mm: lowest,
+                axial_rotation_deg: crate::knee::axial_rotation_deg(&lowest),
             });
         }
     }
