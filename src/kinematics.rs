@@ -286,6 +286,13 @@ mod tests {
         let psi = 5f64.to_radians();
         let lp = [[-22.0 * psi.cos(), -22.0 * psi.sin(), 0.0], [22.0 * psi.cos(), 22.0 * psi.sin(), 0.0]];
         assert!((axial_rotation_deg(&lp) - 5.0).abs() < 1e-9);
+        // Consistent with the Grood–Suntay I-E: a tibia rotated 5°
+        // internally (its own z, counter-clockwise from above) reads −5°.
+        let tibia = Isometry3::from_parts(Translation3::new(0.0, 0.0, -30.0), rot(Vector3::z(), 5.0));
+        let femur = Isometry3::identity();
+        assert!((grood_suntay(&femur, &tibia).internal_deg - 5.0).abs() < 1e-4);
+        let lp = lowest_points(&femur, &tibia, &CondyleParams::default());
+        assert!((axial_rotation_deg(&lp) + 5.0).abs() < 1e-9, "{lp:?}");
     }
 
     #[test]

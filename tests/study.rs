@@ -167,6 +167,20 @@ fn a_short_dkb_bins_every_degree_in_both_directions_with_sane_signs() {
             .any(|s| s["phase"] == "extending")
     );
     assert!(v["runs"][0]["recording"].is_string() && v["runs"][0]["quad_rmse_n"].is_f64());
+    for k in ["medial_mm", "lateral_mm"] {
+        assert_eq!(s["lowest_points"][k].as_array().map(Vec::len), Some(3), "{k} in {s}");
+    }
+    assert!(s["lowest_points"]["axial_rotation_deg"].is_f64(), "{s}");
+    // The tracker's lowest points follow the implant's J-curves: the
+    // asymmetric condyles turn the line joining them with flexion (the
+    // medial one ahead: tibia internal, negative).
+    let (e, f) = (at(Direction::Flexing, 0.0), at(Direction::Flexing, 40.0));
+    assert!(
+        f.lowest_points.axial_rotation_deg < e.lowest_points.axial_rotation_deg - 1.5,
+        "{:?} → {:?}",
+        e.lowest_points,
+        f.lowest_points
+    );
 }
 
 #[test]

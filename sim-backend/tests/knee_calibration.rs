@@ -111,3 +111,52 @@ fn dkb_qualitative_trends() {
     }
     assert!(flips > 0, "S-I sign flips with the direction of motion");
 }
+
+/// Lowest-point A-P motion from extension, flexing: `[medial, lateral]` (mm).
+fn lowest_motion(s: &[DkbSample], d: f64) -> [f64; 2] {
+    let at = |deg: f64| {
+        s.iter()
+            .find(|x| x.phase == Phase::Flexing && x.flexion_deg == deg)
+            .expect("sample")
+    };
+    let (a, b) = (at(0.0), at(d));
+    [
+        b.lowest_points_mm[0][1] - a.lowest_points_mm[0][1],
+        b.lowest_points_mm[1][1] - a.lowest_points_mm[1][1],
+    ]
+}
+
+#[test]
+fn dkb_lowest_points_and_axial_rotation() {
+    let f = |d| at(Phase::Flexing, d);
+    println!("flex  medial AP  lateral AP  Δmedial  Δlateral  axial rot  tibia AP  Ad-Ab");
+    for d in (0..=80).step_by(10) {
+        let s = f(d as f64);
+        let m = lowest_motion(dkb(), d as f64);
+        println!(
+            "{d:>4}  {:>9.2}  {:>10.2}  {:>7.2}  {:>8.2}  {:>9.2}  {:>8.2}  {:>5.2}",
+            s.lowest_points_mm[0][1],
+            s.lowest_points_mm[1][1],
+            m[0],
+            m[1],
+            s.axial_rotation_deg,
+            s.tf_kinematics[4],
+            s.tf_kinematics[1]
+        );
+    }
+    // RIG.md: the medial lowest point moves anteriorly about 5 mm, the
+    // lateral about 1 mm. The difference comes from the condylar asymmetry:
+    // at least 3 mm by 80°, the medial one anterior.
+    let [med, lat] = lowest_motion(dkb(), 80.0);
+    assert!(med - lat > 3.0, "medial {med:.2} mm vs lateral {lat:.2} mm");
+    assert!(med > 1.0, "medial lowest point moves anteriorly: {med:.2} mm");
+    // The axial rotation from the lowest points turns steadily with
+    // flexion (medial ahead: the tibia internal, negative), by ≥ 4° over 0–80°.
+    let rot: Vec<f64> = (0..=80).step_by(10).map(|d| f(d as f64).axial_rotation_deg).collect();
+    assert!(rot.windows(2).all(|w| w[1] < w[0] + 0.1), "rotation with flexion {rot:?}");
+    assert!(rot[8] < rot[0] - 4.0, "rotation over 0–80°: {rot:?}");
+    // The femur stays level on the insert: Ad-Ab within ±1.5°.
+    for s in dkb() {
+        assert!(s.tf_kinematics[1].abs() < 1.5, "Ad-Ab {} at {}", s.tf_kinematics[1], s.flexion_deg);
+    }
+}

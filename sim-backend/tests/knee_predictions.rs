@@ -37,6 +37,41 @@ fn baja_and_alta_predictions() {
     assert!(wrap80[0] > 0.0, "baja wraps by 80°");
 }
 
+/// Lowest-point motion and axial rotation of baja and alta, predicted: the
+/// medial-lateral difference is set by the condyles' shape alone (I-E held,
+/// the femur level), so it is the same for every patella height; the common
+/// motion (the femur's A-P position on the insert) is not.
+#[test]
+fn baja_and_alta_lowest_points() {
+    let mut diff80 = Vec::new();
+    for h in [PatellaHeight::Baja, PatellaHeight::Neutral, PatellaHeight::Alta] {
+        let s = predict_height(h, 1, 80.0).expect("dkb");
+        let at = |d: f64| {
+            s.iter()
+                .find(|x| x.phase == Phase::Flexing && x.flexion_deg == d)
+                .expect("sample")
+        };
+        let x0 = at(0.0);
+        println!("{h:?}, flexing: flex  Δmedial AP  Δlateral AP  axial rot  tibia AP  Ad-Ab");
+        for d in (0..=80).step_by(10) {
+            let x = at(d as f64);
+            let dm = x.lowest_points_mm[0][1] - x0.lowest_points_mm[0][1];
+            let dl = x.lowest_points_mm[1][1] - x0.lowest_points_mm[1][1];
+            println!(
+                "  {d:>4}  {dm:>10.2}  {dl:>11.2}  {:>9.2}  {:>8.2}  {:>5.2}",
+                x.axial_rotation_deg, x.tf_kinematics[4], x.tf_kinematics[1]
+            );
+            assert!(x.axial_rotation_deg.is_finite() && x.tf_kinematics[1].abs() < 3.0);
+            if d == 80 {
+                diff80.push(dm - dl);
+            }
+        }
+    }
+    for d in &diff80 {
+        assert!((d - diff80[1]).abs() < 0.5, "medial − lateral at 80°: {diff80:?}");
+    }
+}
+
 #[test]
 fn quadriceps_moment_arm_is_physical() {
     use sim_backend::knee::full::protocols::quad_moment_arm_mm;
