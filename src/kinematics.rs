@@ -145,7 +145,11 @@ impl CondyleParams {
             for (k, a) in arcs.iter().enumerate() {
                 positive(&format!("{name}[{k}].radius_mm"), a.radius_mm)?;
                 if !(a.to_deg.is_finite() && a.to_deg > last) {
-                    return Err((format!("{name}[{k}].to_deg"), a.to_deg, "arcs must run distal to posterior (ascending to_deg)"));
+                    return Err((
+                        format!("{name}[{k}].to_deg"),
+                        a.to_deg,
+                        "arcs must run distal to posterior (ascending to_deg)",
+                    ));
                 }
                 last = a.to_deg;
                 for (j, c) in a.centre_yz_mm.iter().enumerate() {
@@ -161,12 +165,22 @@ impl CondyleParams {
 
 /// Lowest point of one condyle in the femoral frame, for the tibia's
 /// inferior direction `down` (unit, femoral frame).
-fn condyle_lowest(centre: &[f64; 3], arcs: &[SagittalArc], coronal: f64, radius: f64, down: &Vector3<f64>) -> Vector3<f64> {
+fn condyle_lowest(
+    centre: &[f64; 3],
+    arcs: &[SagittalArc],
+    coronal: f64,
+    radius: f64,
+    down: &Vector3<f64>,
+) -> Vector3<f64> {
     if arcs.is_empty() {
         return Vector3::from(*centre) + down * radius;
     }
     let sag = Vector3::new(0.0, down.y, down.z);
-    let n = if sag.norm() > 1e-9 { sag.normalize() } else { -Vector3::z() };
+    let n = if sag.norm() > 1e-9 {
+        sag.normalize()
+    } else {
+        -Vector3::z()
+    };
     let alpha = (-n.y).atan2(-n.z).to_degrees();
     let arc = arcs.iter().find(|a| alpha <= a.to_deg).unwrap_or(&arcs[arcs.len() - 1]);
     let [cy, cz] = arc.centre_yz_mm;
@@ -251,7 +265,10 @@ mod tests {
         let lp = lowest_points(&Isometry3::identity(), &tibia, &c);
         let (cy, cz) = (-2.0, 10.0);
         assert!((lp[0][1] - (cy * th.cos() - cz * th.sin())).abs() < 1e-9, "{lp:?}");
-        assert!((lp[0][2] - (cy * th.sin() + cz * th.cos() - 20.0)).abs() < 1e-9, "{lp:?}");
+        assert!(
+            (lp[0][2] - (cy * th.sin() + cz * th.cos() - 20.0)).abs() < 1e-9,
+            "{lp:?}"
+        );
         assert!((lp[0][0] + 21.0).abs() < 1e-9);
         // at 10° the distal arc is active
         let tibia = Isometry3::from_parts(Translation3::identity(), rot(Vector3::x(), -10.0));
@@ -262,19 +279,15 @@ mod tests {
 
     #[test]
     fn arcs_out_of_order_are_refused_naming_the_arc() {
-        let mut c = CondyleParams::default();
-        c.lateral_arcs = vec![
-            SagittalArc {
-                centre_yz_mm: [0.0, 0.0],
-                radius_mm: 30.0,
-                to_deg: 50.0,
-            },
-            SagittalArc {
-                centre_yz_mm: [0.0, 0.0],
-                radius_mm: 20.0,
-                to_deg: 40.0,
-            },
-        ];
+        let arc = |radius_mm: f64, to_deg: f64| SagittalArc {
+            centre_yz_mm: [0.0, 0.0],
+            radius_mm,
+            to_deg,
+        };
+        let c = CondyleParams {
+            lateral_arcs: vec![arc(30.0, 50.0), arc(20.0, 40.0)],
+            ..CondyleParams::default()
+        };
         let (key, value, _) = c.validate().unwrap_err();
         assert_eq!((key.as_str(), value), ("lateral_arcs[1].to_deg", 40.0));
     }
@@ -284,7 +297,10 @@ mod tests {
         // The femur turned 5° internally (counter-clockwise from above, a
         // right knee) on the tibia: its lateral condyle ahead.
         let psi = 5f64.to_radians();
-        let lp = [[-22.0 * psi.cos(), -22.0 * psi.sin(), 0.0], [22.0 * psi.cos(), 22.0 * psi.sin(), 0.0]];
+        let lp = [
+            [-22.0 * psi.cos(), -22.0 * psi.sin(), 0.0],
+            [22.0 * psi.cos(), 22.0 * psi.sin(), 0.0],
+        ];
         assert!((axial_rotation_deg(&lp) - 5.0).abs() < 1e-9);
         // Consistent with the Grood–Suntay I-E: a tibia rotated 5°
         // internally (its own z, counter-clockwise from above) reads −5°.

@@ -153,10 +153,18 @@ fn dkb_lowest_points_and_axial_rotation() {
     // The axial rotation from the lowest points turns steadily with
     // flexion (medial ahead: the tibia internal, negative), by ≥ 4° over 0–80°.
     let rot: Vec<f64> = (0..=80).step_by(10).map(|d| f(d as f64).axial_rotation_deg).collect();
-    assert!(rot.windows(2).all(|w| w[1] < w[0] + 0.1), "rotation with flexion {rot:?}");
+    assert!(
+        rot.windows(2).all(|w| w[1] < w[0] + 0.1),
+        "rotation with flexion {rot:?}"
+    );
     assert!(rot[8] < rot[0] - 4.0, "rotation over 0–80°: {rot:?}");
     // The femur stays level on the insert: Ad-Ab within ±1.5°.
     for s in dkb() {
-        assert!(s.tf_kinematics[1].abs() < 1.5, "Ad-Ab {} at {}", s.tf_kinematics[1], s.flexion_deg);
+        assert!(
+            s.tf_kinematics[1].abs() < 1.5,
+            "Ad-Ab {} at {}",
+            s.tf_kinematics[1],
+            s.flexion_deg
+        );
     }
 }

@@ -282,7 +282,11 @@ impl FemurDims {
     /// (degrees, 0 distal, 90 posterior) where each arc ends; the first
     /// starts at `alpha_start_deg`, the last ends at `alpha_end_deg`.
     pub fn sagittal_arcs(&self, side: f64) -> [((f64, f64), f64, f64); 3] {
-        let ends = [self.alpha_distal_mid_deg, self.alpha_mid_posterior_deg, self.alpha_end_deg];
+        let ends = [
+            self.alpha_distal_mid_deg,
+            self.alpha_mid_posterior_deg,
+            self.alpha_end_deg,
+        ];
         let mids = [
             0.5 * (self.alpha_start_deg + ends[0]),
             0.5 * (ends[0] + ends[1]),
