@@ -495,5 +495,12 @@ mod tests {
         assert!(e.contains("loop.period_us") && e.contains("= 5"), "{e}");
         let e = load_str("[sim.drive]\nscrew_lead_mm = -1.0\n").unwrap_err().to_string();
         assert!(e.contains("sim.drive.screw_lead_mm") && e.contains("-1"), "{e}");
+        let e = load_str("[[kinematics.medial_arcs]]\ncentre_yz_mm = [0.0, 14.0]\nradius_mm = -39.0\nto_deg = 8.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("kinematics.medial_arcs[0].radius_mm") && e.contains("-39"),
+            "{e}"
+        );
     }
 }

@@ -5,7 +5,7 @@
 //! condyles' lowest points).
 
 use crate::backend::RigEvent;
-use crate::kinematics::{CondyleParams, grood_suntay, isometry, lowest_points};
+use crate::kinematics::{CondyleParams, axial_rotation_deg, grood_suntay, isometry, lowest_points};
 use crate::record::{CH_LOG, CH_LOWEST, CH_PF_KIN, CH_TF, CH_TF_KIN, Record};
 use firmware_protocol::{JointCoords, RigidBody, TrackerFrame};
 use serde::Serialize;
@@ -85,6 +85,8 @@ struct Lowest {
     frame: u32,
     medial_mm: [f64; 3],
     lateral_mm: [f64; 3],
+    /// Axial rotation from the two points (degrees, + tibia external).
+    axial_rotation_deg: f64,
 }
 
 impl Deriver {
@@ -177,6 +179,7 @@ impl Deriver {
             frame: f.frame,
             medial_mm: m,
             lateral_mm: l,
+            axial_rotation_deg: axial_rotation_deg(&[m, l]),
         };
         self.emit(CH_LOWEST, f.t_us, &lowest, out);
     }

@@ -490,6 +490,7 @@ pub fn json_schema(name: &str) -> serde_json::Value {
                 "lateral_mm",
                 json!({"type": "array", "items": num, "minItems": 3, "maxItems": 3}),
             ),
+            ("axial_rotation_deg", num.clone()),
         ]),
         _ => json!({"type": "object"}),
     };

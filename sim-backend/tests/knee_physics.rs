@@ -194,6 +194,40 @@ fn bad_parameters_are_errors() {
 }
 
 #[test]
+fn lateral_condyle_offsets_are_validated_naming_the_value() {
+    let mut p = FullKneeParams::default();
+    p.implant.femur.lateral.radius_offset_mm = 12.0;
+    assert_eq!(
+        p.validate(),
+        Err(ParamError::OutOfRange {
+            name: "implant.femur.lateral.radius_offset_mm",
+            value: 12.0,
+            why: "must be finite, within ±10 mm of the medial condyle",
+        })
+    );
+    let mut p = FullKneeParams::default();
+    p.implant.femur.lateral.distal_ap_mm = f64::NAN;
+    let e = p.validate().unwrap_err().to_string();
+    assert!(
+        e.contains("implant.femur.lateral.distal_ap_mm") && e.contains("NaN"),
+        "{e}"
+    );
+    // a lateral radius would go negative
+    let mut p = FullKneeParams::default();
+    p.implant.femur.r_posterior = 5.0;
+    p.implant.femur.lateral.radius_offset_mm = -6.0;
+    let e = p.validate().unwrap_err().to_string();
+    assert!(e.contains("radius_offset_mm") && e.contains("-6"), "{e}");
+    let p: FullKneeParams = toml::from_str("[implant.femur.lateral]\nradius_offset_mm = 0.0\n").expect("parse");
+    assert_eq!(p.implant.femur.lateral.radius_offset_mm, 0.0);
+    assert_eq!(
+        p.implant.femur.lateral.distal_ap_mm, 2.1,
+        "the other offset keeps its default"
+    );
+    assert!(toml::from_str::<FullKneeParams>("[implant.femur.lateral]\nradius = 1.0\n").is_err());
+}
+
+#[test]
 fn toml_table_overrides_any_parameter() {
     let p: FullKneeParams =
         toml::from_str("patellar_tendon_mm = 40.0\nq_angle_deg = 5.0\n[implant.femur]\nr_distal = 41.0\n")

@@ -561,10 +561,47 @@ mod tests {
     #[test]
     fn profile_is_continuous() {
         let f = FemurDims::default();
-        for a in [8.0f64, 74.0] {
-            let p0 = f.profile((a - 1e-6).to_radians());
-            let p1 = f.profile((a + 1e-6).to_radians());
-            assert!((p0.0 - p1.0).abs() < 1e-5 && (p0.1 - p1.1).abs() < 1e-5);
+        for side in [-1.0, 1.0] {
+            for a in [8.0f64, 74.0] {
+                let p0 = f.profile_of(side, (a - 1e-6).to_radians());
+                let p1 = f.profile_of(side, (a + 1e-6).to_radians());
+                assert!(
+                    (p0.0 - p1.0).abs() < 1e-5 && (p0.1 - p1.1).abs() < 1e-5,
+                    "side {side} at {a}°"
+                );
+            }
         }
+    }
+
+    #[test]
+    fn lateral_profile_is_the_offset_medial_one() {
+        let f = FemurDims::default();
+        let l = f.lateral;
+        // distal points level, the lateral one `distal_ap_mm` anterior
+        let (m0, l0) = (f.profile_of(-1.0, 0.0), f.profile_of(1.0, 0.0));
+        assert!((l0.1 - m0.1).abs() < 1e-9 && (l0.0 - m0.0 - l.distal_ap_mm).abs() < 1e-9);
+        // lowest points at flexion θ: the lateral one d·cosθ − δ·sinθ ahead
+        // and d·sinθ + δ·(cosθ − 1) above the medial one (tibial frame)
+        for deg in [10.0f64, 40.0, 80.0, 120.0] {
+            let t = deg.to_radians();
+            let low = |side: f64| {
+                let (y, z) = f.profile_of(side, t);
+                (y * t.cos() - z * t.sin(), y * t.sin() + z * t.cos())
+            };
+            let (m, la) = (low(-1.0), low(1.0));
+            let ap = l.distal_ap_mm * t.cos() - l.radius_offset_mm * t.sin();
+            let si = l.distal_ap_mm * t.sin() + l.radius_offset_mm * (t.cos() - 1.0);
+            assert!((la.0 - m.0 - ap).abs() < 1e-9, "A-P at {deg}°");
+            assert!((la.1 - m.1 - si).abs() < 1e-9, "S-I at {deg}°");
+        }
+        // the symmetric set has identical condyles
+        let s = FemurDims {
+            lateral: LateralProfile::SYMMETRIC,
+            ..f
+        };
+        assert_eq!(s.sagittal_arcs(-1.0), s.sagittal_arcs(1.0));
+        let arcs = f.sagittal_arcs(1.0);
+        assert!((arcs[0].1 - f.r_distal - l.radius_offset_mm).abs() < 1e-12);
+        assert_eq!(arcs[2].2, f.alpha_end_deg);
     }
 }
