@@ -306,6 +306,25 @@ pub struct Config {
     pub safety: crate::safety::SafetySection,
 }
 
+impl Config {
+    /// The condyle geometry the tracker's lowest points use: `[kinematics]`
+    /// as given, except that a simulated rig carrying the full knee without
+    /// condyle arcs takes its implant's own J-curves
+    /// ([`CondyleParams::from_parametric`]).
+    pub fn condyles(&self) -> CondyleParams {
+        let k = &self.kinematics;
+        let arcs_given = !(k.medial_arcs.is_empty() && k.lateral_arcs.is_empty());
+        if self.rig.backend == BackendKind::Sim
+            && self.sim.knee_model == sim_backend::params::KneeKind::Full
+            && !arcs_given
+        {
+            CondyleParams::from_parametric(&self.sim.full_knee.implant.femur)
+        } else {
+            k.clone()
+        }
+    }
+}
+
 /// A configuration with where it came from.
 #[derive(Debug, Clone)]
 pub struct LoadedConfig {
@@ -502,5 +521,23 @@ mod tests {
             e.contains("kinematics.medial_arcs[0].radius_mm") && e.contains("-39"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn the_full_simulated_knee_lends_its_condyles_to_the_lowest_points() {
+        let c = load_str("[sim]\nknee_model = \"full\"\n").unwrap().config;
+        assert_eq!(
+            c.condyles(),
+            CondyleParams::from_parametric(&c.sim.full_knee.implant.femur)
+        );
+        // the reduced knee, or arcs given, keep `[kinematics]` as written
+        let c = load_str("[sim]\nknee_model = \"reduced\"\n").unwrap().config;
+        assert_eq!(c.condyles(), c.kinematics);
+        let c = load_str(
+            "[sim]\nknee_model = \"full\"\n[[kinematics.medial_arcs]]\ncentre_yz_mm = [0.0, 14.0]\nradius_mm = 39.0\nto_deg = 140.0\n",
+        )
+        .unwrap()
+        .config;
+        assert_eq!(c.condyles(), c.kinematics);
     }
 }

@@ -416,7 +416,7 @@ pub fn prepare(
         capacity: c.recording.queue_capacity,
         zstd_level: c.recording.zstd_level,
         blocking: clock == ClockMode::Lockstep,
-        condyles: c.kinematics.clone(),
+        condyles: c.condyles(),
     };
     let (mut sink, recorder) = recorder::start(&path, meta, opts)?;
     // The bring-up, step by step, as events before the loop's first.

@@ -5,7 +5,6 @@
 
 use super::StudyError;
 use crate::config::{BackendKind, ClockMode, LoadedConfig, parse_toml};
-use crate::kinematics::CondyleParams;
 use crate::profile::{LoadedProfile, Profile, QuadProfile};
 use serde::Serialize;
 use sim_backend::knee::full::PatellaHeight;
@@ -127,9 +126,9 @@ impl StudyRig {
 
     /// The config of one run: the base with the patella height set (and
     /// said in the stored config text) and the lockstep clock. Without
-    /// condyle arcs in `[kinematics]`, the tracker's lowest points use the
-    /// simulated implant's own J-curves (`CondyleParams::from_parametric`),
-    /// as a lab uses its implant's geometry.
+    /// condyle arcs in `[kinematics]` the tracker's lowest points use the
+    /// simulated implant's own J-curves (`Config::condyles`), as a lab uses
+    /// its implant's geometry.
     pub fn config_for(&self, patella: Patella) -> Result<LoadedConfig, StudyError> {
         let mut cfg = self.base.clone();
         let mm = patella.height().tendon_mm();
@@ -139,12 +138,6 @@ impl StudyRig {
             "\n# kneerig sim --patella {}: sim.full_knee.patellar_tendon_mm = {mm}, loop.clock = \"lockstep\"\n",
             patella.name()
         ));
-        let k = &cfg.config.kinematics;
-        if k.medial_arcs.is_empty() && k.lateral_arcs.is_empty() {
-            cfg.config.kinematics = CondyleParams::from_parametric(&cfg.config.sim.full_knee.implant.femur);
-            cfg.text
-                .push_str("# kinematics: the condyles' J-curves of sim.full_knee.implant.femur\n");
-        }
         cfg.validate()?;
         Ok(cfg)
     }
@@ -231,6 +224,7 @@ pub fn check_common(cycles: u32, frequency_hz: f64) -> Result<(), StudyError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kinematics::CondyleParams;
 
     #[test]
     fn builtin_config_is_the_full_knee_on_lockstep() {
@@ -242,8 +236,8 @@ mod tests {
         assert!(cfg.text.contains("patellar_tendon_mm = 40"));
         // the tracker's lowest points use the simulated implant's J-curves
         let f = &cfg.config.sim.full_knee.implant.femur;
-        assert_eq!(cfg.config.kinematics, CondyleParams::from_parametric(f));
-        assert_eq!(cfg.config.kinematics.lateral_arcs.len(), 3);
+        assert_eq!(cfg.config.condyles(), CondyleParams::from_parametric(f));
+        assert_eq!(cfg.config.condyles().lateral_arcs.len(), 3);
     }
 
     #[test]
