@@ -221,7 +221,7 @@ fn lateral_condyle_offsets_are_validated_naming_the_value() {
     let p: FullKneeParams = toml::from_str("[implant.femur.lateral]\nradius_offset_mm = 0.0\n").expect("parse");
     assert_eq!(p.implant.femur.lateral.radius_offset_mm, 0.0);
     assert_eq!(
-        p.implant.femur.lateral.distal_ap_mm, 2.1,
+        p.implant.femur.lateral.distal_ap_mm, 2.25,
         "the other offset keeps its default"
     );
     assert!(toml::from_str::<FullKneeParams>("[implant.femur.lateral]\nradius = 1.0\n").is_err());

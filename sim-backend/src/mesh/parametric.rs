@@ -87,6 +87,10 @@ pub struct FemurDims {
 /// At flexion θ (I-E and Ad-Ab zero) the lateral lowest point then lies
 /// `distal_ap_mm·cos θ − radius_offset_mm·sin θ` anterior of the medial
 /// one, and `distal_ap_mm·sin θ + radius_offset_mm·(cos θ − 1)` above it.
+/// With the two equal both condyles reach equally far back (their most
+/// posterior points tie in A-P, the lateral one `radius_offset_mm` higher)
+/// as they reach equally low, so the RIG.md origin rule holds taking either
+/// condyle's points; the origin is put at the medial condyle's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LateralProfile {
@@ -103,8 +107,8 @@ impl Default for LateralProfile {
     /// neutral DKB's lowest-point motion; the study's implant is not public.
     fn default() -> Self {
         LateralProfile {
-            radius_offset_mm: 2.4,
-            distal_ap_mm: 2.1,
+            radius_offset_mm: 2.25,
+            distal_ap_mm: 2.25,
         }
     }
 }
@@ -594,6 +598,15 @@ mod tests {
             assert!((la.0 - m.0 - ap).abs() < 1e-9, "A-P at {deg}°");
             assert!((la.1 - m.1 - si).abs() < 1e-9, "S-I at {deg}°");
         }
+        // with equal offsets (the defaults) both condyles reach equally far
+        // back, as they reach equally low: the origin rule holds for either
+        let (mp, lp) = (
+            f.profile_of(-1.0, 90f64.to_radians()),
+            f.profile_of(1.0, 90f64.to_radians()),
+        );
+        assert_eq!(l.distal_ap_mm, l.radius_offset_mm);
+        assert!((mp.0 - lp.0).abs() < 1e-9, "{mp:?} {lp:?}");
+        assert!((lp.1 - mp.1 - l.radius_offset_mm).abs() < 1e-9, "{mp:?} {lp:?}");
         // the symmetric set has identical condyles
         let s = FemurDims {
             lateral: LateralProfile::SYMMETRIC,
