@@ -125,7 +125,10 @@ impl StudyRig {
     }
 
     /// The config of one run: the base with the patella height set (and
-    /// said in the stored config text) and the lockstep clock.
+    /// said in the stored config text) and the lockstep clock. Without
+    /// condyle arcs in `[kinematics]` the tracker's lowest points use the
+    /// simulated implant's own J-curves (`Config::condyles`), as a lab uses
+    /// its implant's geometry.
     pub fn config_for(&self, patella: Patella) -> Result<LoadedConfig, StudyError> {
         let mut cfg = self.base.clone();
         let mm = patella.height().tendon_mm();
@@ -221,6 +224,7 @@ pub fn check_common(cycles: u32, frequency_hz: f64) -> Result<(), StudyError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kinematics::CondyleParams;
 
     #[test]
     fn builtin_config_is_the_full_knee_on_lockstep() {
@@ -230,6 +234,10 @@ mod tests {
         assert_eq!(cfg.config.sim.full_knee.patellar_tendon_mm, 40.0);
         assert_eq!(cfg.config.loop_.clock, ClockMode::Lockstep);
         assert!(cfg.text.contains("patellar_tendon_mm = 40"));
+        // the tracker's lowest points use the simulated implant's J-curves
+        let f = &cfg.config.sim.full_knee.implant.femur;
+        assert_eq!(cfg.config.condyles(), CondyleParams::from_parametric(f));
+        assert_eq!(cfg.config.condyles().lateral_arcs.len(), 3);
     }
 
     #[test]
