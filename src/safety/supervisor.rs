@@ -475,7 +475,12 @@ impl Supervisor {
                 let tripped = self
                     .drift
                     .update(t_us, dt_s, raw, c.drift_filter_hz, c.drift_max_n, ms(c.drift_time_ms));
-                self.drift_latched |= tripped;
+                if tripped {
+                    // Only a tare after the trip counts.
+                    self.drift_latched = true;
+                    self.tared_at_us = None;
+                    self.zero_ok_since_us = None;
+                }
                 on(FaultCause::QuadDrift, tripped, self.drift.residual_n().unwrap_or(0.0));
             }
             _ => self.drift.reset(),
@@ -670,6 +675,8 @@ impl Supervisor {
             return Err(c);
         }
         self.push(t_us, SupervisorState::Idle, "reset", Reaction::None, 0.0);
+        self.slack_latched = false;
+        self.tared_at_us = None;
         self.cause = None;
         self.reaction = Reaction::None;
         self.status.resets += 1;

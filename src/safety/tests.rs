@@ -373,6 +373,8 @@ fn quad_cell_drift_against_the_drive_torque_disables() {
         assert_eq!(s.tick(k * 1000, input(RunState::Running, 300.0)), Action::None);
     }
     assert!(s.drift_residual_n().unwrap().abs() < 1.0);
+    // A tare before the drift counts for nothing (checked below).
+    s.on_tare(1000 * 1000);
     // The cell's zero drifts at 200 N/s: it reads more and more than the
     // drive holds.
     let mut hit = None;
@@ -398,6 +400,16 @@ fn quad_cell_drift_against_the_drive_torque_disables() {
         t += 1;
     }
     assert_eq!(s.reset(t * 1000), Err(FaultCause::QuadDrift));
+    // A steady reading near zero without a tare since the fault does not
+    // clear it either.
+    for _ in 0..1500 {
+        healthy(&mut s, t, 3.0, OFF);
+        s.tick(t * 1000, input(RunState::Faulted, 20.0));
+        t += 1;
+    }
+    assert_eq!(s.reset(t * 1000), Err(FaultCause::QuadDrift));
+    // (The loop drains the transition queue every tick.)
+    while s.pop_record().is_some() {}
     // ...and then reads a steady zero (±10 N for 1 s). A zero that keeps
     // wandering (still 200 N/s) leaves the band again: refused.
     s.on_tare(t * 1000);
