@@ -13,15 +13,13 @@ use kneerig::hardware::backend::HardwareBackend;
 use kneerig::hardware::can::CanBus;
 use kneerig::hardware::can::cannelloni::CannelloniTcp;
 use kneerig::hardware::canopen::{Master, MasterTimeouts};
-use kneerig::hardware::config::HardwareSection;
-use kneerig::hardware::emulator::{Emulator, EmulatorSetup, FaultPlan};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use kneerig::hardware::emulator::FaultPlan;
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 #[path = "emulator_inproc/mod.rs"]
 mod emulator_inproc;
-use emulator_inproc::{emulator, generous};
+use emulator_inproc::{emulator, emulator_with};
 
 #[test]
 fn bring_up_resets_a_faulted_drive_and_enables_it_at_sync() {
@@ -222,25 +220,9 @@ fn the_emulator_streams_the_tracker_over_udp() {
         .local_addr()
         .unwrap()
         .port();
-    let mut hw = HardwareSection::default();
-    generous(&mut hw);
-    hw.can.gateway = "127.0.0.1:0".parse().unwrap();
-    hw.daq.port = dir.path().join("daq");
-    hw.tracker.udp = Some(format!("127.0.0.1:{port}").parse().unwrap());
-    let setup = EmulatorSetup {
-        hardware: hw.clone(),
-        sim: sim_backend::RigParams::default(),
-        program: sim_backend::VivoProgram::hold(30.0, 0.1, 1),
-        seed: 1,
-        period_us: 1000,
-        faults: FaultPlan::default(),
-        once: true,
-    };
-    let mut emu = Emulator::bind(setup).unwrap();
-    hw.can.gateway = emu.gateway().unwrap();
-    let stop = Arc::new(AtomicBool::new(false));
-    let s2 = stop.clone();
-    let h = std::thread::spawn(move || emu.serve(&s2).unwrap());
+    let (hw, stop, h) = emulator_with(dir.path(), FaultPlan::default(), |hw| {
+        hw.tracker.udp = Some(format!("127.0.0.1:{port}").parse().unwrap());
+    });
     let mut b = HardwareBackend::connect(&hw, 1000).expect("bring-up");
     let mut tracker = 0;
     for k in 0..300u64 {

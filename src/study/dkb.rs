@@ -47,6 +47,16 @@ pub enum Direction {
     Extending,
 }
 
+impl Direction {
+    /// Its name in the JSON, the CSV and the table.
+    pub fn name(self) -> &'static str {
+        match self {
+            Direction::Flexing => "flexing",
+            Direction::Extending => "extending",
+        }
+    }
+}
+
 /// One degree of flexion in one direction, averaged over the cycles.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct DkbSample {
@@ -214,6 +224,13 @@ pub fn run_dkb(rig: &StudyRig, opts: &DkbOptions, ctx: &RunContext) -> Result<Dk
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_table_names_directions_as_the_json_does() {
+        for d in [Direction::Flexing, Direction::Extending] {
+            assert_eq!(serde_json::to_value(d).unwrap(), d.name());
+        }
+    }
 
     #[test]
     fn samples_bin_by_degree_and_direction() {

@@ -2,7 +2,7 @@
 //! (beside the recordings).
 
 use super::StudyError;
-use super::dkb::{Direction, DkbReport};
+use super::dkb::DkbReport;
 use super::isolated::IsolatedReport;
 use super::report::RunInfo;
 use std::fmt::Write;
@@ -113,10 +113,7 @@ pub fn dkb_text(r: &DkbReport, step_deg: usize) -> String {
         let _ = writeln!(
             out,
             "{:>9} {:>7.0} {:>7.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>7.1} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2}",
-            match s.phase {
-                Direction::Flexing => "flexing",
-                Direction::Extending => "extending",
-            },
+            s.phase.name(),
             s.flexion_deg,
             s.quad_force_n,
             s.pf_force_n.ml,
@@ -233,10 +230,7 @@ pub fn write_dkb_csv(r: &DkbReport, path: &Path) -> Result<(), StudyError> {
         let p = &s.pf_kinematics;
         let (m, l) = (s.lowest_points.medial_mm, s.lowest_points.lateral_mm);
         let mut v = vec![
-            match s.phase {
-                Direction::Flexing => "flexing".to_string(),
-                Direction::Extending => "extending".to_string(),
-            },
+            s.phase.name().to_string(),
             s.flexion_deg.to_string(),
             s.samples_averaged.to_string(),
         ];
