@@ -318,3 +318,48 @@ fn newton_tangent_matches_finite_differences() {
     println!("tangent error {:.2e} of {:.2e}", err, scale);
     assert!(err < 2e-3 * scale, "max |J − J_fd| = {err:e} (scale {scale:e})");
 }
+
+/// A start that diverged: with the tuberosity slot far anterior and high
+/// (the lowest-point candidate of docs/knee-model.md §4) and the baja
+/// tendon, the first solve at 30° did not converge and the whole DKB ran
+/// away (patella metres off the femur). The first solve is now retried
+/// from 45°; the run must start in contact and stay in equilibrium.
+#[test]
+fn a_diverging_first_solve_is_retried_from_another_flexion() {
+    let p = FullKneeParams {
+        tuberosity_ap_mm: 61.0,
+        tuberosity_si_mm: -43.5,
+        quad_sagittal_deg: -5.0,
+        quad_attach_height_mm: 14.5,
+        quad_attach_si_mm: 20.0,
+        pt_attach_height_mm: 9.5,
+        pt_attach_si_mm: 27.5,
+        patellar_tendon_mm: 40.0,
+        ..FullKneeParams::default()
+    };
+    let mut knee = FullKnee::with_geometry(p, geometry()).expect("model");
+    for k in 0..=2000 {
+        let flex = 20.0 * k as f64 / 2000.0;
+        let o = knee.step(&VivoTargets::study(flex, 200.0, true), 500.0, 0.001);
+        let d = knee.details();
+        assert!(
+            o.poses[2].translation.vector.norm() < 150.0,
+            "patella at {:?} ({flex:.2}°)",
+            o.poses[2].translation.vector
+        );
+        if k % 20 == 0 {
+            assert!(
+                d.patella_residual_n < 2.0,
+                "residual {} N at {flex:.2}°",
+                d.patella_residual_n
+            );
+        }
+    }
+    let o = knee.outputs();
+    assert!(o.pf_force_n[1] > 50.0, "P-F contact at 20°: {:?}", o.pf_force_n);
+    assert!(
+        o.tf_contact_n[0] > 20.0 && o.tf_contact_n[1] > 20.0,
+        "T-F {:?}",
+        o.tf_contact_n
+    );
+}

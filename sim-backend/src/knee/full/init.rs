@@ -8,23 +8,39 @@ use super::model::{Eval, FullKnee, INIT_FLEXION_DEG, INIT_TENSION_N, dof_target_
 use crate::knee::{DofTarget, VivoTargets, dof};
 use nalgebra::{Rotation3, Vector3};
 
+/// Flexions tried in turn for the first solve when one does not converge
+/// (requested flexions above them start there).
+const INIT_FLEXIONS_DEG: [f64; 4] = [INIT_FLEXION_DEG, 45.0, 20.0, 60.0];
+
 impl FullKnee {
     /// The first equilibrium at `targets` and `tension` (already floored at
     /// the seating tension): solved at 30° flexion (patella engaged; the
     /// extended knee alone is near-degenerate, straps almost collinear) and
     /// at least `INIT_TENSION_N`, continued in 0.25° flexion steps with a
     /// secant predictor to the requested flexion, then in tension steps of
-    /// ×0.8 down to the requested tension.
+    /// ×0.8 down to the requested tension. If that first solve does not
+    /// converge it is started again, from a fresh guess, at the next of
+    /// `INIT_FLEXIONS_DEG` (a baja tendon with the slot far anterior
+    /// diverged from 30°, and the whole run with it, yet starts from 45°).
     pub(super) fn initial_solve(&mut self, targets: &VivoTargets, tension: f64) -> Eval {
         let iters = 10 * self.p.max_iterations;
         let flex = targets.flexion_deg().unwrap_or(0.0);
-        let start = flex.max(INIT_FLEXION_DEG);
-        let mut t0 = *targets;
-        t0.dofs[dof::FLEXION] = DofTarget::Displacement(start);
-        self.initial_guess(&t0);
-        self.refresh_active(true);
         let high = tension.max(INIT_TENSION_N);
-        self.solve(&t0, high, 6 * iters);
+        let mut t0 = *targets;
+        let mut start = flex.max(INIT_FLEXION_DEG);
+        for (k, &s) in INIT_FLEXIONS_DEG.iter().enumerate() {
+            if k > 0 && flex.max(s) == start {
+                continue;
+            }
+            start = flex.max(s);
+            t0.dofs[dof::FLEXION] = DofTarget::Displacement(start);
+            self.initial_guess(&t0);
+            self.refresh_active(true);
+            self.solve(&t0, high, 6 * iters);
+            if self.details.converged || k + 1 == INIT_FLEXIONS_DEG.len() {
+                break;
+            }
+        }
         let mut f = start;
         let mut prev: Option<([f64; 6], Rotation3<f64>, Vector3<f64>)> = None;
         while f > flex {
