@@ -12,7 +12,8 @@
 //!   components below 105 N (RIG.md: below about 111 N);
 //! * DKB 80° P-F resultant within 12 % of 550 N;
 //! * lowest-point A-P motion over 0–80° (flexing): medial +5 mm, lateral +1 mm;
-//! * optionally (`--wrap`) the quadriceps wrap onset at 60°;
+//! * optionally (`--wrap`) the quadriceps wrap onset at 60° (the neutral DKB
+//!   then runs to 100°);
 //! * constraints: each hinge at least 1 mm clear of the button and below
 //!   16 mm (3 mm behind the dome's sphere centre, the stability bound), the
 //!   S-I component flipping sign with the direction of motion, and the baja
@@ -76,7 +77,7 @@ fn at(s: &[DkbSample], phase: Phase, deg: f64) -> Option<&DkbSample> {
     s.iter().find(|x| x.phase == phase && (x.flexion_deg - deg).abs() < 0.5)
 }
 
-fn metrics(p: &FullKneeParams, geo: &Arc<KneeGeometry>, dt: f64) -> Option<Metrics> {
+fn metrics(p: &FullKneeParams, geo: &Arc<KneeGeometry>, dt: f64, max_flexion_deg: f64) -> Option<Metrics> {
     let icfg = IsolatedConfig {
         cycles: 1,
         period_s: 4.0,
@@ -91,6 +92,7 @@ fn metrics(p: &FullKneeParams, geo: &Arc<KneeGeometry>, dt: f64) -> Option<Metri
     let dcfg = DkbConfig {
         cycles: 1,
         dt_s: dt,
+        max_flexion_deg,
         ..DkbConfig::default()
     };
     let s = deep_knee_bend(p, Some(geo.clone()), &dcfg).ok()?;
@@ -122,6 +124,12 @@ fn metrics(p: &FullKneeParams, geo: &Arc<KneeGeometry>, dt: f64) -> Option<Metri
         .iter()
         .all(|x| x.is_finite());
     (finite && m.ap15 > 5.0 && m.res80 > 50.0 && m.res80 < 1500.0 && m.other < 600.0).then_some(m)
+}
+
+/// The neutral DKB's peak flexion: 100° when the wrap onset is scored, so
+/// that an onset past 80° still has a gradient.
+fn wrap_range(wrap: bool) -> f64 {
+    if wrap { 100.0 } else { 80.0 }
 }
 
 /// Squared error inside the tolerance, a steep wall outside it.
@@ -166,7 +174,7 @@ fn heights_penalty(p: &FullKneeParams, geo: &Arc<KneeGeometry>) -> f64 {
             patellar_tendon_mm: tendon,
             ..p.clone()
         };
-        match metrics(&q, geo, 0.001) {
+        match metrics(&q, geo, 0.001, 80.0) {
             Some(h) if h.wrap_onset > wrap_by => f += ((h.wrap_onset.min(100.0) - wrap_by) / 5.0).powi(2),
             Some(_) => {}
             None => f += 100.0,
@@ -194,7 +202,7 @@ impl Search {
     fn cost(&mut self, x: &[f64; 7]) -> (f64, Option<Metrics>) {
         self.evaluations += 1;
         let p = self.params(x);
-        match metrics(&p, &self.geo, 0.004) {
+        match metrics(&p, &self.geo, 0.004, wrap_range(self.wrap)) {
             Some(m) => {
                 let f = objective(&m, self.wrap) + placement_penalty(&p) + heights_penalty(&p, &self.geo);
                 (f, Some(m))
@@ -328,7 +336,7 @@ fn main() {
     let geo = Arc::new(KneeGeometry::parametric(&base).expect("parametric geometry"));
     match mode.as_str() {
         "eval" => {
-            let m = metrics(&base, &geo, 0.004);
+            let m = metrics(&base, &geo, 0.004, wrap_range(wrap));
             print("candidate", &base, m, wrap);
             println!("  baja/alta penalty {:.3}", heights_penalty(&base, &geo));
         }
