@@ -320,8 +320,8 @@ fn newton_tangent_matches_finite_differences() {
 }
 
 /// A start that diverged: with the tuberosity slot far anterior and high
-/// (the lowest-point candidate of docs/knee-model.md §4) and the baja
-/// tendon, the first solve at 30° did not converge and the whole DKB ran
+/// (the lowest-point set of docs/knee-model.md §4 with its slot 1 mm lower)
+/// and the baja tendon, the first solve at 30° did not converge and the whole DKB ran
 /// away (patella metres off the femur). The first solve is now retried
 /// from 45°; the run must start in contact and stay in equilibrium.
 #[test]

@@ -37,7 +37,7 @@ impl FullKnee {
             self.initial_guess(&t0);
             self.refresh_active(true);
             self.solve(&t0, high, 6 * iters);
-            if self.details.converged || k + 1 == INIT_FLEXIONS_DEG.len() {
+            if self.details.converged {
                 break;
             }
         }
