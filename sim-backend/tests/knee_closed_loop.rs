@@ -29,8 +29,14 @@ struct Tracking {
 /// A plain PI force loop with a setpoint ramp to `target_n`, as the daemon
 /// runs it, for `seconds` of rig time.
 fn run(program: VivoProgram, target_n: f64, seconds: f64, from_s: f64) -> Tracking {
+    run_with(FullKneeParams::default(), program, target_n, seconds, from_s)
+}
+
+/// [`run`] with a knee of the given parameters (same geometry).
+fn run_with(knee_params: FullKneeParams, program: VivoProgram, target_n: f64, seconds: f64, from_s: f64) -> Tracking {
     let params = RigParams {
         knee_model: KneeKind::Full,
+        full_knee: knee_params,
         ..RigParams::default()
     };
     let knee: Box<dyn KneeModel> =
@@ -118,4 +124,55 @@ fn force_ramps_smoothly_in_isolated_loading_at_60_degrees() {
         r.max_path_step
     );
     assert!(r.max_error < 10.0, "tracking error up to {:.1} N", r.max_error);
+}
+
+/// The lowest-point set of docs/knee-model.md §4 seats its patella with
+/// more give at low tension. When the strap takes up its slack, the tension
+/// rises by ≈ 100 N within one 20 ms solve period. With the default schedule
+/// the strap path then steps 0.22 mm in a tick, and the force alternates
+/// from one solve to the next. Solving early on a 10 N change of tension,
+/// and holding the outputs between solves, keeps the ramp smooth, at 60°
+/// and through the start of a DKB.
+#[test]
+fn tension_triggered_solves_keep_a_compliant_seat_smooth() {
+    let set = FullKneeParams {
+        tuberosity_ap_mm: 61.0,
+        tuberosity_si_mm: -42.5,
+        quad_sagittal_deg: -5.0,
+        quad_attach_height_mm: 14.5,
+        quad_attach_si_mm: 20.0,
+        pt_attach_height_mm: 9.5,
+        pt_attach_si_mm: 27.5,
+        ..FullKneeParams::default()
+    };
+    let plain = run_with(set.clone(), VivoProgram::hold(60.0, 0.05, 1), 300.0, 3.0, 1.5);
+    let scheduled = FullKneeParams {
+        resolve_tension_n: 10.0,
+        hold_between_solves: true,
+        ..set
+    };
+    let iso = run_with(scheduled.clone(), VivoProgram::hold(60.0, 0.05, 1), 300.0, 3.0, 1.5);
+    let dkb = run_with(scheduled, VivoProgram::deep_knee_bend(), 500.0, 14.0, 2.5);
+    println!(
+        "largest strap path step: default schedule {:.4} mm, tension-triggered {:.4} mm (DKB start {:.4} mm, RMSE {:.2} N)",
+        plain.max_path_step, iso.max_path_step, dkb.max_path_step, dkb.rmse
+    );
+    assert!(
+        plain.max_path_step > 0.15,
+        "the default schedule steps: {:.3} mm",
+        plain.max_path_step
+    );
+    assert!(iso.max_path_step < 0.1, "isolated 60°: {:.3} mm", iso.max_path_step);
+    assert!(
+        iso.max_error < 10.0,
+        "isolated 60°: tracking error up to {:.1} N",
+        iso.max_error
+    );
+    assert!(dkb.max_path_step < 0.1, "DKB start: {:.3} mm", dkb.max_path_step);
+    assert!(
+        dkb.max_error < 20.0 && dkb.rmse < 5.0,
+        "DKB start: max {:.1} N, RMSE {:.2} N",
+        dkb.max_error,
+        dkb.rmse
+    );
 }

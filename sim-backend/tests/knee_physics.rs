@@ -191,6 +191,22 @@ fn bad_parameters_are_errors() {
         ..Default::default()
     };
     assert!(p.validate().is_err());
+    for bad in [-1.0, f64::NAN, f64::INFINITY] {
+        let p = FullKneeParams {
+            resolve_tension_n: bad,
+            ..Default::default()
+        };
+        assert!(
+            matches!(
+                p.validate(),
+                Err(ParamError::OutOfRange {
+                    name: "resolve_tension_n",
+                    ..
+                })
+            ),
+            "resolve_tension_n = {bad}"
+        );
+    }
 }
 
 #[test]

@@ -464,7 +464,9 @@ impl KneeModel for FullKnee {
             self.initialised = true;
             return self.out;
         }
-        if self.time >= self.next_solve - 1e-9 * period {
+        let retension =
+            self.p.resolve_tension_n > 0.0 && (tension - self.details.quad_tension_n).abs() > self.p.resolve_tension_n;
+        if self.time >= self.next_solve - 1e-9 * period || retension {
             self.set_previous();
             if self.details.converged {
                 self.predict();
@@ -487,6 +489,9 @@ impl KneeModel for FullKnee {
             while self.next_solve <= self.time + 1e-9 * period {
                 self.next_solve += period;
             }
+        } else if self.p.hold_between_solves {
+            let y = self.snaps[1].1;
+            self.write_outputs(&y);
         } else {
             let (t0, y0) = self.snaps[0];
             let (t1, y1) = self.snaps[1];

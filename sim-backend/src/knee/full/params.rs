@@ -136,6 +136,15 @@ pub struct FullKneeParams {
     /// Period of the full contact-equilibrium solve (ms); the outputs are
     /// extrapolated to first order between solves.
     pub solve_period_ms: f64,
+    /// Solve early, before the period is up, once the quadriceps tension
+    /// has changed by more than this since the last solve (N; 0 = off). A
+    /// strap taking up its slack raises the tension by ≈ 100 N within one
+    /// period; the knee otherwise sees that only at its next solve.
+    pub resolve_tension_n: f64,
+    /// Hold the outputs of the last solve until the next one instead of
+    /// extrapolating them (an extrapolation carries a jump on into the next
+    /// interval; see docs/knee-model.md §4).
+    pub hold_between_solves: bool,
     /// Force tolerance of the equilibrium (N).
     pub tol_force_n: f64,
     /// Moment tolerance of the equilibrium (N·mm).
@@ -184,6 +193,8 @@ impl Default for FullKneeParams {
             vivo_kp: 0.2,
             vivo_ki: 40.0,
             solve_period_ms: 20.0,
+            resolve_tension_n: 0.0,
+            hold_between_solves: false,
             tol_force_n: 0.1,
             tol_moment_nmm: 5.0,
             max_iterations: 40,
@@ -225,6 +236,13 @@ impl FullKneeParams {
                     why: "must be positive and finite",
                 });
             }
+        }
+        if !(self.resolve_tension_n.is_finite() && self.resolve_tension_n >= 0.0) {
+            return Err(ParamError::OutOfRange {
+                name: "resolve_tension_n",
+                value: self.resolve_tension_n,
+                why: "must be finite and ≥ 0 (0 = off)",
+            });
         }
         if !(self.poly_poisson > -1.0 && self.poly_poisson < 0.5) {
             return Err(ParamError::OutOfRange {
