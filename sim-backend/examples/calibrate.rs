@@ -286,8 +286,8 @@ impl Search {
 
 fn print(label: &str, p: &FullKneeParams, m: Option<Metrics>, wrap: bool) {
     println!("{label}:");
+    let mut q = p.clone();
     for (k, _, _) in KEYS {
-        let mut q = p.clone();
         println!("  {k} = {}", *field(&mut q, k).expect("key"));
     }
     match m {
@@ -327,7 +327,10 @@ fn main() {
         match field(&mut base, k) {
             Some(f) => *f = v,
             None => {
-                eprintln!("unknown key `{k}` (searched: {:?})", KEYS.map(|k| k.0));
+                eprintln!(
+                    "unknown key `{k}` (keys: {:?} and patellar_tendon_mm)",
+                    KEYS.map(|k| k.0)
+                );
                 std::process::exit(2);
             }
         }

@@ -134,7 +134,8 @@ pub struct FullKneeParams {
     pub vivo_ki: f64,
 
     /// Period of the full contact-equilibrium solve (ms); the outputs are
-    /// extrapolated to first order between solves.
+    /// extrapolated to first order between solves (held instead with
+    /// `hold_between_solves`).
     pub solve_period_ms: f64,
     /// Solve early, before the period is up, once the quadriceps tension
     /// has changed by more than this since the last solve (N; 0 = off). A
