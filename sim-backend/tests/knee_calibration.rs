@@ -101,14 +101,29 @@ fn dkb_qualitative_trends() {
     }
     // S-I component: friction makes it more superior while flexing than
     // while extending, and it changes sign between directions somewhere.
-    let mut flips = 0;
+    let mut flips = Vec::new();
     for d in 20..=75 {
         let (a, b) = (f(d as f64).pf_force_n[2], at(Phase::Extending, d as f64).pf_force_n[2]);
         assert!(a > b, "S-I at {d}°: flexing {a} extending {b}");
         if a > 0.0 && b < 0.0 {
-            flips += 1;
+            flips.push(d);
         }
     }
+    let pf_ie = dkb().iter().map(|s| s.pf_kinematics[2].abs()).fold(0.0, f64::max);
+    println!(
+        "tibia A-P {:.2} → {:.2} (60°) → {:.2} mm (80°); patella M-L {:.2} (20°) → {:.2} mm (80°); |P-F I-E| ≤ {pf_ie:.2}°",
+        f(0.0).tf_kinematics[4],
+        f(60.0).tf_kinematics[4],
+        f(80.0).tf_kinematics[4],
+        f(20.0).pf_kinematics[3],
+        f(80.0).pf_kinematics[3]
+    );
+    println!(
+        "S-I flips at {flips:?}; 60°: {:.1} N flexing, {:.1} N extending",
+        f(60.0).pf_force_n[2],
+        at(Phase::Extending, 60.0).pf_force_n[2]
+    );
+    let flips = flips.len();
     assert!(flips > 0, "S-I sign flips with the direction of motion");
 }
 
@@ -145,11 +160,17 @@ fn dkb_lowest_points_and_axial_rotation() {
         );
     }
     // RIG.md: the medial lowest point moves anteriorly about 5 mm, the
-    // lateral about 1 mm. The difference comes from the condylar asymmetry:
-    // at least 3 mm by 80°, the medial one anterior.
+    // lateral about 1 mm, over the range. The difference comes from the
+    // condylar asymmetry, the common part from where the extensor mechanism
+    // holds the femur on the insert (docs/knee-model.md §4): each within
+    // 1 mm of RIG.md's figure by 80°, both anterior.
     let [med, lat] = lowest_motion(dkb(), 80.0);
     assert!(med - lat > 3.0, "medial {med:.2} mm vs lateral {lat:.2} mm");
-    assert!(med > 1.0, "medial lowest point moves anteriorly: {med:.2} mm");
+    assert!((med - 5.0).abs() < 1.0, "medial lowest point: {med:.2} mm (≈ +5)");
+    assert!(
+        lat > 0.0 && (lat - 1.0).abs() < 1.0,
+        "lateral lowest point: {lat:.2} mm (≈ +1)"
+    );
     // The axial rotation from the lowest points turns steadily with
     // flexion (medial ahead: the tibia internal, negative), by ≥ 4° over 0–80°.
     let rot: Vec<f64> = (0..=80).step_by(10).map(|d| f(d as f64).axial_rotation_deg).collect();

@@ -126,40 +126,50 @@ fn force_ramps_smoothly_in_isolated_loading_at_60_degrees() {
     assert!(r.max_error < 10.0, "tracking error up to {:.1} N", r.max_error);
 }
 
-/// The lowest-point set of docs/knee-model.md §4 seats its patella with
-/// more give at low tension. When the strap takes up its slack, the tension
-/// rises by ≈ 100 N within one 20 ms solve period. With the default schedule
-/// the strap path then steps 0.22 mm in a tick, and the force alternates
-/// from one solve to the next. Solving early on a 10 N change of tension,
-/// and holding the outputs between solves, keeps the ramp smooth, at 60°
-/// and through the start of a DKB.
+/// The calibrated set (docs/knee-model.md §4) seats its patella with more
+/// give at low tension. When the strap takes up its slack, the tension
+/// rises by ≈ 100 N within one 20 ms solve period. Solving only on the
+/// period, the strap path then steps 0.22 mm in a tick, and the force
+/// alternates from one solve to the next. The default schedule solves
+/// early on a 10 N change of tension, holds that solve's outputs and
+/// restarts the period from it: the ramp is smooth at 60° and through the
+/// start of a DKB, with the DKB's tracking as good as the period alone
+/// gives. Holding the outputs between every pair of solves
+/// (`hold_between_solves`) is smooth too, but makes the force a staircase
+/// the loop tracks 8× worse.
 #[test]
 fn tension_triggered_solves_keep_a_compliant_seat_smooth() {
-    let set = FullKneeParams {
-        tuberosity_ap_mm: 61.0,
-        tuberosity_si_mm: -42.5,
-        quad_sagittal_deg: -5.0,
-        quad_attach_height_mm: 14.5,
-        quad_attach_si_mm: 20.0,
-        pt_attach_height_mm: 9.5,
-        pt_attach_si_mm: 27.5,
-        ..FullKneeParams::default()
+    let set = FullKneeParams::default();
+    assert!(set.resolve_tension_n > 0.0 && !set.hold_between_solves);
+    let periodic = FullKneeParams {
+        resolve_tension_n: 0.0,
+        ..set.clone()
     };
-    let plain = run_with(set.clone(), VivoProgram::hold(60.0, 0.05, 1), 300.0, 3.0, 1.5);
-    let scheduled = FullKneeParams {
-        resolve_tension_n: 10.0,
+    let plain = run_with(periodic.clone(), VivoProgram::hold(60.0, 0.05, 1), 300.0, 3.0, 1.5);
+    let plain_dkb = run_with(periodic, VivoProgram::deep_knee_bend(), 500.0, 14.0, 2.5);
+    let iso = run_with(set.clone(), VivoProgram::hold(60.0, 0.05, 1), 300.0, 3.0, 1.5);
+    let dkb = run_with(set.clone(), VivoProgram::deep_knee_bend(), 500.0, 14.0, 2.5);
+    let held = FullKneeParams {
         hold_between_solves: true,
         ..set
     };
-    let iso = run_with(scheduled.clone(), VivoProgram::hold(60.0, 0.05, 1), 300.0, 3.0, 1.5);
-    let dkb = run_with(scheduled, VivoProgram::deep_knee_bend(), 500.0, 14.0, 2.5);
+    let held_dkb = run_with(held, VivoProgram::deep_knee_bend(), 500.0, 14.0, 2.5);
     println!(
-        "largest strap path step: default schedule {:.4} mm, tension-triggered {:.4} mm (DKB start {:.4} mm, RMSE {:.2} N)",
-        plain.max_path_step, iso.max_path_step, dkb.max_path_step, dkb.rmse
+        "largest strap path step at 60°: period only {:.4} mm, tension-triggered {:.4} mm; \
+         DKB start: period only {:.4} mm RMSE {:.2} N, tension-triggered {:.4} mm RMSE {:.2} N, \
+         every output held {:.4} mm RMSE {:.2} N",
+        plain.max_path_step,
+        iso.max_path_step,
+        plain_dkb.max_path_step,
+        plain_dkb.rmse,
+        dkb.max_path_step,
+        dkb.rmse,
+        held_dkb.max_path_step,
+        held_dkb.rmse
     );
     assert!(
         plain.max_path_step > 0.15,
-        "the default schedule steps: {:.3} mm",
+        "the period alone steps: {:.3} mm",
         plain.max_path_step
     );
     assert!(iso.max_path_step < 0.1, "isolated 60°: {:.3} mm", iso.max_path_step);
@@ -170,9 +180,14 @@ fn tension_triggered_solves_keep_a_compliant_seat_smooth() {
     );
     assert!(dkb.max_path_step < 0.1, "DKB start: {:.3} mm", dkb.max_path_step);
     assert!(
-        dkb.max_error < 20.0 && dkb.rmse < 5.0,
+        dkb.max_error < 5.0 && dkb.rmse < 1.0,
         "DKB start: max {:.1} N, RMSE {:.2} N",
         dkb.max_error,
         dkb.rmse
+    );
+    assert!(
+        held_dkb.rmse > 2.0 * dkb.rmse,
+        "holding every output: RMSE {:.2} N",
+        held_dkb.rmse
     );
 }

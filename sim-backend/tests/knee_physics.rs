@@ -336,20 +336,16 @@ fn newton_tangent_matches_finite_differences() {
 }
 
 /// A start that diverged: with the tuberosity slot far anterior and high
-/// (the lowest-point set of docs/knee-model.md §4 with its slot 1 mm lower)
-/// and the baja tendon, the first solve at 30° did not converge and the whole DKB ran
-/// away (patella metres off the femur). The first solve is now retried
-/// from 45°; the run must start in contact and stay in equilibrium.
+/// (the search's set of docs/knee-model.md §4, tendon hinge at 9.5 mm, with
+/// its slot 1 mm lower) and the baja tendon, the first solve at 30° did not
+/// converge and the whole DKB ran away (patella metres off the femur). The
+/// first solve is now retried from 45°; the run must start in contact and
+/// stay in equilibrium.
 #[test]
 fn a_diverging_first_solve_is_retried_from_another_flexion() {
     let p = FullKneeParams {
-        tuberosity_ap_mm: 61.0,
         tuberosity_si_mm: -43.5,
-        quad_sagittal_deg: -5.0,
-        quad_attach_height_mm: 14.5,
-        quad_attach_si_mm: 20.0,
         pt_attach_height_mm: 9.5,
-        pt_attach_si_mm: 27.5,
         patellar_tendon_mm: 40.0,
         ..FullKneeParams::default()
     };

@@ -6,7 +6,7 @@ use super::contact;
 use super::grood_suntay as gs;
 use super::model::{Eval, FIXED_ROW, FullKnee, MOMENT_ARM, Mat12, STRAP_W, StrapTerms, Vec12, dof_target_value};
 use super::straps;
-use crate::knee::{DofTarget, VivoTargets};
+use crate::knee::{DofTarget, VivoTargets, dof};
 use nalgebra::{Rotation3, SMatrix, UnitQuaternion, Vector3};
 
 impl FullKnee {
@@ -295,6 +295,27 @@ impl FullKnee {
         self.details.iterations = iters;
         self.details.converged = conv;
         ev
+    }
+
+    /// A staged solve for when [`Self::solve`] stalls: the load-controlled
+    /// rotations (Ad-Ab, I-E) are first held where they are while the rest
+    /// settles, then released. On a coronally flat insert (the DM set) the
+    /// free I-E and Ad-Ab rows are soft and coupled to the patella's tilt,
+    /// and Newton from an unsettled state wandered 7° off in I-E and
+    /// stalled there, although the equilibrium sits within 1° of the start.
+    pub(super) fn solve_staged(&mut self, targets: &VivoTargets, tension: f64, max_iter: usize) -> Eval {
+        let mut held = *targets;
+        let mut any = false;
+        for k in [dof::VARUS, dof::INTERNAL] {
+            if let DofTarget::Load(_) = targets.dofs[k] {
+                held.dofs[k] = DofTarget::Displacement(self.q[k].to_degrees());
+                any = true;
+            }
+        }
+        if any {
+            self.solve(&held, tension, max_iter);
+        }
+        self.solve(targets, tension, max_iter)
     }
 
     /// Tangent of the residual: exact contact stiffness mapped through the

@@ -18,32 +18,65 @@ impl FullKnee {
     /// extended knee alone is near-degenerate, straps almost collinear) and
     /// at least `INIT_TENSION_N`, continued in 0.25° flexion steps with a
     /// secant predictor to the requested flexion, then in tension steps of
-    /// ×0.8 down to the requested tension. If that first solve does not
-    /// converge it is started again, from a fresh guess, at the next of
+    /// ×0.8 down to the requested tension. If that attempt does not end
+    /// converged it is made again, from a fresh guess, at the next of
     /// `INIT_FLEXIONS_DEG` (a baja tendon with the slot far anterior
-    /// diverged from 30°, and the whole run with it, yet starts from 45°).
+    /// diverged from 30°, and the whole run with it, yet starts from 45°);
+    /// if none does, the starts are tried once more with staged solves
+    /// (free rotations held, then released: the DM surfaces with the
+    /// lowest-point set stalled 7° off in I-E from every start otherwise).
     pub(super) fn initial_solve(&mut self, targets: &VivoTargets, tension: f64) -> Eval {
+        let flex = targets.flexion_deg().unwrap_or(0.0);
+        let mut starts: Vec<f64> = Vec::with_capacity(INIT_FLEXIONS_DEG.len());
+        for s in INIT_FLEXIONS_DEG {
+            let s = flex.max(s);
+            if !starts.contains(&s) {
+                starts.push(s);
+            }
+        }
+        let mut ev = None;
+        for staged in [false, true] {
+            for &s in &starts {
+                let e = self.initial_attempt(targets, tension, s, staged);
+                let done = self.details.converged;
+                ev = Some(e);
+                if done {
+                    return e;
+                }
+            }
+        }
+        ev.expect("at least one start")
+    }
+
+    /// One attempt of [`Self::initial_solve`] from `start` degrees of
+    /// flexion; `staged` uses [`Self::solve_staged`] throughout.
+    fn initial_attempt(&mut self, targets: &VivoTargets, tension: f64, start: f64, staged: bool) -> Eval {
         let iters = 10 * self.p.max_iterations;
         let flex = targets.flexion_deg().unwrap_or(0.0);
         let high = tension.max(INIT_TENSION_N);
+        let run = |k: &mut Self, t: &VivoTargets, tension: f64, n: usize| {
+            if staged {
+                k.solve_staged(t, tension, n)
+            } else {
+                k.solve(t, tension, n)
+            }
+        };
         let mut t0 = *targets;
-        let mut start = flex.max(INIT_FLEXION_DEG);
-        for (k, &s) in INIT_FLEXIONS_DEG.iter().enumerate() {
-            if k > 0 && flex.max(s) == start {
-                continue;
-            }
-            start = flex.max(s);
-            t0.dofs[dof::FLEXION] = DofTarget::Displacement(start);
-            self.initial_guess(&t0);
-            self.refresh_active(true);
-            self.solve(&t0, high, 6 * iters);
-            if self.details.converged {
-                break;
-            }
+        t0.dofs[dof::FLEXION] = DofTarget::Displacement(start);
+        self.initial_guess(&t0);
+        self.refresh_active(true);
+        let mut ev = run(self, &t0, high, 6 * iters);
+        if !self.details.converged {
+            return ev;
         }
         let mut f = start;
         let mut prev: Option<([f64; 6], Rotation3<f64>, Vector3<f64>)> = None;
-        while f > flex {
+        // A step of the continuation that does not converge ends the
+        // attempt: carried on from, it lost the branch (the DM surfaces at
+        // 45°, continued from 60°, landed on a second equilibrium with the
+        // tibia 9° rotated and the lateral condyle nearly unloaded).
+        let mut ok = true;
+        while ok && f > flex {
             let step = (f - flex).min(0.25);
             f -= step;
             t0.dofs[dof::FLEXION] = DofTarget::Displacement(f);
@@ -57,16 +90,21 @@ impl FullKnee {
             }
             prev = Some(here);
             self.refresh_active(true);
-            self.solve(&t0, high, iters);
+            ev = run(self, &t0, high, iters);
+            ok = self.details.converged;
         }
         let mut t = high;
-        while t > tension {
+        while ok && t > tension {
             t = (t * 0.8).max(tension);
             self.refresh_active(true);
-            self.solve(targets, t, iters);
+            ev = run(self, targets, t, iters);
+            ok = self.details.converged;
+        }
+        if !ok {
+            return ev;
         }
         self.refresh_active(true);
-        self.solve(targets, tension, iters)
+        run(self, targets, tension, iters)
     }
 
     pub(super) fn initial_guess(&mut self, targets: &VivoTargets) {

@@ -132,6 +132,11 @@ pub struct FullKnee {
     pub(super) initialised: bool,
     pub(super) last_solved: Option<Snapshot>,
     pub(super) before_last: Option<Snapshot>,
+    /// The last solve that converged (the staged retry starts there).
+    pub(super) last_converged: Option<Snapshot>,
+    /// The last solve was triggered by a change of tension: its outputs are
+    /// held until the next one.
+    pub(super) held: bool,
     pub(super) prev_tib: Option<(Rotation3<f64>, Vector3<f64>, f64)>,
     pub(super) prev_pat: Option<(Rotation3<f64>, Vector3<f64>, f64)>,
     pub(super) active_tf: Vec<u32>,
@@ -237,6 +242,8 @@ impl FullKnee {
             initialised: false,
             last_solved: None,
             before_last: None,
+            last_converged: None,
+            held: false,
             prev_tib: None,
             prev_pat: None,
             active_tf: Vec::new(),
@@ -414,6 +421,9 @@ impl FullKnee {
     fn record_solved(&mut self) {
         self.before_last = self.last_solved;
         self.last_solved = Some((self.time, self.q, self.pat_r, self.pat_t));
+        if self.details.converged {
+            self.last_converged = self.last_solved;
+        }
     }
 
     /// Linear predictor of the secondary DoFs from the last two solves
@@ -460,13 +470,17 @@ impl KneeModel for FullKnee {
             self.snaps = [(self.time - period, y), (self.time, y)];
             self.write_outputs(&y);
             self.last_solved = Some((self.time, self.q, self.pat_r, self.pat_t));
+            if self.details.converged {
+                self.last_converged = self.last_solved;
+            }
             self.next_solve = self.time + period;
             self.initialised = true;
             return self.out;
         }
         let retension =
             self.p.resolve_tension_n > 0.0 && (tension - self.details.quad_tension_n).abs() > self.p.resolve_tension_n;
-        if self.time >= self.next_solve - 1e-9 * period || retension {
+        let scheduled = self.time >= self.next_solve - 1e-9 * period;
+        if scheduled || retension {
             self.set_previous();
             if self.details.converged {
                 self.predict();
@@ -482,14 +496,33 @@ impl KneeModel for FullKnee {
                 self.planes_pf = contact::LocalModels::default();
                 ev = self.solve(targets, tension, 4 * self.p.max_iterations);
             }
+            if !self.details.converged
+                && let Some((_, q, pr, pt)) = self.last_converged
+            {
+                // Start again from the last equilibrium, with the free
+                // rotations held there first, then released.
+                (self.q, self.pat_r, self.pat_t) = (q, pr, pt);
+                self.refresh_active(true);
+                ev = self.solve_staged(targets, tension, 4 * self.p.max_iterations);
+            }
             self.record_solved();
             let y = self.outputs_of(&ev, tension);
             self.snaps = [self.snaps[1], (self.time, y)];
             self.write_outputs(&y);
+            if retension && !scheduled {
+                // The schedule restarts from a tension-triggered solve, and
+                // its outputs are held until the next one: extrapolated from
+                // two solves closer than a period, the jump the trigger
+                // caught would be carried on.
+                self.next_solve = self.time + period;
+                self.held = true;
+            } else {
+                self.held = false;
+            }
             while self.next_solve <= self.time + 1e-9 * period {
                 self.next_solve += period;
             }
-        } else if self.p.hold_between_solves {
+        } else if self.p.hold_between_solves || self.held {
             let y = self.snaps[1].1;
             self.write_outputs(&y);
         } else {

@@ -140,11 +140,13 @@ pub struct FullKneeParams {
     /// Solve early, before the period is up, once the quadriceps tension
     /// has changed by more than this since the last solve (N; 0 = off). A
     /// strap taking up its slack raises the tension by ≈ 100 N within one
-    /// period; the knee otherwise sees that only at its next solve.
+    /// period; the knee otherwise sees that only at its next solve. Such a
+    /// solve's outputs are held until the next solve, and the period
+    /// restarts from it (docs/knee-model.md §3).
     pub resolve_tension_n: f64,
-    /// Hold the outputs of the last solve until the next one instead of
-    /// extrapolating them (an extrapolation carries a jump on into the next
-    /// interval; see docs/knee-model.md §4).
+    /// Hold the outputs of every solve until the next one instead of
+    /// extrapolating them. Smooth too, but the force becomes a staircase a
+    /// force loop tracks worse (DKB start-up RMSE 2.5 N against 0.32 N).
     pub hold_between_solves: bool,
     /// Force tolerance of the equilibrium (N).
     pub tol_force_n: f64,
@@ -168,18 +170,18 @@ impl Default for FullKneeParams {
             friction: 0.04,
             friction_slip_mm_s: 0.2,
             friction_filter_ms: 50.0,
-            tuberosity_ap_mm: 50.0,
-            tuberosity_si_mm: -50.0,
+            tuberosity_ap_mm: 61.0,
+            tuberosity_si_mm: -42.5,
             tuberosity_ml_mm: 0.0,
             patellar_tendon_mm: 60.0,
             patella_composite_mm: 22.0,
-            quad_sagittal_deg: 3.5,
+            quad_sagittal_deg: -5.0,
             q_angle_deg: 0.0,
             quad_reference_mm: 300.0,
-            quad_attach_si_mm: 22.0,
-            quad_attach_height_mm: 14.0,
-            pt_attach_si_mm: 22.0,
-            pt_attach_height_mm: 14.0,
+            quad_attach_si_mm: 20.0,
+            quad_attach_height_mm: 14.5,
+            pt_attach_si_mm: 27.5,
+            pt_attach_height_mm: 9.0,
             strap_modulus_gpa: 40.0,
             strap_width_mm: 6.0,
             strap_thickness_mm: 3.0,
@@ -194,7 +196,7 @@ impl Default for FullKneeParams {
             vivo_kp: 0.2,
             vivo_ki: 40.0,
             solve_period_ms: 20.0,
-            resolve_tension_n: 0.0,
+            resolve_tension_n: 10.0,
             hold_between_solves: false,
             tol_force_n: 0.1,
             tol_moment_nmm: 5.0,
