@@ -55,9 +55,9 @@ fn tka_dm_surfaces_import_with_the_documented_counts_and_boxes() {
     }
 }
 
-/// The DM set placed by the femoral origin rule, with the default
-/// parameters' geometry built on its meshes.
-fn dm_knee(d: &std::path::Path) -> (FullKneeParams, Arc<KneeGeometry>) {
+/// The DM set placed by the femoral origin rule, with the geometry of
+/// parameters `p` built on its meshes.
+fn dm_knee(d: &std::path::Path, p: FullKneeParams) -> (FullKneeParams, Arc<KneeGeometry>) {
     // OpenSim axes: x anterior-negative, y superior, z M-L (left);
     // model: x lateral (right knee) = −z, y anterior = −x, z superior = y.
     let set = place_stl_set(
@@ -71,7 +71,6 @@ fn dm_knee(d: &std::path::Path) -> (FullKneeParams, Arc<KneeGeometry>) {
     // the femoral origin rule: distal point at y = 0, posterior point at z = 0
     let fb = set.femur.aabb();
     assert!(fb.min.z < -20.0 && fb.min.y < -25.0, "femur placed: {fb:?}");
-    let p = FullKneeParams::default();
     let geo = Arc::new(KneeGeometry::from_meshes(&set.femur, &set.insert, &set.button, &p).expect("geometry"));
     assert_eq!(geo.triangles, [24_960, 15_042, 16_791]);
     (p, geo)
@@ -80,8 +79,8 @@ fn dm_knee(d: &std::path::Path) -> (FullKneeParams, Arc<KneeGeometry>) {
 /// Flexion held, 200 N compression, the quadriceps ramped from 100 to
 /// 500 N over 0.4 s and held 0.2 s; the state at the end and the number of
 /// ticks with a patella residual above 5 N on the way.
-fn ramp_on_dm(d: &std::path::Path, targets: VivoTargets) -> (KneeOutputs, FullKneeDetails, usize) {
-    let (p, geo) = dm_knee(d);
+fn ramp_on_dm(d: &std::path::Path, p: FullKneeParams, targets: VivoTargets) -> (KneeOutputs, FullKneeDetails, usize) {
+    let (p, geo) = dm_knee(d, p);
     let mut knee = FullKnee::with_geometry(p, geo).expect("model");
     let mut o = knee.step(&targets, 100.0, 0.001);
     let mut off = 0;
@@ -117,8 +116,18 @@ fn assert_seated(o: &KneeOutputs, det: &FullKneeDetails) {
 #[test]
 fn full_knee_runs_contact_on_the_tka_dm_surfaces() {
     let Some(d) = dir() else { return };
-    let (o, det, _) = ramp_on_dm(&d, VivoTargets::study(45.0, 200.0, true));
+    let (o, det, _) = ramp_on_dm(&d, FullKneeParams::default(), VivoTargets::study(45.0, 200.0, true));
     assert_seated(&o, &det);
+}
+
+/// The tendon hinge 0.5 mm higher than calibrated (9.5 mm, the search's
+/// rounding, docs/knee-model.md §4): the set on which the DM runs with free
+/// rotations were found to stall.
+fn search_rounding() -> FullKneeParams {
+    FullKneeParams {
+        pt_attach_height_mm: 9.5,
+        ..FullKneeParams::default()
+    }
 }
 
 /// 30°, I-E and Ad-Ab free (isolated loading's boundary conditions). The
@@ -129,21 +138,22 @@ fn full_knee_runs_contact_on_the_tka_dm_surfaces() {
 #[test]
 fn free_rotations_on_the_flat_dm_insert_start_by_a_staged_solve() {
     let Some(d) = dir() else { return };
-    let (o, det, _) = ramp_on_dm(&d, VivoTargets::study(30.0, 200.0, false));
+    let (o, det, _) = ramp_on_dm(&d, search_rounding(), VivoTargets::study(30.0, 200.0, false));
     assert_seated(&o, &det);
     assert!(o.tf_kinematics[2].abs() < 3.0, "I-E {:.2}°", o.tf_kinematics[2]);
 }
 
-/// 60°, rotations free. Here the quasi-static solves chatter between two
-/// near-equilibria of the faceted DM surfaces (residuals up to ≈ 2 N
-/// against the 0.1 N tolerance, one solve at 40 N: docs/knee-model.md §9).
-/// A solve that stalls is made again from the last equilibrium with the
-/// rotations held, then released; without that the residual grew to 20–33 N
-/// from 0.25 s on and stayed there (≈ 400 of the 600 ticks above 5 N).
+/// 60°, rotations free, on [`search_rounding`]. Here the quasi-static solves chatter
+/// between two near-equilibria of the faceted DM surfaces (the tibia 9°
+/// rotated; residuals up to ≈ 2 N against the 0.1 N tolerance, one solve
+/// at 40 N: docs/knee-model.md §9). A solve that stalls is made again from
+/// the last equilibrium with the rotations held, then released; without
+/// that the residual grew to 20–33 N from 0.25 s on and stayed there
+/// (≈ 400 of the 600 ticks above 5 N).
 #[test]
 fn a_stalled_solve_restarts_from_the_last_equilibrium() {
     let Some(d) = dir() else { return };
-    let (o, det, off) = ramp_on_dm(&d, VivoTargets::study(60.0, 200.0, false));
+    let (o, det, off) = ramp_on_dm(&d, search_rounding(), VivoTargets::study(60.0, 200.0, false));
     assert!(off < 50, "{off} ticks with the patella residual above 5 N");
     assert!(o.pf_force_n[1] > 300.0, "P-F {:?}", o.pf_force_n);
     assert!(
