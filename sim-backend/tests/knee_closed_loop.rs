@@ -34,13 +34,24 @@ fn run(program: VivoProgram, target_n: f64, seconds: f64, from_s: f64) -> Tracki
 
 /// [`run`] with a knee of the given parameters (same geometry).
 fn run_with(knee_params: FullKneeParams, program: VivoProgram, target_n: f64, seconds: f64, from_s: f64) -> Tracking {
+    run_on(geometry(), knee_params, program, target_n, seconds, from_s)
+}
+
+/// [`run_with`] on the given geometry.
+fn run_on(
+    geo: Arc<KneeGeometry>,
+    knee_params: FullKneeParams,
+    program: VivoProgram,
+    target_n: f64,
+    seconds: f64,
+    from_s: f64,
+) -> Tracking {
     let params = RigParams {
         knee_model: KneeKind::Full,
         full_knee: knee_params,
         ..RigParams::default()
     };
-    let knee: Box<dyn KneeModel> =
-        Box::new(FullKnee::with_geometry(params.full_knee.clone(), geometry()).expect("knee"));
+    let knee: Box<dyn KneeModel> = Box::new(FullKnee::with_geometry(params.full_knee.clone(), geo).expect("knee"));
     let mut rig = SimRig::with_knee(params, program, 7, knee).expect("rig");
     rig.set_enabled(true);
     let (kp, ki, ramp) = (0.2, 4.0, 250.0);
@@ -190,4 +201,39 @@ fn tension_triggered_solves_keep_a_compliant_seat_smooth() {
         "holding every output: RMSE {:.2} N",
         held_dkb.rmse
     );
+}
+
+/// A fast shallow DKB (0–40° at 0.2 Hz: up to 25°/s, 6.6× the study's
+/// peak rate) on the coarse geometry of the daemon's short study test
+/// (1.5 mm edges, 1 mm field), whose facets make the tension jump and the
+/// trigger fire. A tension-triggered solve must carry the motion on:
+/// holding its outputs until the next solve (the first form of the
+/// trigger) froze the quadriceps path while the knee flexed 0.5° per
+/// period, the path then stepped at the next solve, and through the daemon
+/// that tripped the supervisor's force-rate limit.
+#[test]
+fn a_tension_triggered_solve_keeps_the_motion() {
+    let coarse = FullKneeParams {
+        mesh_edge_mm: 1.5,
+        sdf_spacing_mm: 1.0,
+        ..FullKneeParams::default()
+    };
+    let geo = Arc::new(KneeGeometry::parametric(&coarse).expect("geometry"));
+    let program = VivoProgram {
+        motion: sim_backend::VivoProgramKind::Cosine {
+            min_deg: 0.0,
+            max_deg: 40.0,
+        },
+        frequency_hz: 0.2,
+        cycles: 1,
+        ..VivoProgram::deep_knee_bend()
+    };
+    let r = run_on(geo, coarse, program, 500.0, 8.0, 3.0);
+    println!(
+        "fast DKB: RMSE {:.2} N, max {:.1} N, largest strap path step {:.4} mm",
+        r.rmse, r.max_error, r.max_path_step
+    );
+    // measured 0.048 mm and 11.2 N; the held form 0.106 mm and 23.0 N
+    assert!(r.max_path_step < 0.08, "path step {:.3} mm", r.max_path_step);
+    assert!(r.max_error < 15.0, "tracking error up to {:.1} N", r.max_error);
 }

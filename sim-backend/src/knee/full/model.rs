@@ -134,9 +134,6 @@ pub struct FullKnee {
     pub(super) before_last: Option<Snapshot>,
     /// The last solve that converged (the staged retry starts there).
     pub(super) last_converged: Option<Snapshot>,
-    /// The last solve was triggered by a change of tension: its outputs are
-    /// held until the next one.
-    pub(super) held: bool,
     pub(super) prev_tib: Option<(Rotation3<f64>, Vector3<f64>, f64)>,
     pub(super) prev_pat: Option<(Rotation3<f64>, Vector3<f64>, f64)>,
     pub(super) active_tf: Vec<u32>,
@@ -243,7 +240,6 @@ impl FullKnee {
             last_solved: None,
             before_last: None,
             last_converged: None,
-            held: false,
             prev_tib: None,
             prev_pat: None,
             active_tf: Vec::new(),
@@ -507,22 +503,29 @@ impl KneeModel for FullKnee {
             }
             self.record_solved();
             let y = self.outputs_of(&ev, tension);
-            self.snaps = [self.snaps[1], (self.time, y)];
-            self.write_outputs(&y);
             if retension && !scheduled {
-                // The schedule restarts from a tension-triggered solve, and
-                // its outputs are held until the next one: extrapolated from
-                // two solves closer than a period, the jump the trigger
-                // caught would be carried on.
+                // A tension-triggered solve resets the level and keeps the
+                // rate of the last interval, and the schedule restarts from
+                // it: extrapolated from two solves closer than a period,
+                // the jump the trigger caught would be carried on; held, the
+                // outputs would miss the motion (at 25°/s the quadriceps
+                // path moves 0.4 mm in a period).
+                let (t0, y0) = self.snaps[0];
+                let (t1, y1) = self.snaps[1];
+                let mut base = y;
+                for k in 0..NY {
+                    base[k] -= y1[k] - y0[k];
+                }
+                self.snaps = [(self.time - (t1 - t0), base), (self.time, y)];
                 self.next_solve = self.time + period;
-                self.held = true;
             } else {
-                self.held = false;
+                self.snaps = [self.snaps[1], (self.time, y)];
             }
+            self.write_outputs(&y);
             while self.next_solve <= self.time + 1e-9 * period {
                 self.next_solve += period;
             }
-        } else if self.p.hold_between_solves || self.held {
+        } else if self.p.hold_between_solves {
             let y = self.snaps[1].1;
             self.write_outputs(&y);
         } else {

@@ -141,8 +141,8 @@ pub struct FullKneeParams {
     /// has changed by more than this since the last solve (N; 0 = off). A
     /// strap taking up its slack raises the tension by ≈ 100 N within one
     /// period; the knee otherwise sees that only at its next solve. Such a
-    /// solve's outputs are held until the next solve, and the period
-    /// restarts from it (docs/knee-model.md §3).
+    /// solve resets the outputs' level but keeps the last interval's rate,
+    /// and the period restarts from it (docs/knee-model.md §3).
     pub resolve_tension_n: f64,
     /// Hold the outputs of every solve until the next one instead of
     /// extrapolating them. Smooth too, but the force becomes a staircase a
