@@ -110,6 +110,13 @@ impl KneeModel for RigKnee {
             RigKnee::Full(k) => k.outputs(),
         }
     }
+
+    fn equilibrium_lost(&self) -> bool {
+        match self {
+            RigKnee::Any(k) => k.equilibrium_lost(),
+            RigKnee::Full(k) => k.equilibrium_lost(),
+        }
+    }
 }
 
 /// A periodic sample clock on integer microseconds without drift.
@@ -168,6 +175,8 @@ pub struct SimRig {
     faults: FaultInjector,
     /// An EMCY the drive raised, not yet collected.
     pending_fault: Option<DeviceFault>,
+    /// The knee model reported a lost equilibrium at its last step.
+    knee_lost: bool,
     /// The reading a stuck quadriceps cell repeats, once it has stuck.
     stuck_quad_n: Option<f32>,
     /// The quadriceps amplifier's zero set by the last tare (N).
@@ -180,6 +189,11 @@ pub struct SimRig {
 
 /// How long a slipping strap clamp takes to slip by the fault's magnitude (µs).
 pub const STRAP_SLIP_US: u64 = 100_000;
+
+/// Error code of the simulated VIVO's [`DeviceFault`] when the knee model
+/// lost its equilibrium ([`KneeModel::equilibrium_lost`]): CiA 301's
+/// device-specific range (0xFF00–0xFFFF).
+pub const KNEE_EQUILIBRIUM_LOST: u16 = 0xFF01;
 
 /// How long the drive's heartbeat guarding waits without commands before it
 /// disables itself (µs).
@@ -275,6 +289,7 @@ impl SimRig {
             latest: SimSamples::default(),
             faults: FaultInjector::new(&params.faults),
             pending_fault: None,
+            knee_lost: false,
             stuck_quad_n: None,
             quad_tare_n: 0.0,
             link_down_since: None,
@@ -449,6 +464,18 @@ impl SimRig {
             self.path_rate_mm_s = (o.quad_path_mm - self.path_mm) / kdt;
             self.path_mm = o.quad_path_mm;
             self.knee_due_us = now + self.p.knee_dt_us;
+            let lost = self.knee.equilibrium_lost();
+            if lost && !self.knee_lost {
+                // The VIVO's own fault report stands in for "the specimen's
+                // model failed": the supervisor disables on it.
+                self.pending_fault = Some(DeviceFault {
+                    t_us: now,
+                    source: FaultSource::Vivo,
+                    code: KNEE_EQUILIBRIUM_LOST,
+                    register: 0x01,
+                });
+            }
+            self.knee_lost = lost;
         }
         let chain: &ChainParams = &self.p.chain;
         let x = self.drive.position_mm(&self.p.drive);

@@ -3,10 +3,11 @@
 //! start-up transient from the knee's initial state, for the DKB (I-E
 //! locked, from extension) and for isolated loading (I-E free, held at 60°).
 
-use firmware_protocol::ActuatorCommand;
+use firmware_protocol::{ActuatorCommand, DeviceFault, FaultSource};
 use sim_backend::knee::KneeModel;
 use sim_backend::knee::full::{FullKnee, FullKneeParams, KneeGeometry};
 use sim_backend::params::KneeKind;
+use sim_backend::rig::KNEE_EQUILIBRIUM_LOST;
 use sim_backend::{RigParams, SimRig, VivoProgram};
 use std::sync::{Arc, OnceLock};
 
@@ -24,6 +25,8 @@ struct Tracking {
     /// (mm): what the strap chain (250 N/mm) turns into a force step.
     max_path_step: f64,
     last_force: f64,
+    /// Device faults the rig reported, with their rig time (s).
+    faults: Vec<(f64, DeviceFault)>,
 }
 
 /// A plain PI force loop with a setpoint ramp to `target_n`, as the daemon
@@ -59,10 +62,14 @@ fn run_on(
     let (mut sum2, mut n, mut max_error, mut max_step) = (0.0, 0.0_f64, 0.0_f64, 0.0_f64);
     let mut last = 0.0;
     let mut last_path = rig.truth().knee.quad_path_mm;
+    let mut faults = Vec::new();
     for k in 1..=(seconds * 1000.0) as u64 {
         let t_us = k * 1000;
         rig.advance_to(t_us, &mut |_| {});
         let t = t_us as f64 * 1e-6;
+        if let Some(f) = rig.take_device_fault() {
+            faults.push((t, f));
+        }
         let set = (ramp * t).min(target_n);
         let force = rig.latest().quad.force_n as f64;
         let e = set - force;
@@ -90,6 +97,7 @@ fn run_on(
         max_error,
         max_path_step: max_step,
         last_force: last,
+        faults,
     }
 }
 
@@ -111,6 +119,7 @@ fn force_tracks_through_the_start_of_a_dkb() {
         r.max_error
     );
     assert!(r.rmse < 5.0, "RMSE {:.2} N", r.rmse);
+    assert!(r.faults.is_empty(), "{:?}", r.faults);
 }
 
 /// Isolated loading's boundary conditions at 60° (I-E, varus, M-L, A-P at
@@ -236,4 +245,27 @@ fn a_tension_triggered_solve_keeps_the_motion() {
     // measured 0.048 mm and 11.2 N; the held form 0.106 mm and 23.0 N
     assert!(r.max_path_step < 0.08, "path step {:.3} mm", r.max_path_step);
     assert!(r.max_error < 15.0, "tracking error up to {:.1} N", r.max_error);
+}
+
+/// A set-up the patella cannot sit in: a Q-angle of 20° (a typing slip for
+/// 2.0) pulls it off the groove laterally, and every solve fails with
+/// residuals of hundreds of newtons. The rig must say so, as a fault of the
+/// simulated VIVO (the supervisor disables on it), not carry on with
+/// outputs that are no longer physics; the calibrated knee never does.
+#[test]
+fn a_knee_that_loses_its_equilibrium_is_reported_as_a_vivo_fault() {
+    let slip = FullKneeParams {
+        q_angle_deg: 20.0,
+        ..FullKneeParams::default()
+    };
+    let r = run_with(slip, VivoProgram::hold(30.0, 0.05, 1), 300.0, 2.0, 1.5);
+    println!("Q-angle 20°: faults {:?}", r.faults);
+    let lost: Vec<_> = r
+        .faults
+        .iter()
+        .filter(|(_, f)| f.source == FaultSource::Vivo && f.code == KNEE_EQUILIBRIUM_LOST)
+        .collect();
+    assert_eq!(lost.len(), 1, "reported once: {:?}", r.faults);
+    let ok = run(VivoProgram::hold(30.0, 0.05, 1), 300.0, 2.0, 1.5);
+    assert!(ok.faults.is_empty(), "{:?}", ok.faults);
 }

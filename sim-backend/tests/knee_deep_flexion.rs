@@ -23,6 +23,7 @@ fn dkb_to_120(params: FullKneeParams, geo: Arc<KneeGeometry>, label: &str) {
             o.pf_force_n.iter().all(|v| v.is_finite()),
             "{label}: finite at {flex:.1}°"
         );
+        assert!(!k.equilibrium_lost(), "{label}: equilibrium lost at {flex:.1}°");
         let d = *k.details();
         if d.solves == last {
             continue;

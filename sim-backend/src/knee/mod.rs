@@ -162,4 +162,13 @@ pub trait KneeModel: Send {
 
     /// The outputs of the last step (or of the initial state).
     fn outputs(&self) -> &KneeOutputs;
+
+    /// Whether the model has lost its equilibrium: its outputs are no
+    /// longer physics (a quasi-static model whose solves keep failing with
+    /// large residuals, e.g. a dislocated patella). The simulated rig
+    /// reports it as a fault of the simulated VIVO. Models that cannot fail
+    /// keep the default.
+    fn equilibrium_lost(&self) -> bool {
+        false
+    }
 }

@@ -51,6 +51,17 @@ pub(super) const SEAT_TENSION_N: f64 = 10.0;
 /// before the model is rebuilt (mm).
 pub(super) const REBUILD_MM: f64 = 0.25;
 
+/// The equilibrium is lost ([`KneeModel::equilibrium_lost`]) after this
+/// many consecutive solves that fail with a patella residual above
+/// [`LOST_RESIDUAL_N`] (or 5 % of the tension, whichever is larger), or
+/// with non-finite outputs (3 solves: 30–60 ms of rig time). A dislocated
+/// patella (Q-angle 20°) fails every solve with residuals up to 590 N;
+/// transient failures stay single (1 in 1306 solves in deep flexion) and
+/// small (≤ 2 N on the DM surfaces' chatter, one solve at 40 N).
+pub(super) const LOST_AFTER_SOLVES: u32 = 3;
+/// Residual floor of a failing solve for [`LOST_AFTER_SOLVES`] (N).
+pub(super) const LOST_RESIDUAL_N: f64 = 20.0;
+
 /// Model-only truths beyond [`KneeOutputs`], from the latest solve.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct FullKneeDetails {
@@ -134,6 +145,9 @@ pub struct FullKnee {
     pub(super) before_last: Option<Snapshot>,
     /// The last solve that converged (the staged retry starts there).
     pub(super) last_converged: Option<Snapshot>,
+    /// Consecutive solves that failed with a large residual
+    /// ([`LOST_AFTER_SOLVES`]).
+    pub(super) failing_solves: u32,
     pub(super) prev_tib: Option<(Rotation3<f64>, Vector3<f64>, f64)>,
     pub(super) prev_pat: Option<(Rotation3<f64>, Vector3<f64>, f64)>,
     pub(super) active_tf: Vec<u32>,
@@ -240,6 +254,7 @@ impl FullKnee {
             last_solved: None,
             before_last: None,
             last_converged: None,
+            failing_solves: 0,
             prev_tib: None,
             prev_pat: None,
             active_tf: Vec::new(),
@@ -414,6 +429,18 @@ impl FullKnee {
         self.prev_pat = None;
     }
 
+    /// Count consecutive failing solves for [`KneeModel::equilibrium_lost`].
+    fn count_failing(&mut self, y: &[f64; NY]) {
+        let d = &self.details;
+        let limit = LOST_RESIDUAL_N.max(0.05 * d.quad_tension_n);
+        let failed = !d.converged && d.patella_residual_n > limit;
+        if failed || y.iter().any(|v| !v.is_finite()) {
+            self.failing_solves = self.failing_solves.saturating_add(1);
+        } else {
+            self.failing_solves = 0;
+        }
+    }
+
     fn record_solved(&mut self) {
         self.before_last = self.last_solved;
         self.last_solved = Some((self.time, self.q, self.pat_r, self.pat_t));
@@ -503,6 +530,7 @@ impl KneeModel for FullKnee {
             }
             self.record_solved();
             let y = self.outputs_of(&ev, tension);
+            self.count_failing(&y);
             if retension && !scheduled {
                 // A tension-triggered solve resets the level and keeps the
                 // rate of the last interval, and the schedule restarts from
@@ -543,5 +571,9 @@ impl KneeModel for FullKnee {
 
     fn outputs(&self) -> &KneeOutputs {
         &self.out
+    }
+
+    fn equilibrium_lost(&self) -> bool {
+        self.failing_solves >= LOST_AFTER_SOLVES
     }
 }
