@@ -24,7 +24,8 @@ impl FullKnee {
     /// diverged from 30°, and the whole run with it, yet starts from 45°);
     /// if none does, the starts are tried once more with staged solves
     /// (free rotations held, then released: the DM surfaces with the
-    /// lowest-point set stalled 7° off in I-E from every start otherwise).
+    /// search's 9.5 mm tendon hinge, docs/knee-model.md §4, stalled 7° off
+    /// in I-E from every start otherwise).
     pub(super) fn initial_solve(&mut self, targets: &VivoTargets, tension: f64) -> Eval {
         let flex = targets.flexion_deg().unwrap_or(0.0);
         let mut starts: Vec<f64> = Vec::with_capacity(INIT_FLEXIONS_DEG.len());
