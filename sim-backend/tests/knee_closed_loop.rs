@@ -151,8 +151,9 @@ fn force_ramps_smoothly_in_isolated_loading_at_60_degrees() {
 /// rises by ≈ 100 N within one 20 ms solve period. Solving only on the
 /// period, the strap path then steps 0.22 mm in a tick, and the force
 /// alternates from one solve to the next. The default schedule solves
-/// early on a 10 N change of tension, holds that solve's outputs and
-/// restarts the period from it: the ramp is smooth at 60° and through the
+/// early on a 10 N change of tension, resets the outputs' level there while
+/// keeping the last interval's rate, and restarts the period from it: the
+/// ramp is smooth at 60° and through the
 /// start of a DKB, with the DKB's tracking as good as the period alone
 /// gives. Holding the outputs between every pair of solves
 /// (`hold_between_solves`) is smooth too, but makes the force a staircase

@@ -57,7 +57,7 @@ fn tka_dm_surfaces_import_with_the_documented_counts_and_boxes() {
 
 /// The DM set placed by the femoral origin rule, with the geometry of
 /// parameters `p` built on its meshes.
-fn dm_knee(d: &std::path::Path, p: FullKneeParams) -> (FullKneeParams, Arc<KneeGeometry>) {
+fn dm_geometry(d: &std::path::Path, p: &FullKneeParams) -> Arc<KneeGeometry> {
     // OpenSim axes: x anterior-negative, y superior, z M-L (left);
     // model: x lateral (right knee) = −z, y anterior = −x, z superior = y.
     let set = place_stl_set(
@@ -71,16 +71,16 @@ fn dm_knee(d: &std::path::Path, p: FullKneeParams) -> (FullKneeParams, Arc<KneeG
     // the femoral origin rule: distal point at y = 0, posterior point at z = 0
     let fb = set.femur.aabb();
     assert!(fb.min.z < -20.0 && fb.min.y < -25.0, "femur placed: {fb:?}");
-    let geo = Arc::new(KneeGeometry::from_meshes(&set.femur, &set.insert, &set.button, &p).expect("geometry"));
+    let geo = Arc::new(KneeGeometry::from_meshes(&set.femur, &set.insert, &set.button, p).expect("geometry"));
     assert_eq!(geo.triangles, [24_960, 15_042, 16_791]);
-    (p, geo)
+    geo
 }
 
 /// Flexion held, 200 N compression, the quadriceps ramped from 100 to
 /// 500 N over 0.4 s and held 0.2 s; the state at the end and the number of
 /// ticks with a patella residual above 5 N on the way.
 fn ramp_on_dm(d: &std::path::Path, p: FullKneeParams, targets: VivoTargets) -> (KneeOutputs, FullKneeDetails, usize) {
-    let (p, geo) = dm_knee(d, p);
+    let geo = dm_geometry(d, &p);
     let mut knee = FullKnee::with_geometry(p, geo).expect("model");
     let mut o = knee.step(&targets, 100.0, 0.001);
     let mut off = 0;
