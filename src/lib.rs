@@ -17,24 +17,31 @@
 
 pub mod backend;
 pub mod bench;
-pub mod bench_http;
 pub mod cli;
 pub mod config;
 pub mod control;
-pub mod daemon;
-pub mod derived;
 pub mod hardware;
-pub mod http;
 pub mod kinematics;
-pub mod mcaptools;
-pub mod openapi;
 pub mod profile;
-pub mod record;
-pub mod recorder;
+pub mod recording;
 pub mod rt;
-pub mod runs;
+pub mod run;
 pub mod safety;
-pub mod serve;
-pub mod status;
+pub mod server;
 pub mod study;
 pub mod tune;
+
+// The modules' paths before the layout of folders, kept so that code
+// written against them still compiles; new code names the folders.
+#[doc(hidden)]
+pub use bench::http as bench_http;
+#[doc(hidden)]
+pub use recording::{derived, mcaptools, record, recorder};
+#[doc(hidden)]
+pub use run as daemon;
+#[doc(hidden)]
+pub use run::status;
+#[doc(hidden)]
+pub use server as serve;
+#[doc(hidden)]
+pub use server::{http, openapi, runs};

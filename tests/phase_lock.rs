@@ -10,7 +10,7 @@ use kneerig::backend::{BackendError, BackendInfo, RigBackend, RigEvent};
 use kneerig::config::{ClockMode, ControlMode};
 use kneerig::control::phase::PhaseTracker;
 use kneerig::control::pid::PidParams;
-use kneerig::control::runner::{self, LoopIo, LoopSetup};
+use kneerig::run::runner::{self, LoopIo, LoopSetup};
 use kneerig::control::sequencer::{RunState, Sequencer};
 use kneerig::profile::QuadProfile;
 use kneerig::recorder::{self, RunMetadata};

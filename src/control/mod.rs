@@ -5,7 +5,6 @@
 
 pub mod phase;
 pub mod pid;
-pub mod runner;
 pub mod sequencer;
 pub mod stats;
 pub mod torque;

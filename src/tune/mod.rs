@@ -33,7 +33,7 @@ pub mod plant;
 pub mod relay;
 pub mod rules;
 pub mod session;
-pub mod settings;
+pub use crate::config::tune as settings;
 pub mod step;
 pub mod ultimate;
 

@@ -4,11 +4,14 @@
 //! stop the loop, which disables the actuator first; then the server shuts
 //! down gracefully and the recording is finished.
 
+pub mod runner;
+pub mod status;
+
 use crate::backend::RigBackend;
 use crate::backend::sim::SimBackend;
 use crate::config::{BackendKind, ClockMode, ConfigError, ControlMode, LoadedConfig};
 use crate::control::phase::PhaseTracker;
-use crate::control::runner::{self, LoopCommand, LoopIo, LoopReport, LoopSetup, ScriptedCommand};
+use runner::{LoopCommand, LoopIo, LoopReport, LoopSetup, ScriptedCommand};
 use crate::control::sequencer::Sequencer;
 use crate::profile::LoadedProfile;
 use crate::recorder::{self, RecordSink, Recorder, RecorderError, RecorderOptions, RecordingSummary, RunMetadata};
@@ -168,7 +171,7 @@ pub struct ScriptSummary {
 
 /// The scripted commands of `report`.
 pub fn script_summaries(report: &LoopReport) -> Vec<ScriptSummary> {
-    use crate::control::runner::ScriptOutcome;
+    use crate::run::runner::ScriptOutcome;
     report
         .script
         .iter()

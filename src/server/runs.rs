@@ -4,7 +4,7 @@
 //! with their files once its loop has ended.
 
 use crate::config::LoadedConfig;
-use crate::control::runner::{self, LoopCommand, LoopIo, LoopReport};
+use crate::run::runner::{self, LoopCommand, LoopIo, LoopReport};
 use crate::daemon::{self, DaemonError, RunOverrides, RunSummary};
 use crate::profile::LoadedProfile;
 use crate::recorder::{Recorder, RecorderCounters};

@@ -2,11 +2,13 @@
 //! rig in manual mode, with every tick's wake-up latency logged; then the
 //! lockstep DKB's real-time factor through the full daemon.
 
+pub mod http;
+
 use crate::backend::sim::SimBackend;
 use crate::config::{ClockMode, ControlMode, LoadedConfig};
 use crate::control::phase::PhaseTracker;
 use crate::control::pid::PidParams;
-use crate::control::runner::{self, LoopCommand, LoopIo, LoopSetup};
+use crate::run::runner::{self, LoopCommand, LoopIo, LoopSetup};
 use crate::control::sequencer::Sequencer;
 use crate::daemon::{self, DaemonError, RunOverrides};
 use crate::recorder::RecordSink;

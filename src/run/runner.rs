@@ -5,11 +5,11 @@
 //! queues records and publishes status. The body allocates nothing, takes
 //! no lock, and never writes to the log (the recorder does that).
 
-use super::phase::{PhaseTracker, StepEvent};
-use super::pid::{Pid, PidParams};
-use super::sequencer::{RunState, Sequencer};
-use super::stats::TrackingStats;
-use super::torque::LoopOutput;
+use crate::control::phase::{PhaseTracker, StepEvent};
+use crate::control::pid::{Pid, PidParams};
+use crate::control::sequencer::{RunState, Sequencer};
+use crate::control::stats::TrackingStats;
+use crate::control::torque::LoopOutput;
 use crate::backend::{BackendError, RigBackend, RigEvent};
 use crate::config::ClockMode;
 use crate::record::{ControlRecord, EventKind, EventRecord, Record, TimingRecord};

@@ -3,7 +3,7 @@
 //! ultimate-gain procedures' parameters, the conservative controller that
 //! ramps to the preload, and the step-response report.
 
-use super::rules::Rule;
+use crate::tune::rules::Rule;
 use serde::{Deserialize, Serialize};
 
 /// Which experiment finds Ku and Tu.

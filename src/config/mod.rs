@@ -3,6 +3,8 @@
 //! address, the recording folder and the simulated rig's parameters. Every
 //! error names the file, the key and the bad value.
 
+pub mod tune;
+
 use crate::control::pid::PidParams;
 use crate::kinematics::CondyleParams;
 use serde::{Deserialize, Serialize};
@@ -301,7 +303,7 @@ pub struct Config {
     /// `[hardware]`: the physical rig's links (hardware backend, emulator).
     pub hardware: crate::hardware::config::HardwareSection,
     /// `[tune]`: the tuning experiment.
-    pub tune: crate::tune::settings::TuneSettings,
+    pub tune: tune::TuneSettings,
     /// `[safety]`: the supervisor's limits, deadlines and reactions.
     pub safety: crate::safety::SafetySection,
 }

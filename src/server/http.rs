@@ -9,7 +9,7 @@
 //! the e-stop itself and every read are open. The OpenAPI document at
 //! `/api/v1/openapi.json` describes exactly these routes.
 
-use crate::control::runner::LoopCommand;
+use crate::run::runner::LoopCommand;
 use crate::runs::{RunError, RunManager};
 use crate::status::status_json;
 use axum::Router;

@@ -4,9 +4,13 @@
 //! disabled first), the server shuts down gracefully, and the last run's
 //! recording is finished before the process exits.
 
+pub mod http;
+pub mod openapi;
+pub mod runs;
+
 use crate::config::LoadedConfig;
 use crate::daemon::{DaemonError, RunOverrides, RunSummary, signal_flag};
-use crate::http::{self, ApiState};
+use http::ApiState;
 use crate::runs::RunManager;
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
