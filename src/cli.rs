@@ -369,3 +369,17 @@ fn rig_time(text: &str) -> Result<f64, String> {
         Err(format!("{text:?}: a rig time must be a finite number of seconds ≥ 0"))
     }
 }
+
+/// `kneerig run`: on the lockstep clock, the config's profile to its end
+/// on this thread's behalf ([`crate::run`]); on the paced clock, the served
+/// process, its HTTP API and run manager, until SIGINT/SIGTERM
+/// ([`crate::server`]). Returns the summary of the last run.
+pub fn run_daemon(
+    mut cfg: crate::config::LoadedConfig,
+    overrides: crate::run::RunOverrides,
+) -> Result<crate::run::RunSummary, crate::run::DaemonError> {
+    match crate::run::apply_overrides(&mut cfg, &overrides)? {
+        ClockMode::Lockstep => crate::run::run_lockstep(&cfg, &overrides),
+        ClockMode::Paced => crate::server::serve_daemon(cfg, overrides),
+    }
+}

@@ -1,19 +1,13 @@
 //! kneerig: the hardware-in-the-loop controller daemon of a whole-knee test
 //! rig (an AMTI VIVO joint simulator with a quadriceps ball-screw actuator).
 //!
-//! The daemon closes the quadriceps force loop phase-locked to the VIVO's
-//! stepping commands, records everything to MCAP and serves an HTTP API. A
-//! backend trait puts the physical rig or the in-process simulated rig
-//! behind the same control code, chosen by config at run time.
-//!
-//! Layout: [`config`] and [`profile`] (what to run), [`backend`] (the rig),
-//! [`control`] (PID, phase lock, sequencer, the real-time loop), [`rt`]
-//! (scheduling, clocks, latency), [`hardware`] (the physical rig's links
-//! and the rig emulator), [`record`] and [`recorder`] (MCAP),
-//! [`safety`] (the supervisor: limits, watchdogs, reactions),
-//! [`status`] and [`http`] (the API), [`daemon`] (wiring), [`mod@bench`],
-//! [`study`] (the study's protocols on the full knee, `kneerig sim`),
-//! [`tune`] (Ziegler–Nichols tuning of the force loop), and [`cli`].
+//! `kneerig run` ([`cli::run_daemon`]) either runs one config to its end on
+//! the lockstep clock ([`run`]) or starts the served process ([`server`]:
+//! run manager, HTTP API) on the paced clock. A run puts the physical rig
+//! ([`hardware`]) or the simulated one behind one [`backend`] trait, closes
+//! the quadriceps force loop ([`control`]) under the [`safety`] supervisor
+//! and writes an MCAP [`recording`]. Each module uses only modules that do
+//! not use it back (`tests/module_cycles.rs` checks every folder level).
 
 pub mod backend;
 pub mod bench;

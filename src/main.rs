@@ -40,7 +40,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 priority: args.priority,
                 cpu: args.cpu,
             };
-            let summary = daemon::run(cfg, overrides).context("run failed")?;
+            let summary = kneerig::cli::run_daemon(cfg, overrides).context("run failed")?;
             if args.json {
                 println!("{}", serde_json::to_string(&summary)?);
             } else {
@@ -237,7 +237,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Emulate(args) => {
-            kneerig::hardware::emulator::run_cli(&args)?;
+            emulate(&args)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Tune(args) => {
@@ -402,4 +402,65 @@ fn sim_command(cmd: SimCommand) -> anyhow::Result<ExitCode> {
     // A run that did not reach its end (fault, stop, error) still reports
     // what it recorded, but a script must not take it for a clean study.
     Ok(if ok { ExitCode::SUCCESS } else { ExitCode::from(3) })
+}
+
+/// `kneerig emulate`: bind, print one JSON line `{"ready": …}` on stdout,
+/// serve until SIGINT/SIGTERM (or one session with `--once`), print the
+/// session reports as one JSON line.
+fn emulate(args: &kneerig::cli::EmulateArgs) -> anyhow::Result<()> {
+    use kneerig::hardware::emulator::{Emulator, EmulatorSetup, FaultPlan};
+    use std::io::Write;
+    use std::sync::Arc;
+    use std::sync::atomic::AtomicBool;
+    let cfg = LoadedConfig::load(&args.config)?;
+    let profile = LoadedProfile::load(&cfg.profile_path())?;
+    let c = &cfg.config;
+    let setup = EmulatorSetup {
+        hardware: c.hardware.clone(),
+        sim: c.sim.clone(),
+        program: profile.profile.vivo,
+        seed: args.seed.unwrap_or(c.rig.seed),
+        period_us: c.loop_.period_us,
+        faults: FaultPlan {
+            drive_fault_at_s: args.drive_fault_at,
+            heartbeat_loss_at_s: args.heartbeat_loss_at,
+            corrupt_daq_at_s: args.corrupt_daq_at,
+            corrupt_daq_frames: if args.corrupt_daq_at.is_some() {
+                args.corrupt_daq_frames
+            } else {
+                0
+            },
+            start_in_fault: args.start_in_fault,
+        },
+        once: args.once,
+    };
+    let mut emu = Emulator::bind(setup).with_context(|| {
+        format!(
+            "{}: binding the emulator (gateway {}, ptys {} and {})",
+            cfg.path.display(),
+            c.hardware.can.gateway,
+            c.hardware.daq.port.display(),
+            c.hardware.tracker.port.display()
+        )
+    })?;
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone())?;
+    }
+    let [daq, tracker] = emu.links();
+    let ready = serde_json::json!({
+        "ready": true,
+        "gateway": emu.gateway()?.to_string(),
+        "daq": daq,
+        "tracker": tracker,
+    });
+    println!("{ready}");
+    std::io::stdout().flush()?;
+    tracing::info!(gateway = %emu.gateway()?, "emulator ready");
+    let reports = emu.serve(&stop)?;
+    println!("{}", serde_json::json!({ "sessions": reports }));
+    for p in emu.links().into_iter().flatten() {
+        let _ = std::fs::remove_file(p);
+    }
+    Ok(())
 }

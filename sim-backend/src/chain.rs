@@ -4,7 +4,7 @@
 //! the clamps and the cell, lumped here into one spring-damper that only
 //! pulls (a slack strap carries nothing).
 
-use crate::params::ParamError;
+use crate::error::ParamError;
 use serde::{Deserialize, Serialize};
 
 /// Parameters of the strap chain.

@@ -9,7 +9,7 @@
 //! Euler; the stability bound of the explicit velocity loop is checked by
 //! [`DriveParams::validate`].
 
-use crate::params::ParamError;
+use crate::error::ParamError;
 use firmware_protocol::statusword;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;

@@ -11,7 +11,7 @@
 //! EMCY and the fault bit, every link goes quiet, the VIVO stops stepping.
 //! Nothing here allocates after construction.
 
-use crate::params::ParamError;
+use crate::error::ParamError;
 use serde::{Deserialize, Serialize};
 
 /// Most faults a rig holds (config, command line and API together).

@@ -10,6 +10,7 @@
 pub mod chain;
 pub mod delay;
 pub mod drive;
+pub mod error;
 pub mod faults;
 pub mod knee;
 pub mod mesh;
@@ -17,9 +18,11 @@ pub mod noise;
 pub mod params;
 pub mod rig;
 pub mod sensors;
+pub mod stage;
 pub mod vivo;
 
+pub use error::ParamError;
 pub use faults::{FaultKind, FaultSpec};
-pub use params::{ParamError, RigParams};
+pub use params::RigParams;
 pub use rig::{SimRig, SimSamples};
 pub use vivo::{VivoProgram, VivoProgramKind};

@@ -9,12 +9,13 @@
 use crate::chain::ChainParams;
 use crate::delay::DelayLine;
 use crate::drive::{self, DriveInput, DriveState};
+use crate::error::ParamError;
 use crate::faults::{FaultInjector, FaultKind, FaultSpec};
 use crate::knee::full::FullKnee;
 use crate::knee::reduced::ReducedKnee;
 use crate::knee::{KneeModel, KneeOutputs};
 use crate::noise::{Gaussian, stream};
-use crate::params::{KneeKind, ParamError, RigParams};
+use crate::params::{KneeKind, RigParams};
 use crate::sensors::{LoadCell, LoadCellParams, TrackedBody};
 use crate::vivo::{VivoProgram, VivoRunner};
 use firmware_protocol::{

@@ -9,6 +9,7 @@
 //! lockstep the loop's tick is what advances simulated time); a hardware
 //! backend drains what its I/O threads received.
 
+pub mod bringup;
 pub mod link;
 pub mod sim;
 
@@ -125,7 +126,7 @@ pub trait RigBackend: Send {
 
     /// The bring-up steps, for a backend that brings devices up (recorded
     /// as `bring_up` events and shown in the status).
-    fn bringup(&self) -> &[crate::hardware::canopen::BringUpStep] {
+    fn bringup(&self) -> &[bringup::BringUpStep] {
         &[]
     }
 

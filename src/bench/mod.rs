@@ -1,3 +1,6 @@
+//! The benchmarks: `kneerig bench loop` (here) and `kneerig bench http`
+//! ([`http`]); `kneerig bench dkb` is the study's ([`crate::study::bench`]).
+//!
 //! `kneerig bench loop`: the real loop thread, paced, against the simulated
 //! rig in manual mode, with every tick's wake-up latency logged; then the
 //! lockstep DKB's real-time factor through the full daemon.
@@ -8,11 +11,11 @@ use crate::backend::sim::SimBackend;
 use crate::config::{ClockMode, ControlMode, LoadedConfig};
 use crate::control::phase::PhaseTracker;
 use crate::control::pid::PidParams;
-use crate::run::runner::{self, LoopCommand, LoopIo, LoopSetup};
 use crate::control::sequencer::Sequencer;
 use crate::daemon::{self, DaemonError, RunOverrides};
 use crate::recorder::RecordSink;
 use crate::rt::{RtReport, RtRequest};
+use crate::run::runner::{self, LoopCommand, LoopIo, LoopSetup};
 use crate::status::LoopStatus;
 use serde::Serialize;
 use sim_backend::{RigParams, VivoProgram};
@@ -137,16 +140,15 @@ pub fn bench_loop(args: &crate::cli::BenchLoopArgs) -> Result<LoopBench, DaemonE
         lockstep_dkb_wall_s: None,
     };
     if !args.skip_dkb {
-        let cfg = LoadedConfig::load(&args.dkb_config)?;
+        let mut cfg = LoadedConfig::load(&args.dkb_config)?;
         let dir = std::env::temp_dir().join(format!("kneerig-bench-{}", std::process::id()));
-        let summary = daemon::run(
-            cfg,
-            RunOverrides {
-                clock: Some(ClockMode::Lockstep),
-                data_dir: Some(dir.clone()),
-                ..Default::default()
-            },
-        )?;
+        let overrides = RunOverrides {
+            clock: Some(ClockMode::Lockstep),
+            data_dir: Some(dir.clone()),
+            ..Default::default()
+        };
+        daemon::apply_overrides(&mut cfg, &overrides)?;
+        let summary = daemon::run_lockstep(&cfg, &overrides)?;
         out.lockstep_dkb_realtime_factor = Some(summary.realtime_factor);
         out.lockstep_dkb_wall_s = Some(summary.wall_time_s);
         let _ = std::fs::remove_dir_all(dir);

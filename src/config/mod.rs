@@ -82,48 +82,8 @@ impl BackendKind {
     }
 }
 
-/// How the loop's ticks are timed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
-#[serde(rename_all = "snake_case")]
-pub enum ClockMode {
-    /// Wall clock: absolute-deadline sleeps on CLOCK_MONOTONIC.
-    #[default]
-    Paced,
-    /// Simulated rig only: each tick advances rig time by one period, as
-    /// fast as the machine allows; the run ends with the profile.
-    Lockstep,
-}
-
-impl ClockMode {
-    /// Name used in status and recordings.
-    pub fn name(self) -> &'static str {
-        match self {
-            ClockMode::Paced => "paced",
-            ClockMode::Lockstep => "lockstep",
-        }
-    }
-}
-
-/// Where the setpoint comes from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum ControlMode {
-    /// The profile, phase-locked to the VIVO's steps.
-    #[default]
-    Profile,
-    /// The HTTP API's `PUT /api/v1/setpoint`.
-    Manual,
-}
-
-impl ControlMode {
-    /// Name used in status and recordings.
-    pub fn name(self) -> &'static str {
-        match self {
-            ControlMode::Profile => "profile",
-            ControlMode::Manual => "manual",
-        }
-    }
-}
+pub use crate::control::sequencer::ControlMode;
+pub use crate::rt::clock::ClockMode;
 
 /// `[rig]`
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -3,8 +3,28 @@
 //! ultimate-gain procedures' parameters, the conservative controller that
 //! ramps to the preload, and the step-response report.
 
-use crate::tune::rules::Rule;
 use serde::{Deserialize, Serialize};
+
+/// A tuning rule: which Ziegler–Nichols variant turns Ku and Tu into
+/// gains (`[tune] rule`, `--rule`); its table is [`crate::tune::rules`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Rule {
+    /// Ziegler–Nichols P.
+    P,
+    /// Ziegler–Nichols PI.
+    Pi,
+    /// Ziegler–Nichols PID (quarter-amplitude decay).
+    ClassicPid,
+    /// Pessen integral rule.
+    Pessen,
+    /// "Some overshoot" PID.
+    SomeOvershoot,
+    /// "No overshoot" PID (the default: the gentlest, with the most gain
+    /// margin for a first run on the rig).
+    #[default]
+    NoOvershoot,
+}
 
 /// Which experiment finds Ku and Tu.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]

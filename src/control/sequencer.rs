@@ -8,9 +8,29 @@
 //! disables the actuator at once (*stopped*).
 
 use super::phase::PhaseTracker;
-use crate::config::ControlMode;
-use crate::profile::QuadProfile;
+use super::quad::QuadProfile;
 use serde::Serialize;
+
+/// Where the setpoint comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ControlMode {
+    /// The profile, phase-locked to the VIVO's steps.
+    #[default]
+    Profile,
+    /// The HTTP API's `PUT /api/v1/setpoint`.
+    Manual,
+}
+
+impl ControlMode {
+    /// Name used in status and recordings.
+    pub fn name(self) -> &'static str {
+        match self {
+            ControlMode::Profile => "profile",
+            ControlMode::Manual => "manual",
+        }
+    }
+}
 
 /// State of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]

@@ -8,6 +8,7 @@
 
 use super::HardwareError;
 use super::can::{CanBus, RxFrame};
+pub use crate::backend::bringup::{BringUpAction, BringUpStep};
 use firmware_protocol::can::{self, CanFrame, CobKind, Emcy, NmtCommand, NmtState, classify};
 use firmware_protocol::cia402::{self, BringUp, State};
 use firmware_protocol::pdo::{DriveTpdo1, DriveTpdo2, drive_pdo_config};
@@ -105,62 +106,6 @@ impl BusState {
     /// The drive's CiA 402 state from the last TPDO1.
     pub fn cia402(&self) -> Option<State> {
         self.tpdo1.and_then(|p| State::from_statusword(p.statusword))
-    }
-}
-
-/// One step of the bring-up: for the log, the recording's `/events`
-/// (`bring_up` events, see [`crate::record::BringUpDetail`]), the status
-/// and the tests.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct BringUpStep {
-    /// What kind of step.
-    pub action: BringUpAction,
-    /// Object index (SDO steps), else 0.
-    pub index: u16,
-    /// Object sub-index (SDO steps), else 0.
-    pub sub: u8,
-    /// The number the step carries: the data written or read, the NMT
-    /// command or state code, the statusword or controlword, the bit rate.
-    pub value: i64,
-    /// What was done, readable.
-    pub what: String,
-}
-
-/// Kinds of bring-up step.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum BringUpAction {
-    /// The CAN interface's bit rate checked or set (`value` = bit/s).
-    CanBitrate,
-    /// An NMT command sent (`value` = command specifier).
-    Nmt,
-    /// A heartbeat received in the awaited state (`value` = NMT state code).
-    Heartbeat,
-    /// An SDO write outside the PDO mapping (`value` = data).
-    SdoWrite,
-    /// One SDO write of the PDO mapping (`value` = data).
-    PdoMapping,
-    /// The mode of operation read back from 0x6061 (`value` = mode code).
-    ModeReadback,
-    /// The drive's CiA 402 state from its statusword (`value` = statusword).
-    Cia402State,
-    /// A controlword written (`value` = controlword).
-    Controlword,
-}
-
-impl BringUpAction {
-    /// The name used in events and status.
-    pub fn name(self) -> &'static str {
-        match self {
-            BringUpAction::CanBitrate => "can_bitrate",
-            BringUpAction::Nmt => "nmt",
-            BringUpAction::Heartbeat => "heartbeat",
-            BringUpAction::SdoWrite => "sdo_write",
-            BringUpAction::PdoMapping => "pdo_mapping",
-            BringUpAction::ModeReadback => "mode_readback",
-            BringUpAction::Cia402State => "cia402_state",
-            BringUpAction::Controlword => "controlword",
-        }
     }
 }
 

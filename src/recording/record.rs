@@ -132,7 +132,7 @@ pub struct BringUpDetail {
     /// Step number, from 0.
     pub step: u32,
     /// What kind of step.
-    pub action: crate::hardware::canopen::BringUpAction,
+    pub action: crate::backend::bringup::BringUpAction,
     /// Object index (SDO steps), else 0.
     pub index: u16,
     /// Object sub-index (SDO steps), else 0.
@@ -143,7 +143,7 @@ pub struct BringUpDetail {
 
 impl BringUpDetail {
     /// The `/events` record of step `k`.
-    pub fn event(k: usize, s: &crate::hardware::canopen::BringUpStep) -> EventRecord {
+    pub fn event(k: usize, s: &crate::backend::bringup::BringUpStep) -> EventRecord {
         EventRecord {
             t_us: 0,
             kind: EventKind::BringUp,

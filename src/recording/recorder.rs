@@ -29,23 +29,27 @@ pub enum RecorderError {
     /// The file could not be created.
     #[error("cannot create recording {path}: {source}")]
     Create {
-        /// The file.
+        /// `<data dir>/<run id>.mcap`.
         path: PathBuf,
-        /// Why.
+        /// From creating the folder or the file.
         source: std::io::Error,
     },
     /// The MCAP writer failed.
     #[error("writing recording {path}: {source}")]
     Mcap {
-        /// The file.
+        /// The recording being written.
         path: PathBuf,
-        /// Why.
+        /// From the MCAP writer (I/O or encoding).
         source: mcap::McapError,
     },
     /// The recorder thread panicked.
     #[error("the recorder thread of {0} panicked")]
     Panicked(PathBuf),
 }
+
+/// The git revision the binary was built from (`build.rs`), for the
+/// recording's metadata and the tuning file's provenance.
+pub const GIT_REVISION: &str = env!("KNEERIG_GIT_REVISION");
 
 /// What a recording says about its run.
 #[derive(Debug, Clone, Default)]
@@ -61,7 +65,8 @@ pub struct RunMetadata {
 pub struct RecorderCounters {
     /// Messages written to the file.
     pub written: AtomicU64,
-    /// Write errors.
+    /// Failed writes; the first is logged, and [`Recorder::finish`]
+    /// returns it as the recording's error.
     pub errors: AtomicU64,
 }
 
@@ -129,7 +134,7 @@ impl RecordSink {
 /// Per-channel message counts of a finished recording.
 #[derive(Debug, Clone, Default)]
 pub struct RecordingSummary {
-    /// The file.
+    /// The finished MCAP file.
     pub path: PathBuf,
     /// Messages per topic.
     pub counts: BTreeMap<String, u64>,
@@ -142,7 +147,8 @@ pub struct RecordingSummary {
 pub struct Recorder {
     path: PathBuf,
     thread: JoinHandle<Result<RecordingSummary, RecorderError>>,
-    /// Shared counters.
+    /// Updated by the writer thread while the run goes; the status API
+    /// reads them.
     pub counters: Arc<RecorderCounters>,
 }
 

@@ -5,6 +5,28 @@
 //! rig time. Both give rig time as `index × period`, so the same loop code
 //! runs on either.
 
+/// How the loop's ticks are timed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, Default, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum ClockMode {
+    /// Wall clock: absolute-deadline sleeps on CLOCK_MONOTONIC.
+    #[default]
+    Paced,
+    /// Simulated rig only: each tick advances rig time by one period, as
+    /// fast as the machine allows; the run ends with the profile.
+    Lockstep,
+}
+
+impl ClockMode {
+    /// Name used in status and recordings.
+    pub fn name(self) -> &'static str {
+        match self {
+            ClockMode::Paced => "paced",
+            ClockMode::Lockstep => "lockstep",
+        }
+    }
+}
+
 /// One tick.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Tick {

@@ -1,8 +1,11 @@
-//! The daemon: wires a config into a backend, the loop thread, the
-//! recorder and (on the paced clock) the HTTP server, runs until the run
-//! ends or a signal stops it, and reports a summary. SIGINT and SIGTERM
-//! stop the loop, which disables the actuator first; then the server shuts
-//! down gracefully and the recording is finished.
+//! One run, from a loaded config to its summary: [`prepare`] builds the
+//! backend, resolves the gains, sets up the supervisor, the force estimator
+//! and the recorder; the real-time loop ([`runner`]) runs the profile and
+//! publishes its [`status`]; [`summarize`] reads what happened. A lockstep
+//! run goes to its end here ([`run_lockstep`]); the served process
+//! ([`crate::server`]) starts its runs through the same steps. Nothing here
+//! knows of HTTP. SIGINT and SIGTERM stop the loop, which disables the
+//! actuator first; the recording is finished whatever happened to the loop.
 
 pub mod runner;
 pub mod status;
@@ -11,13 +14,13 @@ use crate::backend::RigBackend;
 use crate::backend::sim::SimBackend;
 use crate::config::{BackendKind, ClockMode, ConfigError, ControlMode, LoadedConfig};
 use crate::control::phase::PhaseTracker;
-use runner::{LoopCommand, LoopIo, LoopReport, LoopSetup, ScriptedCommand};
 use crate::control::sequencer::Sequencer;
 use crate::profile::LoadedProfile;
 use crate::recorder::{self, RecordSink, Recorder, RecorderError, RecorderOptions, RecordingSummary, RunMetadata};
 use crate::rt::RtRequest;
 use crate::status::{LoopStatus, StaticStatus};
 use crate::tune::file::{ResolvedGains, resolve_gains};
+use runner::{LoopCommand, LoopIo, LoopReport, LoopSetup, ScriptedCommand};
 use serde::Serialize;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
@@ -36,9 +39,9 @@ pub enum DaemonError {
     /// The simulated rig rejected its parameters.
     #[error("{file}: {source}")]
     SimParams {
-        /// The config file.
+        /// The config file whose `[sim]` table was read.
         file: PathBuf,
-        /// Which parameter.
+        /// Names the `sim.*` key and its value.
         source: sim_backend::ParamError,
     },
     /// The run cannot be done as asked.
@@ -47,9 +50,9 @@ pub enum DaemonError {
     /// The hardware could not be brought up.
     #[error("{file}: hardware bring-up failed")]
     Hardware {
-        /// The config file.
+        /// The config file whose `[hardware]` section was used.
         file: PathBuf,
-        /// What failed.
+        /// The bring-up step or link that failed.
         source: crate::hardware::HardwareError,
     },
     /// An I/O failure (listener, signals, threads).
@@ -67,16 +70,17 @@ fn io_err(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> DaemonError
     move |source| DaemonError::Io { what, source }
 }
 
-/// Overrides from the command line.
+/// Overrides from the command line; `None` (or empty) keeps the config's
+/// value.
 #[derive(Debug, Clone, Default)]
 pub struct RunOverrides {
-    /// Clock.
+    /// `--clock`, over `[loop] clock`.
     pub clock: Option<ClockMode>,
-    /// HTTP address.
+    /// `--http`, over `[http] addr` (the served process only).
     pub http: Option<SocketAddr>,
-    /// Recording folder.
+    /// `--data-dir`, over `[recording] dir`.
     pub data_dir: Option<PathBuf>,
-    /// Noise seed.
+    /// `--seed`, over `[rig] seed` (the simulated rig's noise).
     pub seed: Option<u64>,
     /// Faults to inject into the simulated rig (`--inject`), on top of the
     /// config's `[[sim.faults]]`.
@@ -159,7 +163,7 @@ pub fn fault_summaries(report: &LoopReport) -> Vec<FaultSummary> {
 /// `--tare-at`).
 #[derive(Debug, Clone, Serialize)]
 pub struct ScriptSummary {
-    /// Rig time (s).
+    /// Rig time of the tick that acted on it (s).
     pub at_s: f64,
     /// `reset` or `tare`.
     pub command: &'static str,
@@ -217,11 +221,11 @@ fn script(o: &RunOverrides) -> Vec<ScriptedCommand> {
 /// The summary of a run (the `--json` output).
 #[derive(Debug, Clone, Serialize)]
 pub struct RunSummary {
-    /// Final run state.
+    /// Final run state ([`crate::control::sequencer::RunState::name`]).
     pub state: &'static str,
-    /// Backend.
+    /// `sim` or `hardware`.
     pub backend: &'static str,
-    /// Clock.
+    /// `paced` or `lockstep`.
     pub clock: &'static str,
     /// Quadriceps force tracking RMSE over the phase-locked part (N).
     pub quad_rmse_n: f64,
@@ -235,9 +239,9 @@ pub struct RunSummary {
     pub wall_time_s: f64,
     /// Rig time over wall time.
     pub realtime_factor: f64,
-    /// Loop ticks.
+    /// Loop ticks, skipped periods included.
     pub ticks: u64,
-    /// Overruns.
+    /// Paced ticks that woke after their deadline (0 in lockstep).
     pub overruns: u64,
     /// VIVO steps received.
     pub vivo_steps: u64,
@@ -249,7 +253,7 @@ pub struct RunSummary {
     pub recording_messages: u64,
     /// Records dropped on the way to the recorder.
     pub recording_dropped: u64,
-    /// The recording.
+    /// The MCAP file, `None` when the run recorded nothing.
     pub recording: Option<PathBuf>,
     /// The backend error that ended the run, if any.
     pub error: Option<String>,
@@ -330,8 +334,7 @@ pub fn force_estimator(c: &crate::config::Config) -> crate::safety::redundancy::
     }
 }
 
-/// The git revision the binary was built from.
-pub const GIT_REVISION: &str = env!("KNEERIG_GIT_REVISION");
+pub use crate::recording::recorder::GIT_REVISION;
 
 fn metadata(
     cfg: &LoadedConfig,
@@ -400,7 +403,8 @@ fn recording_path(dir: &Path, run_id: &str) -> PathBuf {
 
 /// Everything a run needs, built but not started.
 pub struct PreparedRun {
-    /// The rig.
+    /// Connected (hardware brought up) or built (simulated), not yet
+    /// ticked.
     pub backend: Box<dyn RigBackend>,
     /// The loop's setup.
     pub setup: LoopSetup,
@@ -410,7 +414,8 @@ pub struct PreparedRun {
     pub recorder: Recorder,
     /// Facts for the status API.
     pub info: Arc<StaticStatus>,
-    /// Run id.
+    /// `<profile name>-<UTC start>`, also the recording's file stem (a
+    /// `-2`, `-3`, … suffix if that file exists).
     pub run_id: String,
 }
 
@@ -594,12 +599,12 @@ pub fn signal_flag() -> Result<Arc<AtomicBool>, DaemonError> {
     Ok(stop)
 }
 
-/// Run the daemon per `cfg`: on the lockstep clock, the configured profile
-/// to its end; on the paced clock, the daemon with its HTTP API until a
-/// signal stops it. Returns the summary of the last run.
-pub fn run(mut cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSummary, DaemonError> {
-    // The loop's real-time overrides go into the config itself, so status,
-    // `GET /config` and the recording's metadata show what ran.
+/// Apply the command line's real-time overrides to `cfg` and choose the
+/// clock: `overrides.clock`, else the config's `[loop] clock`. The
+/// overrides go into the config itself, so status, `GET /config` and the
+/// recording's metadata show what ran. Scripted resets and tares need the
+/// lockstep clock.
+pub fn apply_overrides(cfg: &mut LoadedConfig, overrides: &RunOverrides) -> Result<ClockMode, DaemonError> {
     if let Some(p) = overrides.priority {
         if !(0..=99).contains(&p) {
             return Err(DaemonError::Unsupported(format!(
@@ -612,22 +617,23 @@ pub fn run(mut cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSummary,
         cfg.config.loop_.cpu = Some(cpu);
     }
     let clock = overrides.clock.unwrap_or(cfg.config.loop_.clock);
-    match clock {
-        ClockMode::Lockstep => {
-            let profiles = load_profiles(&cfg)?;
-            let stop = signal_flag()?;
-            let prepared = prepare(&cfg, &profiles[0], &overrides)?;
-            run_to_end(prepared, stop)
-        }
-        ClockMode::Paced if !(overrides.reset_at_s.is_empty() && overrides.tare_at_s.is_empty()) => {
-            Err(DaemonError::Unsupported(
-                "--reset-at and --tare-at script a lockstep run (--clock lockstep); on the paced daemon use \
-                 POST /api/v1/faults/reset and POST /api/v1/quad/tare"
-                    .to_string(),
-            ))
-        }
-        ClockMode::Paced => crate::serve::serve_daemon(cfg, overrides),
+    if clock == ClockMode::Paced && !(overrides.reset_at_s.is_empty() && overrides.tare_at_s.is_empty()) {
+        return Err(DaemonError::Unsupported(
+            "--reset-at and --tare-at script a lockstep run (--clock lockstep); on the paced daemon use \
+             POST /api/v1/faults/reset and POST /api/v1/quad/tare"
+                .to_string(),
+        ));
     }
+    Ok(clock)
+}
+
+/// One lockstep run of `cfg`'s first profile to its end (SIGINT/SIGTERM
+/// stop it early); `cfg` has its overrides applied ([`apply_overrides`]).
+pub fn run_lockstep(cfg: &LoadedConfig, overrides: &RunOverrides) -> Result<RunSummary, DaemonError> {
+    let profiles = load_profiles(cfg)?;
+    let stop = signal_flag()?;
+    let prepared = prepare(cfg, &profiles[0], overrides)?;
+    run_to_end(prepared, stop)
 }
 
 /// Run a prepared run on the calling thread's behalf to its end.

@@ -5,15 +5,15 @@
 //! queues records and publishes status. The body allocates nothing, takes
 //! no lock, and never writes to the log (the recorder does that).
 
+use crate::backend::{BackendError, RigBackend, RigEvent};
 use crate::control::phase::{PhaseTracker, StepEvent};
 use crate::control::pid::{Pid, PidParams};
 use crate::control::sequencer::{RunState, Sequencer};
 use crate::control::stats::TrackingStats;
 use crate::control::torque::LoopOutput;
-use crate::backend::{BackendError, RigBackend, RigEvent};
-use crate::config::ClockMode;
 use crate::record::{ControlRecord, EventKind, EventRecord, Record, TimingRecord};
 use crate::recorder::RecordSink;
+use crate::rt::clock::ClockMode;
 use crate::rt::clock::{TickClock, monotonic_ns};
 use crate::rt::histogram::LatencyHistogram;
 use crate::rt::{self, RtReport, RtRequest};
@@ -53,16 +53,17 @@ pub enum LoopCommand {
 /// persists and again once it has cleared.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ScriptedCommand {
-    /// Rig time (µs).
+    /// Rig time (µs) of the first tick at or after which the loop acts on
+    /// it.
     pub at_us: u64,
-    /// What.
+    /// Handled as if it came from the API at that tick.
     pub command: LoopCommand,
 }
 
 /// How a scripted command went.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ScriptOutcome {
-    /// Done.
+    /// The loop carried it out.
     Accepted,
     /// Refused, with the reason (a persisting cause's name, or
     /// `drive_enabled` / `unsupported` for a tare).
@@ -74,20 +75,21 @@ pub enum ScriptOutcome {
 /// A scripted command and how it went.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ScriptedResult {
-    /// Rig time it was given (µs).
+    /// Rig time of the tick that acted on it (µs).
     pub t_us: u64,
-    /// The command.
+    /// As scripted.
     pub command: LoopCommand,
-    /// How it went.
+    /// A refused command left the run as it was.
     pub outcome: ScriptOutcome,
 }
 
 /// Everything that shapes the loop.
 #[derive(Debug, Clone)]
 pub struct LoopSetup {
-    /// Period (µs).
+    /// Tick period (µs), `[loop] period_us`; rig time advances by it each
+    /// tick on either clock.
     pub period_us: u32,
-    /// Clock.
+    /// Paced (wall-clock deadlines) or lockstep (as fast as it goes).
     pub clock: ClockMode,
     /// Real-time requests for the thread.
     pub rt: RtRequest,
@@ -98,15 +100,16 @@ pub struct LoopSetup {
     /// What the loop commands: a velocity (with `pid`), or a torque with
     /// its own force-domain gains (the drive's torque modes).
     pub output: LoopOutput,
-    /// The run sequencer.
+    /// Starts in the profile's preload state; the loop alone advances it.
     pub sequencer: Sequencer,
-    /// The phase lock.
+    /// Fed with every VIVO step the backend announces.
     pub phase: PhaseTracker,
     /// Stop after this many ticks (benchmarks; a bound on lockstep runs).
     pub max_ticks: Option<u64>,
     /// Keep ticking after the profile is done (a paced daemon stays up).
     pub stay_after_done: bool,
-    /// The safety supervisor.
+    /// Evaluated every tick before the command goes out; its action
+    /// overrides the PID's.
     pub supervisor: Supervisor,
     /// Keep ticking after a fault, drive disabled, until a reset or a stop
     /// (a paced daemon: the reset needs the supervisor to see the cause
@@ -183,7 +186,7 @@ pub struct TickTrace {
 pub struct LoopReport {
     /// Final run state.
     pub state: RunState,
-    /// Ticks run.
+    /// Ticks run, skipped periods included.
     pub ticks: u64,
     /// Rig time at the end (µs).
     pub rig_time_us: u64,
@@ -191,9 +194,10 @@ pub struct LoopReport {
     pub wall_s: f64,
     /// Tracking statistics of the phase-locked part.
     pub tracking: TrackingStats,
-    /// Overruns.
+    /// Paced ticks whose deadline had passed when the thread woke (0 in
+    /// lockstep).
     pub overruns: u64,
-    /// Latency histogram.
+    /// Wake-up latency of every paced tick.
     pub latency: LatencyHistogram,
     /// VIVO steps received, missing, late.
     pub steps: (u64, u64, u64),
@@ -201,7 +205,7 @@ pub struct LoopReport {
     pub records: (u64, u64),
     /// The backend error that ended the run, if one did.
     pub error: Option<BackendError>,
-    /// Real-time outcome.
+    /// What the loop thread was granted (priority, pinning, memory lock).
     pub rt: RtReport,
     /// Tick timing log, if one was asked for.
     pub latency_log: Option<Vec<TickTrace>>,

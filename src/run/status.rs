@@ -10,16 +10,22 @@ use serde_json::{Value, json};
 use std::path::PathBuf;
 use std::sync::{Arc, OnceLock};
 
-/// The loop's snapshot.
+/// Largest decimation of the status stream (`GET /api/v1/stream?decimation=N`
+/// sends every N-th snapshot); the route and the OpenAPI document both
+/// state it.
+pub const MAX_DECIMATION: u32 = 1000;
+
+/// The loop's snapshot, written by the loop thread every `status_every`
+/// ticks and at the end of the run; every field is as of that tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct LoopStatus {
-    /// Rig time (µs).
+    /// Rig time (µs): ticks × period on either clock.
     pub rig_time_us: u64,
-    /// Ticks run.
+    /// Ticks run, skipped periods included.
     pub ticks: u64,
-    /// Run state.
+    /// The sequencer's state.
     pub state: RunState,
-    /// Setpoint (N).
+    /// The force the PID aims at this tick, ramps and profile applied (N).
     pub setpoint_n: f64,
     /// Measured quadriceps force (N).
     pub measured_n: f64,
@@ -27,25 +33,28 @@ pub struct LoopStatus {
     pub command_mm_s: f64,
     /// Motor torque command (N·m; the torque modes only).
     pub command_torque_nm: f64,
-    /// Actuator enabled.
+    /// Whether the drive was commanded enabled this tick.
     pub enabled: bool,
-    /// Manual-mode target (N).
+    /// The last setpoint `PUT /api/v1/setpoint` gave (N); the setpoint
+    /// ramps toward it in manual mode.
     pub manual_target_n: f64,
     /// Flexion from the VIVO's stage kinematics (deg).
     pub flexion_deg: f64,
     /// Last VIVO step: cycle, step, steps per cycle.
     pub vivo_step: Option<(u32, u32, u32)>,
-    /// VIVO phase (cycles).
+    /// VIVO phase (cycles since its program started), `None` before its
+    /// first step.
     pub phase: Option<f64>,
     /// VIVO steps received.
     pub steps: u64,
     /// VIVO steps missing.
     pub missing_steps: u64,
-    /// Late-step episodes.
+    /// Times a VIVO step came later than `late_step_factor` step intervals
+    /// (one per episode, not per tick).
     pub late_steps: u64,
     /// Triaxial P-F force [ml, ap, si] (N).
     pub pf_force_n: [f64; 3],
-    /// Overruns.
+    /// Paced ticks that woke after their deadline had passed.
     pub overruns: u64,
     /// Wake-up latency histogram.
     pub latency: LatencyHistogram,
@@ -59,26 +68,27 @@ pub struct LoopStatus {
     pub records_dropped: u64,
     /// Link statistics of a hardware backend.
     pub link: Option<crate::backend::LinkStats>,
-    /// The safety supervisor.
+    /// The supervisor's state and latched faults as of this tick.
     pub supervisor: crate::safety::SupervisorStatus,
 }
 
-/// Facts fixed when the daemon starts.
+/// Facts fixed when a run is prepared; `GET /api/v1/status` shows them
+/// beside the loop's snapshot.
 #[derive(Debug)]
 pub struct StaticStatus {
-    /// Backend name.
+    /// `sim` or `hardware` ([`crate::config::BackendKind::name`]).
     pub backend: &'static str,
-    /// Control mode name.
+    /// `profile` or `manual`.
     pub mode: &'static str,
-    /// Clock name.
+    /// `paced` or `lockstep`.
     pub clock: &'static str,
-    /// Loop period (µs).
+    /// `[loop] period_us`, fixed for the run (µs).
     pub period_us: u32,
-    /// Recording file.
+    /// `None` when the run records nothing.
     pub recording_path: Option<PathBuf>,
-    /// Profile name.
+    /// The profile's `name`, as in the run id.
     pub profile: String,
-    /// Config file.
+    /// The config file as given on the command line.
     pub config_path: PathBuf,
     /// Tuning file whose gains are in force, if any.
     pub tuning_file: Option<PathBuf>,
@@ -87,7 +97,7 @@ pub struct StaticStatus {
     /// What the loop thread got of its real-time requests (set by the loop).
     pub rt: Arc<OnceLock<RtReport>>,
     /// The hardware bring-up, step by step (empty for the simulated rig).
-    pub bringup: Vec<crate::hardware::canopen::BringUpStep>,
+    pub bringup: Vec<crate::backend::bringup::BringUpStep>,
 }
 
 /// The supervisor's part of the status.

@@ -33,8 +33,7 @@ use tokio::net::TcpListener;
 /// Interval of the status snapshots the stream decimates (the loop
 /// publishes status every 10 ticks, 10 ms at 1 kHz).
 const STREAM_BASE: Duration = Duration::from_millis(10);
-/// Largest stream decimation accepted.
-pub const MAX_DECIMATION: u32 = 1000;
+pub use crate::status::MAX_DECIMATION;
 
 /// Shared state of the handlers.
 #[derive(Clone)]

@@ -10,8 +10,8 @@ pub mod runs;
 
 use crate::config::LoadedConfig;
 use crate::daemon::{DaemonError, RunOverrides, RunSummary, signal_flag};
-use http::ApiState;
 use crate::runs::RunManager;
+use http::ApiState;
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;

@@ -4,10 +4,10 @@
 //! with their files once its loop has ended.
 
 use crate::config::LoadedConfig;
-use crate::run::runner::{self, LoopCommand, LoopIo, LoopReport};
 use crate::daemon::{self, DaemonError, RunOverrides, RunSummary};
 use crate::profile::LoadedProfile;
 use crate::recorder::{Recorder, RecorderCounters};
+use crate::run::runner::{self, LoopCommand, LoopIo, LoopReport};
 use crate::status::{LoopStatus, StaticStatus};
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};

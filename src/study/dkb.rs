@@ -9,8 +9,7 @@ use super::execute::{RunContext, completed, run_lockstep};
 use super::report::{Coords, LowestPoints, PfForce, RunInfo};
 use super::series::{Mean, Sample, read_series};
 use super::setup::{self, Patella, StudyRig};
-use serde::Serialize;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// What to run.
 #[derive(Debug, Clone, PartialEq)]
@@ -37,84 +36,7 @@ impl Default for DkbOptions {
     }
 }
 
-/// Direction of motion.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Direction {
-    /// Flexion increasing.
-    Flexing,
-    /// Flexion decreasing.
-    Extending,
-}
-
-impl Direction {
-    /// Its name in the JSON, the CSV and the table.
-    pub fn name(self) -> &'static str {
-        match self {
-            Direction::Flexing => "flexing",
-            Direction::Extending => "extending",
-        }
-    }
-}
-
-/// One degree of flexion in one direction, averaged over the cycles.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct DkbSample {
-    /// Flexion (degrees, the bin centre).
-    pub flexion_deg: f64,
-    /// Direction of motion.
-    pub phase: Direction,
-    /// Recorded samples averaged (100 Hz).
-    pub samples_averaged: u64,
-    /// Quadriceps force (uniaxial cell, N).
-    pub quad_force_n: f64,
-    /// P-F force (triaxial cell), femur on patella, patella frame.
-    pub pf_force_n: PfForce,
-    /// T-F compressive load (model truth, N).
-    pub tf_compression_n: f64,
-    /// Patellar tendon tension (model truth, N).
-    pub patellar_tendon_n: f64,
-    /// Quadriceps wrap contact force (model truth, N).
-    pub wrap_force_n: f64,
-    /// Tibia relative to femur (tracker, Grood–Suntay).
-    pub tf_kinematics: Coords,
-    /// Patella relative to femur (tracker, Grood–Suntay).
-    pub pf_kinematics: Coords,
-    /// The condyles' lowest points (tracker, tibial frame).
-    pub lowest_points: LowestPoints,
-}
-
-/// The `--json` output of `kneerig sim dkb`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct DkbReport {
-    /// `"dkb"`.
-    pub protocol: &'static str,
-    /// Patella height.
-    pub patella: Patella,
-    /// Peak flexion (degrees).
-    pub max_flexion_deg: f64,
-    /// Cycles.
-    pub cycles: u32,
-    /// Flexion cycles per second.
-    pub frequency_hz: f64,
-    /// The constant quadriceps setpoint (N).
-    pub quad_setpoint_n: f64,
-    /// Flexing samples by ascending flexion, then extending ones.
-    pub samples: Vec<DkbSample>,
-    /// The run.
-    pub runs: Vec<RunInfo>,
-    /// The results table beside the recording.
-    pub table_csv: Option<PathBuf>,
-}
-
-impl DkbReport {
-    /// Whether the run went to its end cleanly.
-    pub fn all_completed(&self) -> bool {
-        self.runs
-            .iter()
-            .all(|r| r.state == "done" && r.error.is_none() && r.supervisor_state != "faulted")
-    }
-}
+pub use super::report::{Direction, DkbReport, DkbSample};
 
 const N: usize = 26;
 

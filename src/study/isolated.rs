@@ -8,8 +8,7 @@ use super::execute::{RunContext, completed, run_lockstep};
 use super::report::{PfForce, RunInfo};
 use super::series::{Mean, Sample, read_series};
 use super::setup::{self, Patella, StudyRig};
-use serde::Serialize;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Half-width of the window around each quadriceps peak (cycles): ±0.2 s
 /// of a 20 s cycle, where the cosine is within 0.1 % of its peak.
@@ -40,60 +39,7 @@ impl Default for IsolatedOptions {
     }
 }
 
-/// The result at one flexion: the means at the quadriceps peaks.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct IsolatedResult {
-    /// Flexion held (degrees).
-    pub flexion_deg: f64,
-    /// Measured VIVO flexion at the peaks (degrees).
-    pub measured_flexion_deg: f64,
-    /// P-F force (triaxial cell), femur on patella, patella frame.
-    pub pf_force_n: PfForce,
-    /// Quadriceps force (uniaxial cell) at the peaks (N).
-    pub quad_force_n: f64,
-    /// Patellar tendon tension (model truth, N).
-    pub patellar_tendon_n: f64,
-    /// T-F compressive load (model truth, N).
-    pub tf_compression_n: f64,
-    /// Quadriceps wrap contact force (model truth, N).
-    pub wrap_force_n: f64,
-    /// Cycles whose peak was found in the recording.
-    pub cycles: usize,
-    /// The run's recording.
-    pub recording: Option<PathBuf>,
-    /// The run's quadriceps tracking RMSE (N).
-    pub quad_rmse_n: f64,
-}
-
-/// The `--json` output of `kneerig sim isolated`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct IsolatedReport {
-    /// `"isolated"`.
-    pub protocol: &'static str,
-    /// Patella height.
-    pub patella: Patella,
-    /// Quadriceps cosine minimum and maximum (N).
-    pub quad_range_n: [f64; 2],
-    /// Cycles per flexion.
-    pub cycles: u32,
-    /// Quadriceps cycles per second.
-    pub frequency_hz: f64,
-    /// One entry per flexion.
-    pub results: Vec<IsolatedResult>,
-    /// Every run, in order.
-    pub runs: Vec<RunInfo>,
-    /// The results table beside the recordings.
-    pub table_csv: Option<PathBuf>,
-}
-
-impl IsolatedReport {
-    /// Whether every run went to its end cleanly.
-    pub fn all_completed(&self) -> bool {
-        self.runs
-            .iter()
-            .all(|r| r.state == "done" && r.error.is_none() && r.supervisor_state != "faulted")
-    }
-}
+pub use super::report::{IsolatedReport, IsolatedResult};
 
 /// The peaks of one run's series at `flexion_deg`.
 pub fn analyse(series: &[Sample], flexion_deg: f64, recording: &Path) -> Result<IsolatedResult, StudyError> {

@@ -2,9 +2,7 @@
 //! (beside the recordings).
 
 use super::StudyError;
-use super::dkb::DkbReport;
-use super::isolated::IsolatedReport;
-use super::report::RunInfo;
+use super::report::{DkbReport, IsolatedReport, RunInfo};
 use std::fmt::Write;
 use std::path::Path;
 

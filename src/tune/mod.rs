@@ -80,7 +80,8 @@ pub enum TuneError {
         max_n: f64,
         /// Rig time (s).
         t_s: f64,
-        /// Phase.
+        /// The session's phase when it happened (`start`, `ramp to preload`,
+        /// `settle at preload`, `relay`, `ultimate`, `step response`, …).
         phase: &'static str,
     },
     /// An oscillation grew instead of settling.
@@ -88,7 +89,8 @@ pub enum TuneError {
         "oscillation growing during {phase}: amplitudes {amplitudes_n:.1?} N, each more than {ratio}× the cycle before; actuator disabled"
     )]
     OscillationGrowing {
-        /// Phase.
+        /// The session's phase when it happened (`start`, `ramp to preload`,
+        /// `settle at preload`, `relay`, `ultimate`, `step response`, …).
         phase: &'static str,
         /// The growing amplitudes (N).
         amplitudes_n: Vec<f64>,
@@ -104,7 +106,8 @@ pub enum TuneError {
         code: u16,
         /// Rig time (s).
         t_s: f64,
-        /// Phase.
+        /// The session's phase when it happened (`start`, `ramp to preload`,
+        /// `settle at preload`, `relay`, `ultimate`, `step response`, …).
         phase: &'static str,
     },
     /// The paced loop stalled.
@@ -114,7 +117,8 @@ pub enum TuneError {
         missed: u64,
         /// Rig time (s).
         t_s: f64,
-        /// Phase.
+        /// The session's phase when it happened (`start`, `ramp to preload`,
+        /// `settle at preload`, `relay`, `ultimate`, `step response`, …).
         phase: &'static str,
     },
     /// The backend failed.
@@ -123,7 +127,8 @@ pub enum TuneError {
     /// A phase took too long.
     #[error("{phase} did not finish within tune.timeout_s = {timeout_s} s; actuator disabled")]
     Timeout {
-        /// Phase.
+        /// The session's phase when it happened (`start`, `ramp to preload`,
+        /// `settle at preload`, `relay`, `ultimate`, `step response`, …).
         phase: &'static str,
         /// The limit (s).
         timeout_s: f64,
@@ -151,9 +156,9 @@ pub enum TuneError {
     /// An estimate that cannot be used.
     #[error("unusable estimate: {what} = {value}")]
     BadEstimate {
-        /// What.
+        /// Which estimate (`ku`, `tu_s`, …).
         what: &'static str,
-        /// Its value.
+        /// Not finite, or not positive.
         value: f64,
     },
     /// A setting or request value out of range.
@@ -161,9 +166,9 @@ pub enum TuneError {
     Invalid {
         /// Key, e.g. `tune.preload_n` or `--preload`.
         key: String,
-        /// The value.
+        /// As written.
         value: String,
-        /// Why.
+        /// What a valid value looks like.
         reason: String,
     },
     /// Bad config or tuning file.
@@ -172,17 +177,17 @@ pub enum TuneError {
     /// The simulated rig rejected its parameters.
     #[error("{file}: {source}")]
     SimParams {
-        /// The config file.
+        /// The config file whose `[sim]` table was read.
         file: PathBuf,
-        /// Which parameter.
+        /// Names the `sim.*` key and its value.
         source: sim_backend::ParamError,
     },
     /// The tuning file could not be written.
     #[error("cannot write tuning file {path}: {source}")]
     Write {
-        /// The file.
+        /// `--out`.
         path: PathBuf,
-        /// Why.
+        /// From creating or writing the file.
         source: std::io::Error,
     },
 }
@@ -221,21 +226,21 @@ pub struct TuningResult {
     pub kd: f64,
     /// Derivative filter corner (Hz).
     pub d_filter_hz: f64,
-    /// Rule.
+    /// The Ziegler–Nichols variant applied ([`rules::Rule::name`]).
     pub rule: &'static str,
-    /// Method.
+    /// `relay` or `ultimate`.
     pub method: &'static str,
     /// Cycles the estimate came from.
     pub cycles_used: u32,
-    /// Backend.
+    /// `sim` or `hardware`.
     pub backend: &'static str,
-    /// Clock.
+    /// `paced` or `lockstep`.
     pub clock: &'static str,
     /// Held flexion (deg).
     pub flexion_deg: f64,
-    /// Preload (N).
+    /// The force the experiment oscillates around (N).
     pub preload_n: f64,
-    /// The band (N).
+    /// Leaving it aborts the tuning, actuator disabled (N).
     pub band_n: [f64; 2],
     /// Lowest and highest force while the band was armed (N).
     pub force_range_n: [f64; 2],
@@ -446,7 +451,7 @@ pub fn run_tuning(cfg: &LoadedConfig, req: &TuneRequest) -> Result<TuningResult,
             config: cfg.path.display().to_string(),
             seed: (c.rig.backend == BackendKind::Sim).then_some(seed),
             software: concat!("kneerig ", env!("CARGO_PKG_VERSION")).to_string(),
-            git_revision: crate::daemon::GIT_REVISION.to_string(),
+            git_revision: crate::recording::recorder::GIT_REVISION.to_string(),
         },
         step_response: r.step_response,
     };

@@ -16,25 +16,7 @@ use crate::control::pid::PidParams;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
-/// A tuning rule.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
-pub enum Rule {
-    /// Ziegler–Nichols P.
-    P,
-    /// Ziegler–Nichols PI.
-    Pi,
-    /// Ziegler–Nichols PID (quarter-amplitude decay).
-    ClassicPid,
-    /// Pessen integral rule.
-    Pessen,
-    /// "Some overshoot" PID.
-    SomeOvershoot,
-    /// "No overshoot" PID (the default: the gentlest, with the most gain
-    /// margin for a first run on the rig).
-    #[default]
-    NoOvershoot,
-}
+pub use crate::config::tune::Rule;
 
 impl Rule {
     /// Name as on the command line and in tuning files.

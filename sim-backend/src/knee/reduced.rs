@@ -13,8 +13,8 @@
 //! control at zero. The full model is [`super`]'s other implementations.
 
 use super::{DofTarget, KneeModel, KneeOutputs, VivoTargets, dof};
-use crate::params::ParamError;
-use crate::vivo::{StagePi, StagePiParams};
+use crate::error::ParamError;
+use crate::stage::{StagePi, StagePiParams};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;

@@ -7,7 +7,7 @@
 //! goes on.
 
 use super::super::HardwareError;
-use super::super::canopen::{BringUpAction, BringUpStep};
+use crate::backend::bringup::{BringUpAction, BringUpStep};
 use socketcan::CanInterface;
 
 /// What to do about the interface's bit rate.
