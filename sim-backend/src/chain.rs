@@ -32,7 +32,7 @@ impl Default for ChainParams {
 }
 
 impl ChainParams {
-    /// Check ranges.
+    /// `Ok`, or the first parameter out of its range, by its `sim.*` key.
     pub fn validate(&self) -> Result<(), ParamError> {
         let k = self.stiffness_n_per_mm;
         ParamError::require(

@@ -37,7 +37,7 @@ pub struct LoopBench {
     pub p999_us: f64,
     /// Maximum (µs).
     pub max_us: f64,
-    /// Overruns.
+    /// Ticks that woke after their deadline had passed.
     pub overruns: u64,
     /// What the thread got of its real-time requests.
     pub realtime: RtReport,

@@ -18,15 +18,15 @@ pub enum ConfigError {
     /// The file could not be read.
     #[error("cannot read config {file}: {source}")]
     Read {
-        /// The file.
+        /// The config, profile or tuning file, as the caller named it.
         file: PathBuf,
-        /// Why.
+        /// From opening or reading it.
         source: std::io::Error,
     },
     /// The file is not valid TOML for this schema.
     #[error("{file}: key `{key}`: {message}")]
     Parse {
-        /// The file.
+        /// The file the TOML came from.
         file: PathBuf,
         /// Dotted path of the offending key.
         key: String,
@@ -36,7 +36,7 @@ pub enum ConfigError {
     /// A value is outside what the daemon accepts.
     #[error("{file}: key `{key}` = {value}: {reason}")]
     Invalid {
-        /// The file.
+        /// The file the value came from.
         file: PathBuf,
         /// Dotted path of the offending key.
         key: String,
@@ -89,7 +89,7 @@ pub use crate::rt::clock::ClockMode;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RigSection {
-    /// Backend.
+    /// `sim` (the default) or `hardware`, which then reads `[hardware]`.
     pub backend: BackendKind,
     /// Seed of the simulated rig's noise.
     pub seed: u64,
@@ -110,7 +110,7 @@ impl Default for RigSection {
 pub struct LoopSection {
     /// Loop period (µs); 1000 = 1 kHz.
     pub period_us: u32,
-    /// Clock.
+    /// `paced` (the default) or `lockstep`; `--clock` overrides it.
     pub clock: ClockMode,
     /// SCHED_FIFO priority of the loop thread (1–99); 0 keeps normal
     /// scheduling.

@@ -52,9 +52,9 @@ pub enum HardwareError {
     /// An SDO transfer was aborted.
     #[error("drive node {node}: SDO {addr}: {code}")]
     SdoAbort {
-        /// Node.
+        /// CANopen node id of the drive.
         node: u8,
-        /// Object.
+        /// The object dictionary entry (index, sub-index) addressed.
         addr: ObjectAddr,
         /// Abort code (its Display is the CiA 301 meaning).
         code: AbortCode,
@@ -62,7 +62,7 @@ pub enum HardwareError {
     /// No answer in time.
     #[error("drive node {node}: no {what} within {ms} ms")]
     Timeout {
-        /// Node.
+        /// CANopen node id of the drive.
         node: u8,
         /// What was awaited.
         what: String,

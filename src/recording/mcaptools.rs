@@ -16,25 +16,25 @@ pub enum ToolError {
     /// The file could not be read or written.
     #[error("{path}: {source}")]
     Io {
-        /// The file.
+        /// The recording read, or the file written.
         path: PathBuf,
-        /// Why.
+        /// From the file system.
         source: std::io::Error,
     },
     /// The file is not a readable MCAP.
     #[error("{path}: {source}")]
     Mcap {
-        /// The file.
+        /// The recording.
         path: PathBuf,
-        /// Why.
+        /// From the MCAP reader: where the file stops making sense.
         source: mcap::McapError,
     },
     /// A CSV file could not be written.
     #[error("{path}: {source}")]
     Csv {
-        /// The file.
+        /// One channel's CSV file.
         path: PathBuf,
-        /// Why.
+        /// From the CSV writer.
         source: csv::Error,
     },
     /// Nothing could be recovered.

@@ -39,15 +39,16 @@ pub enum StudyError {
     /// A recording could not be read back.
     #[error("reading recording {path}: {reason}")]
     Recording {
-        /// The file.
+        /// The run's MCAP file.
         path: PathBuf,
-        /// Why.
+        /// The file system's or the MCAP reader's message, or the topic
+        /// whose message did not decode.
         reason: String,
     },
     /// A recording holds none of the samples an analysis needs.
     #[error("recording {path}: {what}")]
     NoData {
-        /// The file.
+        /// The run's MCAP file.
         path: PathBuf,
         /// What is missing.
         what: String,
@@ -55,9 +56,9 @@ pub enum StudyError {
     /// A results table could not be written.
     #[error("writing {path}: {source}")]
     Csv {
-        /// The file.
+        /// Beside the recording: `*.dkb.csv` or `*.isolated.csv`.
         path: PathBuf,
-        /// Why.
+        /// From the CSV writer.
         source: csv::Error,
     },
 }

@@ -84,9 +84,9 @@ pub struct Conditions {
 pub struct Provenance {
     /// When (RFC 3339, UTC).
     pub date: String,
-    /// Backend.
+    /// The backend the experiment ran on: `sim` or `hardware`.
     pub backend: String,
-    /// Clock.
+    /// `paced` or `lockstep`.
     pub clock: String,
     /// Config file of the experiment.
     pub config: String,
@@ -103,9 +103,9 @@ pub struct Provenance {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TuningFile {
-    /// Rule.
+    /// The Ziegler–Nichols variant that turned Ku and Tu into `gains`.
     pub rule: Rule,
-    /// Method.
+    /// The experiment that found Ku and Tu.
     pub method: Method,
     /// Gains.
     pub gains: FileGains,

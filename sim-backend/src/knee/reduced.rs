@@ -70,7 +70,7 @@ impl Default for ReducedKneeParams {
 }
 
 impl ReducedKneeParams {
-    /// Check ranges.
+    /// `Ok`, or the first parameter out of its range, by its `sim.*` key.
     pub fn validate(&self) -> Result<(), ParamError> {
         for (key, v) in [
             ("sim.reduced_knee.trochlea_radius_mm", self.trochlea_radius_mm),
