@@ -103,6 +103,7 @@ pub fn bench_loop(args: &crate::cli::BenchLoopArgs) -> Result<LoopBench, DaemonE
         status: status_in,
         commands: rx,
         stop: Arc::new(AtomicBool::new(false)),
+        estop: Arc::new(AtomicBool::new(false)),
         rt_report: Arc::new(OnceLock::new()),
         latency_log: Some(Vec::with_capacity(ticks as usize)),
     };

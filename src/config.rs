@@ -244,6 +244,23 @@ pub struct HttpSection {
     /// required when `addr` is beyond loopback. The environment variable
     /// `KNEERIG_API_TOKEN` overrides it.
     pub token: Option<String>,
+    /// Longest a connection may take to send a request's headers, and the
+    /// longest it may sit idle between keep-alive requests (ms); then it is
+    /// closed.
+    pub header_timeout_ms: u64,
+    /// Longest a client may take to send a whole request body (ms); then
+    /// the request is answered 408 and the connection closed.
+    pub body_timeout_ms: u64,
+    /// Largest request body accepted (bytes); a larger one is answered 413.
+    pub max_body_bytes: usize,
+    /// Connections served at once; beyond it the longest-idle connection is
+    /// closed to make room, and when none is idle the reserved share takes
+    /// the newcomer.
+    pub max_connections: usize,
+    /// Further connections kept for `POST /api/v1/estop` and
+    /// `GET /api/v1/status` once `max_connections` are all busy: one
+    /// request each, every other route answered 503.
+    pub reserved_connections: usize,
 }
 
 impl Default for HttpSection {
@@ -251,6 +268,11 @@ impl Default for HttpSection {
         HttpSection {
             addr: SocketAddr::from(([127, 0, 0, 1], 8080)),
             token: None,
+            header_timeout_ms: 10_000,
+            body_timeout_ms: 10_000,
+            max_body_bytes: 65_536,
+            max_connections: 256,
+            reserved_connections: 16,
         }
     }
 }
@@ -422,6 +444,24 @@ impl LoadedConfig {
         }
         if !(lim.quad_max_n.is_finite() && lim.quad_max_n > lim.quad_min_n) {
             return Err(self.invalid("limits.quad_max_n", lim.quad_max_n, "must exceed limits.quad_min_n"));
+        }
+        let h = &c.http;
+        for (key, v) in [
+            ("http.header_timeout_ms", h.header_timeout_ms),
+            ("http.body_timeout_ms", h.body_timeout_ms),
+        ] {
+            if !(100..=600_000).contains(&v) {
+                return Err(self.invalid(key, v, "must be 100–600000 ms"));
+            }
+        }
+        if !(64..=16 << 20).contains(&h.max_body_bytes) {
+            return Err(self.invalid("http.max_body_bytes", h.max_body_bytes, "must be 64 B–16 MiB"));
+        }
+        if !(1..=65_536).contains(&h.max_connections) {
+            return Err(self.invalid("http.max_connections", h.max_connections, "must be 1–65536"));
+        }
+        if !(1..=4096).contains(&h.reserved_connections) {
+            return Err(self.invalid("http.reserved_connections", h.reserved_connections, "must be 1–4096"));
         }
         if c.recording.queue_capacity < 1024 {
             return Err(self.invalid(

@@ -9,9 +9,12 @@
 //! the e-stop itself and every read are open. The OpenAPI document at
 //! `/api/v1/openapi.json` describes exactly these routes.
 
+use crate::api_bodies::Bodies;
 use crate::control::runner::LoopCommand;
+use crate::listen::{ConnCounters, ConnLimits};
 use crate::runs::{RunError, RunManager};
 use crate::status::status_json;
+use crate::validate::BodyLimits;
 use axum::Router;
 use axum::body::Bytes;
 use axum::extract::{Query, Request, State};
@@ -41,25 +44,43 @@ pub const MAX_DECIMATION: u32 = 1000;
 pub struct ApiState {
     mgr: Arc<RunManager>,
     token: Option<Arc<str>>,
-    quad_min_n: f64,
-    quad_max_n: f64,
+    /// What each JSON body may hold, from the config in force; the
+    /// document prints the same specs.
+    bodies: Arc<Bodies>,
+    /// Size and time a body may take (`[http]`).
+    body_limits: BodyLimits,
 }
 
 impl ApiState {
-    /// State over the run manager; `token` guards state changes.
-    pub fn new(mgr: Arc<RunManager>, token: Option<String>, quad_limits_n: (f64, f64)) -> Self {
+    /// State over the run manager; `token` guards state changes. The
+    /// setpoint range comes from the manager's config (`[limits]`), as do
+    /// every other body range and the body limits.
+    pub fn new(mgr: Arc<RunManager>, token: Option<String>) -> Self {
+        let cfg = &mgr.config().config;
+        let bodies = Arc::new(Bodies::for_config(cfg, &mgr.profile_names()));
+        let body_limits = BodyLimits {
+            max_bytes: cfg.http.max_body_bytes,
+            timeout: Duration::from_millis(cfg.http.body_timeout_ms),
+        };
         ApiState {
             mgr,
             token: token.map(Arc::from),
-            quad_min_n: quad_limits_n.0,
-            quad_max_n: quad_limits_n.1,
+            bodies,
+            body_limits,
         }
+    }
+
+    /// The body specs the handlers check against.
+    pub fn bodies(&self) -> &Bodies {
+        &self.bodies
     }
 }
 
-/// The API's routes.
-pub fn router(state: ApiState) -> Router {
-    let guarded = Router::new()
+/// Routes that change the rig's state: each needs the token (when one is
+/// configured) and has its body read by the body guard first. Add a new
+/// state-changing route here.
+fn guarded_routes() -> Router<ApiState> {
+    Router::new()
         .route("/api/v1/setpoint", put(put_setpoint))
         .route("/api/v1/runs", post(post_runs))
         .route("/api/v1/runs/current/stop", post(stop_run))
@@ -68,45 +89,111 @@ pub fn router(state: ApiState) -> Router {
         .route("/api/v1/faults/reset", post(faults_reset))
         .route("/api/v1/faults/inject", post(faults_inject))
         .route("/api/v1/quad/tare", post(quad_tare))
-        .route_layer(middleware::from_fn_with_state(state.clone(), require_token));
+}
+
+/// Routes open to every client (reads). Add a new read route here.
+fn open_routes() -> Router<ApiState> {
     Router::new()
         .route("/api/v1/status", get(get_status))
         .route("/api/v1/config", get(get_config))
         .route("/api/v1/runs", get(get_runs))
-        .route("/api/v1/estop", post(estop))
         .route("/api/v1/stream", get(stream))
         .route("/api/v1/metrics", get(metrics))
         .route("/api/v1/openapi.json", get(openapi_json))
+}
+
+/// The e-stop: outside every guard (no token, no body read, no size or
+/// media-type check), so nothing a client sends can keep it from latching.
+fn estop_routes() -> Router<ApiState> {
+    Router::new().route("/api/v1/estop", post(estop))
+}
+
+/// The API's routes.
+pub fn router(state: ApiState) -> Router {
+    let guard = middleware::from_fn_with_state(state.body_limits, crate::validate::guard_body);
+    // Layers added later run first: the token is checked before the body
+    // is read.
+    let guarded = guarded_routes()
+        .route_layer(guard.clone())
+        .route_layer(middleware::from_fn_with_state(state.clone(), require_token));
+    Router::new()
+        .merge(open_routes().route_layer(guard))
         .merge(guarded)
+        .merge(estop_routes())
+        .fallback(not_found)
         .with_state(state)
 }
 
-/// Serve the API on `listener` until `shutdown` completes.
+/// The routes of the reserved connection share ([`crate::listen`]): the
+/// e-stop and the status only; anything else is 503.
+pub fn reserved_router(state: ApiState) -> Router {
+    Router::new()
+        .route("/api/v1/status", get(get_status))
+        .merge(estop_routes())
+        .fallback(|| async {
+            error(
+                StatusCode::SERVICE_UNAVAILABLE,
+                json!({"error": "every connection is busy; only POST /api/v1/estop and GET /api/v1/status are served now"}),
+            )
+        })
+        .with_state(state)
+}
+
+async fn not_found(req: Request) -> Response {
+    error(
+        StatusCode::NOT_FOUND,
+        json!({"error": format!("no route {} {}; see /api/v1/openapi.json", req.method(), req.uri().path())}),
+    )
+}
+
+/// Serve the API on `listener` until `shutdown` completes, within the
+/// connection limits of the config's `[http]` (clamped to the open-file
+/// limit; see [`crate::listen`]).
 pub async fn serve(
     listener: TcpListener,
     state: ApiState,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
-    axum::serve(listener, router(state))
-        .with_graceful_shutdown(shutdown)
-        .await
+    let http = &state.mgr.config().config.http;
+    let wanted = ConnLimits::from_config(http);
+    let limits = match crate::fdlimit::nofile() {
+        Ok((soft, _)) => {
+            let (l, cut) = wanted.clamped(soft);
+            if cut {
+                tracing::warn!(
+                    nofile = soft,
+                    max_connections = l.max_connections,
+                    reserved = l.reserved,
+                    "the open-file limit is too low for http.max_connections + http.reserved_connections; bound lowered"
+                );
+            }
+            l
+        }
+        Err(e) => {
+            tracing::warn!(error = %e, "could not read the open-file limit; the connection bound is as configured");
+            wanted
+        }
+    };
+    tracing::info!(
+        max_connections = limits.max_connections,
+        reserved = limits.reserved,
+        header_timeout_ms = limits.header_timeout.as_millis() as u64,
+        "http connection limits"
+    );
+    let counters = Arc::new(ConnCounters::default());
+    crate::listen::serve(
+        listener,
+        router(state.clone()),
+        reserved_router(state),
+        limits,
+        counters,
+        shutdown,
+    )
+    .await
 }
 
 fn error(code: StatusCode, body: Value) -> Response {
     (code, axum::Json(body)).into_response()
-}
-
-/// Parse a JSON body; a body that does not parse gets a 400 saying the
-/// shape it must have (`shape`), plus the fields of `extra` (e.g. `field`,
-/// `available`).
-fn parse_body<T: serde::de::DeserializeOwned>(body: &[u8], shape: &str, extra: Value) -> Result<T, Response> {
-    serde_json::from_slice(body).map_err(|e| {
-        let mut b = json!({"error": format!("body must be JSON {shape}: {e}")});
-        if let (Some(b), Value::Object(extra)) = (b.as_object_mut(), extra) {
-            b.extend(extra);
-        }
-        error(StatusCode::BAD_REQUEST, b)
-    })
 }
 
 /// Run blocking work (starting runs, resets, tuning) off the async
@@ -125,7 +212,7 @@ async fn require_token(State(s): State<ApiState>, headers: HeaderMap, req: Reque
         let given = headers
             .get(header::AUTHORIZATION)
             .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "));
+            .and_then(bearer_token);
         if given != Some(&**token) {
             let mut r = error(
                 StatusCode::UNAUTHORIZED,
@@ -137,6 +224,15 @@ async fn require_token(State(s): State<ApiState>, headers: HeaderMap, req: Reque
         }
     }
     next.run(req).await
+}
+
+/// The credentials of an `Authorization: Bearer <token>` value; the scheme
+/// is case-insensitive (RFC 7235 §2.1), the token is not.
+fn bearer_token(v: &str) -> Option<&str> {
+    let (scheme, token) = v.split_once(' ')?;
+    scheme
+        .eq_ignore_ascii_case("bearer")
+        .then(|| token.trim_start_matches(' '))
 }
 
 fn status_value(s: &ApiState) -> Value {
@@ -195,29 +291,16 @@ struct SetpointBody {
 }
 
 async fn put_setpoint(State(s): State<ApiState>, body: Bytes) -> Response {
-    let req: SetpointBody = match parse_body(&body, r#"{"quad_force_n": number}"#, json!({"field": "quad_force_n"})) {
+    // The range (limits.quad_min_n–limits.quad_max_n) is the spec's.
+    let req: SetpointBody = match s
+        .bodies
+        .setpoint
+        .parse(&body, r#"PUT /api/v1/setpoint body {"quad_force_n": number}"#)
+    {
         Ok(r) => r,
-        Err(resp) => return resp,
+        Err(e) => return e.into_response(),
     };
     let f = req.quad_force_n;
-    let (lo, hi) = (s.quad_min_n, s.quad_max_n);
-    if !f.is_finite() || f < lo || f > hi {
-        let limit = if f < lo {
-            "limits.quad_min_n"
-        } else {
-            "limits.quad_max_n"
-        };
-        return error(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            json!({
-                "error": format!("quad_force_n = {f} is outside [{lo}, {hi}] N ({limit})"),
-                "field": "quad_force_n",
-                "limit": limit,
-                "min": lo,
-                "max": hi,
-            }),
-        );
-    }
     let Some(view) = s.mgr.view().filter(|_| s.mgr.active()) else {
         return error(
             StatusCode::CONFLICT,
@@ -279,10 +362,13 @@ fn run_error(e: RunError) -> Response {
 }
 
 async fn post_runs(State(s): State<ApiState>, body: Bytes) -> Response {
-    let extra = json!({"field": "profile", "available": s.mgr.profile_names()});
-    let req: RunBody = match parse_body(&body, r#"{"profile": name}"#, extra) {
+    let req: RunBody = match s
+        .bodies
+        .runs
+        .parse(&body, r#"POST /api/v1/runs body {"profile": name}"#)
+    {
         Ok(r) => r,
-        Err(resp) => return resp,
+        Err(e) => return e.into_response(),
     };
     let mgr = s.mgr.clone();
     match blocking("starting the run", move || mgr.start(Some(&req.profile))).await {
@@ -299,25 +385,22 @@ struct TuneBody {
     preload_n: Option<f64>,
     method: Option<crate::tune::settings::Method>,
     rule: Option<crate::tune::rules::Rule>,
-    /// File name (no folders) to write the tuning file to, under
+    /// One plain file name (checked by the spec: no separators, no NUL,
+    /// at most [`crate::api_bodies::MAX_FILE_NAME`] characters) under
     /// `<data_dir>/tuning/`.
     out: Option<String>,
 }
 
 async fn post_tune(State(s): State<ApiState>, body: Bytes) -> Response {
+    // The whole body is checked before the experiment starts.
     let body: &[u8] = if body.is_empty() { b"{}" } else { &body };
-    let req: TuneBody = match parse_body(body, "{flexion_deg?, preload_n?, method?, rule?, out?}", json!({})) {
+    let req: TuneBody = match s.bodies.tune.parse(
+        body,
+        "POST /api/v1/tune body {flexion_deg?, preload_n?, method?, rule?, out?}",
+    ) {
         Ok(r) => r,
-        Err(resp) => return resp,
+        Err(e) => return e.into_response(),
     };
-    if let Some(out) = &req.out
-        && (out.is_empty() || out.contains(['/', '\\']) || out.starts_with('.'))
-    {
-        return error(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            json!({"error": format!("out = {out:?} must be a plain file name"), "field": "out"}),
-        );
-    }
     let mgr = s.mgr.clone();
     let result = blocking("tuning", move || {
         let _guard = match mgr.begin_tuning() {
@@ -334,6 +417,14 @@ async fn post_tune(State(s): State<ApiState>, body: Bytes) -> Response {
             step_report: true,
         };
         let cfg = mgr.config();
+        // Every setting the request overrides, checked against the rest of
+        // `[tune]` before the rig moves.
+        crate::tune::settings_for(cfg, &treq).map_err(|e| {
+            error(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                json!({"error": format!("tuning refused: {e}")}),
+            )
+        })?;
         let tuned = crate::tune::run_tuning(cfg, &treq).map_err(|e| {
             let code = if matches!(e, crate::tune::TuneError::Invalid { .. }) {
                 StatusCode::UNPROCESSABLE_ENTITY
@@ -424,10 +515,11 @@ struct InjectBody {
 
 async fn faults_inject(State(s): State<ApiState>, body: Bytes) -> Response {
     let kinds: Vec<&str> = sim_backend::FaultKind::ALL.iter().map(|k| k.name()).collect();
-    let shape = r#"{"kind": name, "at_s"?, "duration_s"?, "magnitude"?}"#;
-    let req: InjectBody = match parse_body(&body, shape, json!({"field": "kind", "available": kinds})) {
+    // Per kind: the ranges of at_s, duration_s and magnitude.
+    let what = r#"POST /api/v1/faults/inject body {"kind": name, "at_s"?, "duration_s"?, "magnitude"?}"#;
+    let req: InjectBody = match s.bodies.inject.parse(&body, what) {
         Ok(r) => r,
-        Err(resp) => return resp,
+        Err(e) => return e.into_response(),
     };
     let Some(kind) = sim_backend::FaultKind::parse(&req.kind) else {
         return error(
@@ -647,6 +739,6 @@ async fn metrics(State(s): State<ApiState>) -> Response {
     ([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], out).into_response()
 }
 
-async fn openapi_json() -> Response {
-    axum::Json(crate::openapi::document()).into_response()
+async fn openapi_json(State(s): State<ApiState>) -> Response {
+    axum::Json(crate::openapi::document(&s.bodies)).into_response()
 }

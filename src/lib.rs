@@ -11,10 +11,13 @@
 //! (scheduling, clocks, latency), [`hardware`] (the physical rig's links
 //! and the rig emulator), [`record`] and [`recorder`] (MCAP),
 //! [`safety`] (the supervisor: limits, watchdogs, reactions),
-//! [`status`] and [`http`] (the API), [`daemon`] (wiring), [`mod@bench`],
+//! [`status`] and [`http`] (the API; [`api_bodies`] and [`validate`] for
+//! its request bodies, [`listen`] and [`fdlimit`] for its connections,
+//! [`openapi`] for its document), [`daemon`] (wiring), [`mod@bench`],
 //! [`study`] (the study's protocols on the full knee, `kneerig sim`),
 //! [`tune`] (Ziegler–Nichols tuning of the force loop), and [`cli`].
 
+pub mod api_bodies;
 pub mod backend;
 pub mod bench;
 pub mod bench_http;
@@ -23,9 +26,11 @@ pub mod config;
 pub mod control;
 pub mod daemon;
 pub mod derived;
+pub mod fdlimit;
 pub mod hardware;
 pub mod http;
 pub mod kinematics;
+pub mod listen;
 pub mod mcaptools;
 pub mod openapi;
 pub mod profile;
@@ -38,3 +43,4 @@ pub mod serve;
 pub mod status;
 pub mod study;
 pub mod tune;
+pub mod validate;

@@ -1,9 +1,14 @@
 //! The OpenAPI 3.1 document of the HTTP API, served at
-//! `/api/v1/openapi.json`. [`ROUTES`] lists every route the server routes;
-//! tests check the document against it and against the running server.
+//! `/api/v1/openapi.json`, generated from the code that serves it:
+//! [`ROUTES`] lists every route the router routes (tests check both ways),
+//! and every request body's schema is printed from the very
+//! [`crate::validate::BodySpec`] its handler checks against
+//! ([`crate::api_bodies::Bodies`], built from the config in force), so the
+//! enums, bounds, required fields and the config's limits in the document
+//! are the server's own and cannot drift from it.
 
+use crate::api_bodies::Bodies;
 use serde_json::{Value, json};
-
 /// Every route: method, path, whether it needs the bearer token, summary.
 pub const ROUTES: &[(&str, &str, bool, &str)] = &[
     (
@@ -85,32 +90,53 @@ pub const ROUTES: &[(&str, &str, bool, &str)] = &[
 
 fn error_schema() -> Value {
     json!({"type": "object", "required": ["error"], "properties": {
-        "error": {"type": "string"}, "field": {"type": "string"}, "limit": {"type": "string"},
-        "min": {"type": "number"}, "max": {"type": "number"}}})
+        "error": {"type": "string", "description": "what was wrong, naming the bad value and where it came from"},
+        "field": {"type": "string", "description": "the body field or query parameter at fault"},
+        "limit": {"type": "string", "description": "the config key whose limit was crossed"},
+        "min": {"type": "number", "description": "lowest accepted value, in the field's unit"},
+        "max": {"type": "number", "description": "highest accepted value (or length), in the field's unit"},
+        "available": {"type": "array", "items": {"type": "string"}, "description": "the names on offer"}}})
 }
+
+/// Statuses every route with a JSON body can answer before its handler
+/// runs (the body guard, [`crate::validate::guard_body`]).
+const BODY_GUARD: [&str; 4] = ["400", "408", "413", "415"];
 
 fn responses(method: &str, path: &str) -> Value {
     let err = json!({"description": "error", "content": {"application/json": {"schema": {"$ref": "#/components/schemas/Error"}}}});
     let ok_json = |d: &str| json!({"description": d, "content": {"application/json": {"schema": {"type": "object"}}}});
+    let with = |ok: (&str, Value), errors: &[&str]| {
+        let mut r = json!({});
+        r[ok.0] = ok.1;
+        for code in errors {
+            r[*code] = err.clone();
+        }
+        r
+    };
+    let body_errors = |extra: &[&'static str]| {
+        let mut v: Vec<&str> = BODY_GUARD.to_vec();
+        v.extend_from_slice(extra);
+        v
+    };
     match (method, path) {
-        ("put", "/api/v1/setpoint") => {
-            json!({"200": ok_json("accepted"), "400": err, "401": err, "409": err, "422": err, "503": err})
-        }
-        ("post", "/api/v1/runs") => {
-            json!({"201": ok_json("run started"), "400": err, "401": err, "404": err, "409": err})
-        }
-        ("post", "/api/v1/tune") => {
-            json!({"200": ok_json("tuning result"), "400": err, "401": err, "409": err, "422": err, "500": err})
-        }
-        ("post", "/api/v1/faults/inject") => {
-            json!({"200": ok_json("injected"), "400": err, "401": err, "409": err, "422": err})
-        }
+        ("put", "/api/v1/setpoint") => with(
+            ("200", ok_json("accepted")),
+            &body_errors(&["401", "409", "422", "503"]),
+        ),
+        ("post", "/api/v1/runs") => with(
+            ("201", ok_json("run started")),
+            &body_errors(&["401", "404", "409", "500"]),
+        ),
+        ("post", "/api/v1/tune") => with(
+            ("200", ok_json("tuning result")),
+            &body_errors(&["401", "409", "422", "500"]),
+        ),
+        ("post", "/api/v1/faults/inject") => with(("200", ok_json("injected")), &body_errors(&["401", "409", "422"])),
         ("post", "/api/v1/runs/current/stop")
         | ("post", "/api/v1/estop/reset")
         | ("post", "/api/v1/faults/reset")
-        | ("post", "/api/v1/quad/tare") => {
-            json!({"200": ok_json("done"), "401": err, "409": err})
-        }
+        | ("post", "/api/v1/quad/tare") => with(("200", ok_json("done")), &["401", "409"]),
+        ("post", "/api/v1/estop") => with(("200", ok_json("latched (idempotent; answered in every state)")), &[]),
         ("get", "/api/v1/stream") => json!({
             "200": {"description": "event stream of `telemetry` events", "content": {"text/event-stream": {"schema": {"type": "string"}}}},
             "400": err, "422": err}),
@@ -121,41 +147,29 @@ fn responses(method: &str, path: &str) -> Value {
     }
 }
 
-fn body(method: &str, path: &str) -> Option<Value> {
-    let schema = match (method, path) {
-        ("put", "/api/v1/setpoint") => {
-            json!({"type": "object", "required": ["quad_force_n"], "additionalProperties": false,
-            "properties": {"quad_force_n": {"type": "number", "description": "N, within limits.quad_min_n..limits.quad_max_n"}}})
-        }
-        ("post", "/api/v1/runs") => json!({"type": "object", "required": ["profile"], "additionalProperties": false,
-            "properties": {"profile": {"type": "string", "description": "name of a configured profile"}}}),
-        ("post", "/api/v1/tune") => json!({"type": "object", "additionalProperties": false, "properties": {
-            "flexion_deg": {"type": "number"}, "preload_n": {"type": "number"},
-            "method": {"type": "string", "enum": ["relay", "ultimate"]},
-            "rule": {"type": "string"},
-            "out": {"type": "string", "description": "file name under <data_dir>/tuning/"}}}),
-        ("post", "/api/v1/faults/inject") => {
-            json!({"type": "object", "required": ["kind"], "additionalProperties": false,
-            "properties": {
-                "kind": {"type": "string", "enum": sim_backend::FaultKind::ALL.map(|k| k.name())},
-                "at_s": {"type": "number", "minimum": 0, "description": "rig time the fault starts (s); now when absent"},
-                "duration_s": {"type": "number", "exclusiveMinimum": 0, "description": "to the end of the run when absent"},
-                "magnitude": {"type": "number", "description": "unit per kind (see docs/faults.md)"}}})
-        }
+fn body(bodies: &Bodies, method: &str, path: &str) -> Option<Value> {
+    let (spec, required) = match (method, path) {
+        ("put", "/api/v1/setpoint") => (&bodies.setpoint, true),
+        ("post", "/api/v1/runs") => (&bodies.runs, true),
+        // An empty body is `{}`: every setting from `[tune]`.
+        ("post", "/api/v1/tune") => (&bodies.tune, false),
+        ("post", "/api/v1/faults/inject") => (&bodies.inject, true),
         _ => return None,
     };
-    Some(json!({"required": true, "content": {"application/json": {"schema": schema}}}))
+    Some(json!({"required": required, "content": {"application/json": {"schema": spec.schema()}}}))
 }
 
-/// The document.
-pub fn document() -> Value {
+/// The document, with the body specs (and so the limits) in force.
+pub fn document(bodies: &Bodies) -> Value {
     let mut paths = serde_json::Map::new();
     for &(method, path, guarded, summary) in ROUTES {
         let mut op = json!({"summary": summary, "operationId": format!("{method}_{}", path.trim_start_matches("/api/v1/").replace(['/', '.'], "_")), "responses": responses(method, path)});
         if guarded {
             op["security"] = json!([{"bearer": []}]);
+            op["responses"]["401"] = json!({"description": "no or wrong bearer token",
+                "content": {"application/json": {"schema": {"$ref": "#/components/schemas/Error"}}}});
         }
-        if let Some(b) = body(method, path) {
+        if let Some(b) = body(bodies, method, path) {
             op["requestBody"] = b;
         }
         if path == "/api/v1/stream" {
@@ -169,7 +183,9 @@ pub fn document() -> Value {
     json!({
         "openapi": "3.1.0",
         "info": {"title": "kneerig", "version": env!("CARGO_PKG_VERSION"),
-                 "description": "HTTP API of the knee rig's quadriceps force controller."},
+                 "description": "HTTP API of the knee rig's quadriceps force controller. Request bodies are JSON \
+                     objects (`application/json`, else 415) of at most http.max_body_bytes (else 413), sent \
+                     within http.body_timeout_ms (else 408); every error has the Error shape."},
         "paths": paths,
         "components": {
             "schemas": {"Error": error_schema()},
@@ -182,9 +198,14 @@ pub fn document() -> Value {
 mod tests {
     use super::*;
 
+    fn doc() -> Value {
+        let cfg = crate::config::Config::default();
+        document(&Bodies::for_config(&cfg, &["dkb-500".to_string()]))
+    }
+
     #[test]
     fn every_route_is_documented_once() {
-        let d = document();
+        let d = doc();
         let mut n = 0;
         for (path, item) in d["paths"].as_object().unwrap() {
             for (method, op) in item.as_object().unwrap() {
@@ -194,5 +215,23 @@ mod tests {
             }
         }
         assert_eq!(n, ROUTES.len());
+    }
+
+    #[test]
+    fn the_config_limits_and_enums_are_in_the_document() {
+        let d = doc();
+        let cfg = crate::config::Config::default();
+        let sp = &d["paths"]["/api/v1/setpoint"]["put"]["requestBody"]["content"]["application/json"]["schema"];
+        assert_eq!(sp["properties"]["quad_force_n"]["maximum"], cfg.limits.quad_max_n);
+        assert_eq!(sp["properties"]["quad_force_n"]["minimum"], cfg.limits.quad_min_n);
+        let tune = &d["paths"]["/api/v1/tune"]["post"]["requestBody"]["content"]["application/json"]["schema"];
+        assert_eq!(tune["properties"]["rule"]["enum"].as_array().unwrap().len(), 6);
+        assert!(tune["properties"]["out"]["maxLength"].is_number());
+        let runs = &d["paths"]["/api/v1/runs"]["post"]["requestBody"]["content"]["application/json"]["schema"];
+        assert_eq!(runs["properties"]["profile"]["enum"], json!(["dkb-500"]));
+        // Every rule the server parses is in the enum, and nothing else.
+        for r in tune["properties"]["rule"]["enum"].as_array().unwrap() {
+            serde_json::from_value::<crate::tune::rules::Rule>(r.clone()).unwrap();
+        }
     }
 }

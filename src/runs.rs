@@ -116,7 +116,12 @@ pub struct RunManager {
     overrides: RunOverrides,
     profiles: Vec<LoadedProfile>,
     stop: Arc<AtomicBool>,
-    estop: AtomicBool,
+    /// The e-stop latch; every run's loop watches it and e-stops at its
+    /// next tick once it is set. Only [`RunManager::estop_reset`] clears it.
+    estop: Arc<AtomicBool>,
+    /// The active run's id, kept apart from `inner` so that an e-stop
+    /// never waits on a run being started or reaped (held only to copy).
+    current_id: Mutex<Option<String>>,
     tuning: AtomicBool,
     /// The cause of the last run's unreset fault.
     fault: Mutex<Option<String>>,
@@ -142,7 +147,8 @@ impl RunManager {
             overrides,
             profiles,
             stop,
-            estop: AtomicBool::new(false),
+            estop: Arc::new(AtomicBool::new(false)),
+            current_id: Mutex::new(None),
             tuning: AtomicBool::new(false),
             fault: Mutex::new(None),
             inner: Mutex::default(),
@@ -201,7 +207,10 @@ impl RunManager {
         // cause clear.
         p.setup.stay_after_fault = true;
         let first = p.setup.sequencer.state();
-        let (io, status_out, cmd_tx) = LoopIo::new(p.sink, self.stop.clone(), p.info.rt.clone(), first, 64);
+        let (mut io, status_out, cmd_tx) = LoopIo::new(p.sink, self.stop.clone(), p.info.rt.clone(), first, 64);
+        // An e-stop that lands while this run is being prepared is seen by
+        // its first tick.
+        io.estop = self.estop.clone();
         let ended = Arc::new(AtomicBool::new(false));
         let e = ended.clone();
         let handle =
@@ -227,6 +236,7 @@ impl RunManager {
         };
         tracing::info!(run = %info.id, profile = %info.profile, "run started");
         inner.last = Some(view.clone());
+        *self.current_id.lock().unwrap_or_else(|e| e.into_inner()) = Some(info.id.clone());
         inner.active = Some(Active {
             info: info.clone(),
             view,
@@ -267,18 +277,19 @@ impl RunManager {
         Ok(a.info.id.clone())
     }
 
-    /// Latch the e-stop and stop the active run at once.
+    /// Latch the e-stop; the active run's loop (if any) e-stops at its next
+    /// tick, actuator off. Never blocks on the run manager's state, never
+    /// fails and never ends the process: it is one atomic store, so it is
+    /// idempotent and answers in every state (no run, starting, running,
+    /// ending, faulted, latched, between runs). Returns the id of the run
+    /// active when it was set.
     pub fn estop(&self) -> Option<String> {
-        self.estop.store(true, Ordering::SeqCst);
-        let inner = self.lock();
-        let a = inner.active.as_ref()?;
-        // The command queue is bounded; an e-stop must get through, so also
-        // raise the flag every loop watches if the queue is full.
-        if a.view.commands.try_send(LoopCommand::EStop).is_err() {
-            self.stop.store(true, Ordering::SeqCst);
+        let was = self.estop.swap(true, Ordering::SeqCst);
+        let run = self.current_id.lock().unwrap_or_else(|e| e.into_inner()).clone();
+        if !was {
+            tracing::warn!(run = ?run, "E-STOP");
         }
-        tracing::warn!(run = %a.info.id, "E-STOP");
-        Some(a.info.id.clone())
+        run
     }
 
     /// Clear the e-stop latch; refused while a run is still active.
@@ -368,6 +379,7 @@ impl RunManager {
             return None;
         }
         let a = inner.active.take()?;
+        *self.current_id.lock().unwrap_or_else(|e| e.into_inner()) = None;
         let joined = a.handle.join();
         let rec = a.recorder.finish();
         let result = match joined {

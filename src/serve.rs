@@ -45,7 +45,20 @@ pub fn serve_daemon(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSum
             cfg.path.display()
         )));
     }
-    let limits = (cfg.config.limits.quad_min_n, cfg.config.limits.quad_max_n);
+    // Before any connection is accepted: as many descriptors as the hard
+    // limit allows (the connection bound is clamped to what is left).
+    match crate::fdlimit::raise_nofile() {
+        Ok(r) if r.soft != r.soft_before => {
+            tracing::info!(
+                from = r.soft_before,
+                to = r.soft,
+                hard = r.hard,
+                "open-file soft limit raised"
+            )
+        }
+        Ok(r) => tracing::info!(soft = r.soft, hard = r.hard, "open-file limit"),
+        Err(e) => tracing::warn!(error = %e, "could not raise the open-file limit"),
+    }
     let stop = signal_flag()?;
     let mgr = Arc::new(RunManager::new(cfg, overrides, stop.clone())?);
     mgr.start(None).map_err(|e| match e {
@@ -86,7 +99,7 @@ pub fn serve_daemon(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSum
                 }
             })
         };
-        let state = ApiState::new(mgr.clone(), token, limits);
+        let state = ApiState::new(mgr.clone(), token);
         let stop_s = stop.clone();
         let served = http::serve(listener, state, async move {
             while !stop_s.load(Ordering::Relaxed) {

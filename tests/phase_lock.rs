@@ -111,6 +111,7 @@ fn missing_and_late_steps_are_detected_and_recorded() {
         status: status_in,
         commands: rx,
         stop: Arc::new(AtomicBool::new(false)),
+        estop: Arc::new(AtomicBool::new(false)),
         rt_report: Arc::new(OnceLock::new()),
         latency_log: None,
     };

@@ -127,6 +127,11 @@ pub struct LoopIo {
     pub commands: crossbeam_channel::Receiver<LoopCommand>,
     /// Set by SIGINT/SIGTERM.
     pub stop: Arc<AtomicBool>,
+    /// The daemon's e-stop latch: once set, the loop e-stops at its next
+    /// tick (actuator off), whatever its state. A plain atomic, so the API
+    /// can e-stop without a queue that could be full or a lock that could
+    /// be held; [`LoopIo::new`] starts it unset and unshared.
+    pub estop: Arc<AtomicBool>,
     /// Where the loop reports its real-time outcome.
     pub rt_report: Arc<OnceLock<RtReport>>,
     /// Every tick's timing, for benchmarks; preallocated, filled up to its
@@ -160,6 +165,7 @@ impl LoopIo {
             status: status_in,
             commands: cmd_rx,
             stop,
+            estop: Arc::new(AtomicBool::new(false)),
             rt_report,
             latency_log: None,
         };
@@ -281,6 +287,10 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
     let mut enabled = false;
     let mut error = None;
     let mut stop_seen = false;
+    // An API stop (or e-stop) seen: ends even a run that would stay up
+    // (done or faulted on a paced daemon).
+    let mut stop_asked = false;
+    let mut estop_seen = false;
     // Whether the drive reports operation enabled, and ticks spent waiting
     // for it to confirm a disable at the end of a run.
     let mut drive_enabled = false;
@@ -401,6 +411,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
                     ScriptOutcome::Accepted
                 }
                 LoopCommand::Stop => {
+                    stop_asked = true;
                     seq.stop(false);
                     event(sink, t_us, EventKind::StopRequested, seq.state(), 0.0);
                     ScriptOutcome::Accepted
@@ -449,6 +460,13 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
                     outcome,
                 });
             }
+        }
+        if !estop_seen && io.estop.load(Ordering::Relaxed) {
+            estop_seen = true;
+            stop_asked = true;
+            seq.estop();
+            sup.estop(t_us);
+            event(sink, t_us, EventKind::EStop, seq.state(), 1.0);
         }
         if !stop_seen && io.stop.load(Ordering::Relaxed) {
             stop_seen = true;
@@ -578,8 +596,10 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
         // bounded wait, if it never answers), so the recording shows it.
         let ending = match state {
             RunState::Stopped | RunState::Error | RunState::Estopped => true,
-            RunState::Done => !setup.stay_after_done || stop_seen,
-            RunState::Faulted => !(setup.stay_after_fault || script_next < script.len()) || stop_seen || reset_done,
+            RunState::Done => !setup.stay_after_done || stop_seen || stop_asked,
+            RunState::Faulted => {
+                !(setup.stay_after_fault || script_next < script.len()) || stop_seen || stop_asked || reset_done
+            }
             _ => false,
         };
         if ending {
