@@ -44,7 +44,7 @@ pub fn nofile() -> Result<(u64, u64), FdLimitError> {
     if rc != 0 {
         return Err(FdLimitError::Read(std::io::Error::last_os_error()));
     }
-    Ok((rl.rlim_cur as u64, rl.rlim_max as u64))
+    Ok((rl.rlim_cur, rl.rlim_max))
 }
 
 /// Raise the soft open-file limit to the hard one (a no-op when they are
@@ -52,7 +52,7 @@ pub fn nofile() -> Result<(u64, u64), FdLimitError> {
 /// kernel's usual `nr_open`.
 pub fn raise_nofile() -> Result<NofileRaise, FdLimitError> {
     let (soft_before, hard) = nofile()?;
-    let target = if hard == libc::RLIM_INFINITY as u64 {
+    let target = if hard == libc::RLIM_INFINITY {
         1 << 20
     } else {
         hard
@@ -65,8 +65,8 @@ pub fn raise_nofile() -> Result<NofileRaise, FdLimitError> {
         });
     }
     let rl = libc::rlimit {
-        rlim_cur: target as libc::rlim_t,
-        rlim_max: hard as libc::rlim_t,
+        rlim_cur: target,
+        rlim_max: hard,
     };
     // SAFETY: setrlimit reads one `rlimit` through a valid pointer.
     let rc = unsafe { libc::setrlimit(libc::RLIMIT_NOFILE, &rl) };

@@ -415,6 +415,8 @@ async fn post_tune(State(s): State<ApiState>, body: Bytes) -> Response {
             clock: None,
             seed: mgr.overrides().seed,
             step_report: true,
+            // An e-stop during the experiment aborts it, actuator off.
+            estop: Some(mgr.estop_latch()),
         };
         let cfg = mgr.config();
         // Every setting the request overrides, checked against the rest of

@@ -58,15 +58,18 @@ fn real_main() -> anyhow::Result<ExitCode> {
                     summary.vivo_steps, summary.vivo_missing_steps, summary.vivo_late_steps
                 );
                 println!("supervisor: {}", summary.supervisor_state);
+                // Times to the millisecond; "-" where there is none (an
+                // e-stop is not injected, a fault may never be detected).
+                let at = |t: Option<f64>| t.map_or("-".to_string(), |t| format!("{t:.3} s"));
                 for f in &summary.faults {
                     println!(
-                        "fault {}: injected {:?} s, detected {:?} s ({}), reaction {}, safe {:?} s",
+                        "fault {}: injected {}, detected {} ({}), reaction {}, safe {}",
                         f.kind,
-                        f.injected_at_s,
-                        f.detected_at_s,
+                        at(f.injected_at_s),
+                        at(f.detected_at_s),
                         f.cause.unwrap_or("-"),
                         f.reaction.unwrap_or("-"),
-                        f.safe_at_s
+                        at(f.safe_at_s)
                     );
                 }
                 if let Some(p) = &summary.recording {
@@ -250,6 +253,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 clock: args.clock,
                 seed: args.seed,
                 step_report: !args.no_step_report,
+                estop: None,
             };
             let r = kneerig::tune::run_tuning(&cfg, &req).context("tuning failed")?;
             r.write(&args.out)?;

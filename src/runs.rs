@@ -169,6 +169,12 @@ impl RunManager {
         self.profiles.iter().map(|p| p.profile.name.clone()).collect()
     }
 
+    /// The e-stop latch itself, for work that drives the rig outside a run
+    /// (a tuning experiment aborts once it is set).
+    pub fn estop_latch(&self) -> Arc<AtomicBool> {
+        self.estop.clone()
+    }
+
     /// Whether the e-stop is latched.
     pub fn estop_latched(&self) -> bool {
         self.estop.load(Ordering::SeqCst)

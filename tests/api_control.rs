@@ -188,6 +188,9 @@ fn openapi_matches_the_server_and_the_token_guards_state_changes() {
             let body = op.get("requestBody").map(|_| {
                 if sub == "/setpoint" {
                     r#"{"quad_force_n": 10}"#
+                } else if sub == "/runs" {
+                    // A profile on offer: the body passes, the busy rig is 409.
+                    r#"{"profile": "hold-30"}"#
                 } else {
                     r#"{"profile": "nope"}"#
                 }

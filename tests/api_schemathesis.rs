@@ -117,7 +117,9 @@ fn without_the_token_every_state_change_is_401_and_nothing_changes() {
     let cfg = config_copy("sim-manual.toml", "", dir.path());
     let data = dir.path().join("data");
     let mut d = Spawned::start(&cfg, &data, None);
-    d.wait_for("the manual run", 30, |s| s["state"] == "manual");
+    d.wait_for("the manual run, supervised", 30, |s| {
+        s["state"] == "manual" && s["supervisor"]["state"] == "running"
+    });
     let before = fingerprint(&d);
     let har = dir.path().join("no-token.har");
     let (_, out) = schemathesis(

@@ -30,6 +30,14 @@ use std::time::Instant;
 /// disabled.
 const END_CONFIRM_TICKS: u32 = 200;
 
+/// Setpoints below this (N) leave the force loop without feedback: the
+/// pull-only strap goes slack and the cell reads only its noise and
+/// offset, which the integrator would follow, walking the carriage away
+/// until the travel limit (the `travel_limit` at −140 mm of a fuzzing pass
+/// that held `quad_force_n = 0`). Below it the loop holds the carriage
+/// (zero command, PID reset) and closes again once the setpoint is back.
+pub const SLACK_FLOOR_N: f64 = 2.0;
+
 /// A command from the API to the loop.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum LoopCommand {
@@ -512,13 +520,14 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
             }
             enabled = want;
         }
+        let closed = enabled && sp.force_n >= SLACK_FLOOR_N;
         let (terms, velocity, torque) = match &setup.output {
             LoopOutput::Velocity => {
-                let terms = pid.update(&pid_params, sp.force_n, sp.rate_n_per_s, latest.quad_n, dt, enabled);
+                let terms = pid.update(&pid_params, sp.force_n, sp.rate_n_per_s, latest.quad_n, dt, closed);
                 (terms, terms.out, 0.0)
             }
             LoopOutput::Torque(t) => {
-                let terms = pid.update(&t.pid, sp.force_n, sp.rate_n_per_s, latest.quad_n, dt, enabled);
+                let terms = pid.update(&t.pid, sp.force_n, sp.rate_n_per_s, latest.quad_n, dt, closed);
                 let torque = if enabled {
                     t.train.torque_nm(terms.out, latest.carriage_mm_s)
                 } else {

@@ -26,6 +26,7 @@
 //! [`run_tuning`] is the entry point of `kneerig tune` (and of an HTTP
 //! endpoint).
 
+pub mod estop;
 pub mod experiment;
 pub mod file;
 pub mod growth;
@@ -204,6 +205,10 @@ pub struct TuneRequest {
     pub seed: Option<u64>,
     /// Take the step-response report (simulated rig only).
     pub step_report: bool,
+    /// The daemon's e-stop latch: once set, the experiment aborts at its
+    /// next tick with the actuator disabled ([`estop::EStopWatch`]); none
+    /// on the command line (Ctrl-C ends the process there).
+    pub estop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 /// The outcome of a tuning (the `--json` output).
@@ -349,6 +354,9 @@ pub fn run_tuning(cfg: &LoadedConfig, req: &TuneRequest) -> Result<TuningResult,
             })?,
         ),
     };
+    if let Some(latch) = &req.estop {
+        backend = Box::new(estop::EStopWatch::new(backend, latch.clone()));
+    }
     let info = backend.info();
     let clock_mode = req.clock.unwrap_or(if info.lockstep {
         ClockMode::Lockstep
