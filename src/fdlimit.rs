@@ -52,11 +52,7 @@ pub fn nofile() -> Result<(u64, u64), FdLimitError> {
 /// kernel's usual `nr_open`.
 pub fn raise_nofile() -> Result<NofileRaise, FdLimitError> {
     let (soft_before, hard) = nofile()?;
-    let target = if hard == libc::RLIM_INFINITY {
-        1 << 20
-    } else {
-        hard
-    };
+    let target = if hard == libc::RLIM_INFINITY { 1 << 20 } else { hard };
     if soft_before >= target {
         return Ok(NofileRaise {
             soft_before,
