@@ -35,10 +35,11 @@ fn have_schemathesis() -> bool {
     ok
 }
 
-/// Run `schemathesis run` against `d`'s document with `args`; its exit
-/// status and output.
-fn schemathesis(d: &Spawned, args: &[&str]) -> (bool, String) {
+/// Run `schemathesis run` against `d`'s document with `args`, in `dir`
+/// (where it keeps its cache); its exit status and output.
+fn schemathesis(d: &Spawned, dir: &std::path::Path, args: &[&str]) -> (bool, String) {
     let out = Command::new("schemathesis")
+        .current_dir(dir)
         .arg("run")
         .arg(format!("{}/openapi.json", d.base))
         .args([
@@ -72,7 +73,11 @@ fn full_pass(config: &str) {
     let mut d = Spawned::start(&cfg, &dir.path().join("data"), None);
     d.wait_for("the first run", 30, |s| s["daemon"]["active_run"] == true);
     let auth = format!("Authorization: Bearer {TOKEN}");
-    let (ok, out) = schemathesis(&d, &["--checks", "all", "--max-examples", EXAMPLES, "-H", &auth]);
+    let (ok, out) = schemathesis(
+        &d,
+        dir.path(),
+        &["--checks", "all", "--max-examples", EXAMPLES, "-H", &auth],
+    );
     assert!(ok, "schemathesis found failures against {config}:\n{out}");
     assert!(d.alive(), "the daemon ended during the pass");
     let (status, log) = d.signal_and_wait("INT");
@@ -124,6 +129,7 @@ fn without_the_token_every_state_change_is_401_and_nothing_changes() {
     let har = dir.path().join("no-token.har");
     let (_, out) = schemathesis(
         &d,
+        dir.path(),
         &[
             "--checks",
             "not_a_server_error",
