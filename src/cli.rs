@@ -292,6 +292,10 @@ pub enum BenchCommand {
     /// lockstep: real-time factor on one core and where the time goes
     /// (knee step, loop and rig, recorder).
     Dkb(BenchDkbArgs),
+    /// Does the operator's page disturb the loop? Alternating windows with
+    /// no page and with N pages open (each making the page's requests):
+    /// overrun rate and p99 wake-up latency per window.
+    Pages(crate::web::bench::BenchPagesArgs),
 }
 
 /// `kneerig bench http`

@@ -78,6 +78,10 @@ pub fn router(state: ApiState) -> Router {
         .route("/api/v1/metrics", get(metrics))
         .route("/api/v1/openapi.json", get(openapi_json))
         .merge(guarded)
+        .merge(crate::web::router(crate::web::WebState {
+            mgr: state.mgr.clone(),
+            token: state.token.clone(),
+        }))
         .with_state(state)
 }
 

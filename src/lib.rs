@@ -13,7 +13,8 @@
 //! [`safety`] (the supervisor: limits, watchdogs, reactions),
 //! [`status`] and [`http`] (the API), [`daemon`] (wiring), [`mod@bench`],
 //! [`study`] (the study's protocols on the full knee, `kneerig sim`),
-//! [`tune`] (Ziegler–Nichols tuning of the force loop), and [`cli`].
+//! [`tune`] (Ziegler–Nichols tuning of the force loop), [`web`] (the
+//! operator's page at `/`), and [`cli`].
 
 pub mod backend;
 pub mod bench;
@@ -38,3 +39,4 @@ pub mod serve;
 pub mod status;
 pub mod study;
 pub mod tune;
+pub mod web;

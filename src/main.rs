@@ -147,6 +147,32 @@ fn real_main() -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Bench(BenchCommand::Pages(args)) => {
+            let r = kneerig::web::bench::bench_pages(&args)?;
+            if args.json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                for w in &r.windows {
+                    println!(
+                        "{} pages: {} ticks, {} overruns ({:.2} per 1000), p99 {:.0} µs, {} stream events, {} request errors",
+                        w.pages, w.ticks, w.overruns, w.overrun_per_mille, w.p99_us, w.stream_events, w.request_errors
+                    );
+                }
+                println!(
+                    "without pages: overruns {:.2}–{:.2} per 1000, p99 {:.0}–{:.0} µs; with: {:.2}–{:.2} per 1000, p99 {:.0}–{:.0} µs; within range: {}",
+                    r.overrun_per_mille_without[0],
+                    r.overrun_per_mille_without[1],
+                    r.p99_us_without[0],
+                    r.p99_us_without[1],
+                    r.overrun_per_mille_with[0],
+                    r.overrun_per_mille_with[1],
+                    r.p99_us_with[0],
+                    r.p99_us_with[1],
+                    r.within_range
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Bench(BenchCommand::Http(args)) => {
             let r = kneerig::bench_http::bench_http(&args)?;
             if args.json {

@@ -45,6 +45,9 @@ pub struct LoopStatus {
     pub late_steps: u64,
     /// Triaxial P-F force [ml, ap, si] (N).
     pub pf_force_n: [f64; 3],
+    /// VIVO tibial load cell [fx, fy, fz (N), mx, my, mz (N·m)], at the
+    /// virtual knee centre.
+    pub tibial_load: [f64; 6],
     /// Overruns.
     pub overruns: u64,
     /// Wake-up latency histogram.
@@ -136,6 +139,10 @@ pub fn status_json(s: &LoopStatus, info: &StaticStatus, recorder_written: u64, r
             "manual_target_n": s.manual_target_n,
         },
         "pf": { "ml_n": s.pf_force_n[0], "ap_n": s.pf_force_n[1], "si_n": s.pf_force_n[2] },
+        "tibial_load": {
+            "fx_n": s.tibial_load[0], "fy_n": s.tibial_load[1], "fz_n": s.tibial_load[2],
+            "mx_nm": s.tibial_load[3], "my_nm": s.tibial_load[4], "mz_nm": s.tibial_load[5],
+        },
         "vivo": {
             "flexion_deg": s.flexion_deg,
             "cycle": cycle,

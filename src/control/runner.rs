@@ -238,6 +238,7 @@ struct Latest {
     carriage_mm_s: f64,
     pf: [f64; 3],
     flexion_deg: f64,
+    tibial_load: [f64; 6],
 }
 
 /// Run the loop on the calling thread until the run ends.
@@ -339,6 +340,8 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
                 RigEvent::Vivo(s) => {
                     sup.on_vivo(t_us, &s);
                     latest.flexion_deg = s.kinematics.flexion_deg as f64;
+                    let w = &s.tibial_load;
+                    latest.tibial_load = [w.fx_n, w.fy_n, w.fz_n, w.mx_nm, w.my_nm, w.mz_nm].map(f64::from);
                 }
                 RigEvent::Step(s) => {
                     sup.on_step(t_us);
@@ -605,6 +608,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
                 missing_steps: phase.missing,
                 late_steps: phase.late,
                 pf_force_n: latest.pf,
+                tibial_load: latest.tibial_load,
                 overruns,
                 latency: hist,
                 max_busy_ns: max_busy,
