@@ -6,6 +6,7 @@
 //! lockstep DKB's real-time factor through the full daemon.
 
 pub mod http;
+pub mod pages;
 
 use crate::backend::sim::SimBackend;
 use crate::config::{ClockMode, ControlMode, LoadedConfig};

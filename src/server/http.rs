@@ -118,6 +118,10 @@ pub fn router(state: ApiState) -> Router {
     Router::new()
         .merge(open_routes().route_layer(guard))
         .merge(guarded)
+        .merge(crate::server::web::router(crate::server::web::WebState {
+            mgr: state.mgr.clone(),
+            token: state.token.clone(),
+        }))
         .merge(estop_routes())
         .fallback(not_found)
         .with_state(state)

@@ -11,6 +11,7 @@ pub mod listen;
 pub mod openapi;
 pub mod runs;
 pub mod validate;
+pub mod web;
 
 use crate::config::LoadedConfig;
 use crate::daemon::{DaemonError, RunOverrides, RunSummary, signal_flag};
