@@ -1,5 +1,5 @@
 //! The command line (clap): `run`, `sim`, `tune`, `emulate`, `faults`,
-//! `bench`, `inspect`, `export`, `recover`, `check`.
+//! `bench`, `inspect`, `export`, `recover`, `check`, `compare`.
 
 use crate::config::ClockMode;
 use clap::{Args, Parser, Subcommand};
@@ -54,14 +54,25 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Write one CSV file per channel of a recording.
+    /// Write one CSV file per channel of a recording (`--csv DIR`), or its
+    /// phase-locked samples in the tidy CSV format `kneerig compare` reads
+    /// (`--tidy FILE`, docs/tidy-csv.md).
     Export {
         /// The MCAP file.
         file: PathBuf,
         /// Folder for the CSV files.
-        #[arg(long, value_name = "DIR")]
-        csv: PathBuf,
+        #[arg(long, value_name = "DIR", required_unless_present = "tidy")]
+        csv: Option<PathBuf>,
+        /// The tidy CSV file to write.
+        #[arg(long, value_name = "FILE")]
+        tidy: Option<PathBuf>,
+        /// (`--tidy`) The condition, if the recording's profile names none.
+        #[arg(long)]
+        condition: Option<String>,
     },
+    /// Compare the model against the experiment: the study's four tables
+    /// (Markdown, CSV, JSON), its figures (SVG) and a self-contained report.
+    Compare(CompareArgs),
     /// Rebuild a recording cut short by a crash or power loss, up to its last
     /// complete chunk.
     Recover {
@@ -117,6 +128,24 @@ pub struct RunArgs {
     /// other threads then keep off it.
     #[arg(long)]
     pub cpu: Option<usize>,
+}
+
+/// `kneerig compare`
+#[derive(Debug, Args)]
+pub struct CompareArgs {
+    /// The experiment's recordings (MCAP, any backend) or tidy CSV files,
+    /// each `FILE` or `CONDITION=FILE` (e.g. `alta=run.mcap`).
+    #[arg(long, num_args = 1.., required = true, value_name = "EXP")]
+    pub experiment: Vec<String>,
+    /// The model's recordings or tidy CSV files, as `--experiment`.
+    #[arg(long, num_args = 1.., required = true, value_name = "MODEL")]
+    pub model: Vec<String>,
+    /// Output folder: tables, figures, `report.html`, `tables.json`.
+    #[arg(long, value_name = "DIR", default_value = "data/compare")]
+    pub out: PathBuf,
+    /// Print the tables as one JSON object instead of Markdown.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `kneerig emulate`
@@ -227,6 +256,13 @@ pub struct SimIsolatedArgs {
     /// Quadriceps cycles per second (default one 20 s cycle).
     #[arg(long, default_value_t = crate::study::setup::ISOLATED_FREQUENCY_HZ)]
     pub frequency_hz: f64,
+    /// Then compare the runs with these experiment recordings or tidy CSV
+    /// files (`FILE` or `CONDITION=FILE`), as `kneerig compare` does.
+    #[arg(long, num_args = 1.., value_name = "EXP")]
+    pub compare_to: Vec<String>,
+    /// (`--compare-to`) Output folder of the comparison.
+    #[arg(long, value_name = "DIR", default_value = "data/compare")]
+    pub compare_out: PathBuf,
     /// Common options.
     #[command(flatten)]
     pub common: SimCommonArgs,
@@ -250,6 +286,13 @@ pub struct SimDkbArgs {
     /// Table rows every this many degrees (the CSV and JSON have every degree).
     #[arg(long, default_value_t = 5)]
     pub table_step: usize,
+    /// Then compare the run with these experiment recordings or tidy CSV
+    /// files (`FILE` or `CONDITION=FILE`), as `kneerig compare` does.
+    #[arg(long, num_args = 1.., value_name = "EXP")]
+    pub compare_to: Vec<String>,
+    /// (`--compare-to`) Output folder of the comparison.
+    #[arg(long, value_name = "DIR", default_value = "data/compare")]
+    pub compare_out: PathBuf,
     /// Common options.
     #[command(flatten)]
     pub common: SimCommonArgs,
@@ -292,6 +335,33 @@ pub enum BenchCommand {
     /// lockstep: real-time factor on one core and where the time goes
     /// (knee step, loop and rig, recorder).
     Dkb(BenchDkbArgs),
+    /// `kneerig compare` of two DKB recordings (one per side), timed on one
+    /// core; without files, two 5-cycle DKBs of the study's rig are made
+    /// first (noise seeds 1 and 2).
+    Compare(BenchCompareArgs),
+}
+
+/// `kneerig bench compare`
+#[derive(Debug, Args)]
+pub struct BenchCompareArgs {
+    /// The experiment's recording (default: made with seed 1).
+    #[arg(long)]
+    pub experiment: Option<PathBuf>,
+    /// The model's recording (default: made with seed 2).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Folder for the recordings made and the comparison's outputs.
+    #[arg(long, value_name = "DIR", default_value = "data/bench-compare")]
+    pub data_dir: PathBuf,
+    /// Comparisons to time (the figures are the fastest and the median).
+    #[arg(long, default_value_t = 3)]
+    pub repeat: u32,
+    /// Pin the comparison to this CPU.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// Print the results as one JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `kneerig bench http`

@@ -13,12 +13,14 @@
 //! [`safety`] (the supervisor: limits, watchdogs, reactions),
 //! [`status`] and [`http`] (the API), [`daemon`] (wiring), [`mod@bench`],
 //! [`study`] (the study's protocols on the full knee, `kneerig sim`),
-//! [`tune`] (Ziegler–Nichols tuning of the force loop), and [`cli`].
+//! [`tune`] (Ziegler–Nichols tuning of the force loop), [`compare`] (the
+//! model against the experiment: tables, figures, report), and [`cli`].
 
 pub mod backend;
 pub mod bench;
 pub mod bench_http;
 pub mod cli;
+pub mod compare;
 pub mod config;
 pub mod control;
 pub mod daemon;

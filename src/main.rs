@@ -215,10 +215,41 @@ fn real_main() -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Export { file, csv } => {
-            let files = kneerig::mcaptools::export_csv(&file, &csv)?;
-            for (p, rows) in files {
-                println!("{} ({rows} rows)", p.display());
+        Command::Export {
+            file,
+            csv,
+            tidy,
+            condition,
+        } => {
+            if let Some(csv) = csv {
+                let files = kneerig::mcaptools::export_csv(&file, &csv)?;
+                for (p, rows) in files {
+                    println!("{} ({rows} rows)", p.display());
+                }
+            }
+            if let Some(tidy) = tidy {
+                let rows = kneerig::mcaptools::export_tidy(&file, &tidy, condition.as_deref())?;
+                println!("{} ({rows} rows, tidy)", tidy.display());
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Compare(args) => {
+            compare_command(&args.experiment, &args.model, &args.out, args.json)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench(BenchCommand::Compare(args)) => {
+            let r = kneerig::compare::bench::bench_compare(&kneerig::compare::bench::BenchOptions {
+                experiment: args.experiment,
+                model: args.model,
+                data_dir: args.data_dir,
+                repeat: args.repeat,
+                cpu: args.cpu,
+            })
+            .context("bench compare failed")?;
+            if args.json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                print!("{}", r.text());
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -354,6 +385,26 @@ fn print_tuning(r: &kneerig::tune::TuningResult, out: &std::path::Path) {
     println!("tuning file: {}", out.display());
 }
 
+/// `kneerig compare` (and `sim … --compare-to`): the tables on stdout as
+/// Markdown, or the whole report as JSON.
+fn compare_command(
+    experiment: &[String],
+    model: &[String],
+    out: &std::path::Path,
+    json: bool,
+) -> anyhow::Result<kneerig::compare::CompareReport> {
+    use kneerig::compare::Input;
+    let e: Vec<Input> = experiment.iter().map(|s| Input::parse(s)).collect();
+    let m: Vec<Input> = model.iter().map(|s| Input::parse(s)).collect();
+    let r = kneerig::compare::run(&e, &m, out, true).context("compare failed")?;
+    if json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        print!("{}", r.markdown());
+    }
+    Ok(r)
+}
+
 fn sim_command(cmd: SimCommand) -> anyhow::Result<ExitCode> {
     use kneerig::study::execute::RunContext;
     let common = match &cmd {
@@ -381,6 +432,7 @@ fn sim_command(cmd: SimCommand) -> anyhow::Result<ExitCode> {
             } else {
                 print!("{}", kneerig::study::table::isolated_text(&r));
             }
+            compare_to(&a.compare_to, &r.runs, &a.compare_out, json)?;
             r.all_completed()
         }
         SimCommand::Dkb(a) => {
@@ -396,10 +448,36 @@ fn sim_command(cmd: SimCommand) -> anyhow::Result<ExitCode> {
             } else {
                 print!("{}", kneerig::study::table::dkb_text(&r, a.table_step));
             }
+            compare_to(&a.compare_to, &r.runs, &a.compare_out, json)?;
             r.all_completed()
         }
     };
     // A run that did not reach its end (fault, stop, error) still reports
     // what it recorded, but a script must not take it for a clean study.
     Ok(if ok { ExitCode::SUCCESS } else { ExitCode::from(3) })
+}
+
+/// `sim … --compare-to EXP…`: the runs' recordings as the model side.
+fn compare_to(
+    experiment: &[String],
+    runs: &[kneerig::study::report::RunInfo],
+    out: &std::path::Path,
+    json: bool,
+) -> anyhow::Result<()> {
+    use kneerig::compare::Input;
+    if experiment.is_empty() {
+        return Ok(());
+    }
+    let e: Vec<Input> = experiment.iter().map(|s| Input::parse(s)).collect();
+    let m: Vec<Input> = runs
+        .iter()
+        .filter_map(|r| r.recording.clone())
+        .map(|path| Input { condition: None, path })
+        .collect();
+    let r = kneerig::compare::run(&e, &m, out, true).context("compare failed")?;
+    if !json {
+        print!("{}", r.markdown());
+    }
+    eprintln!("comparison written to {}", r.out.join("report.html").display());
+    Ok(())
 }

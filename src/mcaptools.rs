@@ -1,6 +1,6 @@
 //! Tools over recordings: `inspect` (channels, counts, time range,
 //! metadata), `export` (one CSV per channel, for spreadsheets, MATLAB or
-//! pandas) and `recover` (a file cut short by a crash or power loss, rebuilt
+//! pandas; or the tidy CSV `kneerig compare` reads) and `recover` (a file cut short by a crash or power loss, rebuilt
 //! up to its last complete chunk).
 
 use indicatif::{ProgressBar, ProgressStyle};
@@ -278,6 +278,14 @@ pub fn export_csv(path: &Path, dir: &Path) -> Result<Vec<(PathBuf, u64)>, ToolEr
         out.push((s.path, s.rows));
     }
     Ok(out)
+}
+
+/// Export a recording's phase-locked samples in the tidy CSV format
+/// `kneerig compare` reads (docs/tidy-csv.md); `condition` names the
+/// condition when the profile does not. Returns the rows written.
+pub fn export_tidy(path: &Path, out: &Path, condition: Option<&str>) -> Result<u64, crate::compare::CompareError> {
+    let run = crate::compare::load::read_mcap(path, condition, &progress(0, "reading"))?;
+    crate::compare::tidy::write(&[run], out)
 }
 
 /// What `recover` rebuilt.
