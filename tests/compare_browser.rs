@@ -109,6 +109,22 @@ fn census(rgb: &[u8]) -> ([usize; 6], usize) {
     (n, ink)
 }
 
+/// `csv` with `c` added to every value.
+fn shifted(csv: &Path, c: f64, out: &Path) {
+    let mut o = String::new();
+    for line in std::fs::read_to_string(csv).unwrap().lines() {
+        let f: Vec<&str> = line.split(',').collect();
+        match f.last().and_then(|v| v.parse::<f64>().ok()) {
+            Some(v) if f.len() == 7 && !line.starts_with('#') => o.push_str(&format!("{},{}\n", f[..6].join(","), v + c)),
+            _ => {
+                o.push_str(line);
+                o.push('\n');
+            }
+        }
+    }
+    std::fs::write(out, o).unwrap();
+}
+
 #[test]
 fn the_svg_figures_render_in_headless_chromium_with_every_series() {
     let Some(browser) = chromium() else {
@@ -125,15 +141,17 @@ fn the_svg_figures_render_in_headless_chromium_with_every_series() {
     let (ce, cm) = (dir.path().join("e.csv"), dir.path().join("m.csv"));
     export_tidy(&de, &ce);
     export_tidy(&dm, &cm);
-    // Three conditions from the one pair, named on the command line.
-    let mut exp: Vec<String> = ["baja", "neutral", "alta"]
-        .iter()
-        .map(|c| format!("{c}={}", ce.display()))
-        .collect();
-    let mut model: Vec<String> = ["baja", "neutral", "alta"]
-        .iter()
-        .map(|c| format!("{c}={}", cm.display()))
-        .collect();
+    // Three conditions from the one pair, each shifted by its own constant
+    // so that their lines do not overlap, named on the command line.
+    let mut exp = Vec::new();
+    let mut model = Vec::new();
+    for (k, c) in ["baja", "neutral", "alta"].iter().enumerate() {
+        for (src, side) in [(&ce, &mut exp), (&cm, &mut model)] {
+            let p = dir.path().join(format!("{c}-{}", src.file_name().unwrap().to_string_lossy()));
+            shifted(src, 3.0 * k as f64, &p);
+            side.push(format!("{c}={}", p.display()));
+        }
+    }
     exp.extend(args(&sim_isolated(&e, 1)));
     model.extend(args(&sim_isolated(&m, 2)));
     let out = dir.path().join("out");

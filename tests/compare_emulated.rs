@@ -40,8 +40,13 @@ fn run(dir: &Path, name: &str, profile: &str, backend: &str) -> PathBuf {
     let p = d.join("profile.toml");
     std::fs::write(&p, profile).unwrap();
     let short = hardware_common::root().join("configs/profiles/dkb-500-short.toml");
+    // The drive's and the master's guarding deadlines made generous: the
+    // test shares a loaded CPU, and lockstep makes the result independent of
+    // stalls as long as no guard fires.
     let s = hardware_common::setup_with(&d, backend, |t| {
         t.replace(&short.display().to_string(), &p.display().to_string())
+            .replace("heartbeat_timeout_ms = 2000", "heartbeat_timeout_ms = 20000")
+            .replace("drive_timeout_ms = 1000", "drive_timeout_ms = 20000")
     });
     let summary: Value = if backend == "hardware" {
         // The emulator's rig carries the noise: seed 3.
