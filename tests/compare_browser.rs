@@ -115,7 +115,9 @@ fn shifted(csv: &Path, c: f64, out: &Path) {
     for line in std::fs::read_to_string(csv).unwrap().lines() {
         let f: Vec<&str> = line.split(',').collect();
         match f.last().and_then(|v| v.parse::<f64>().ok()) {
-            Some(v) if f.len() == 7 && !line.starts_with('#') => o.push_str(&format!("{},{}\n", f[..6].join(","), v + c)),
+            Some(v) if f.len() == 7 && !line.starts_with('#') => {
+                o.push_str(&format!("{},{}\n", f[..6].join(","), v + c))
+            }
             _ => {
                 o.push_str(line);
                 o.push('\n');
@@ -147,7 +149,9 @@ fn the_svg_figures_render_in_headless_chromium_with_every_series() {
     let mut model = Vec::new();
     for (k, c) in ["baja", "neutral", "alta"].iter().enumerate() {
         for (src, side) in [(&ce, &mut exp), (&cm, &mut model)] {
-            let p = dir.path().join(format!("{c}-{}", src.file_name().unwrap().to_string_lossy()));
+            let p = dir
+                .path()
+                .join(format!("{c}-{}", src.file_name().unwrap().to_string_lossy()));
             shifted(src, 3.0 * k as f64, &p);
             side.push(format!("{c}={}", p.display()));
         }
