@@ -12,6 +12,7 @@
 pub mod backend;
 pub mod bench;
 pub mod cli;
+pub mod compare;
 pub mod config;
 pub mod control;
 pub mod hardware;
