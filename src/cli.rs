@@ -338,11 +338,38 @@ pub enum BenchCommand {
     /// Does the operator's page disturb the loop? Alternating windows with
     /// no page and with N pages open (each making the page's requests):
     /// overrun rate and p99 wake-up latency per window.
-    Pages(crate::bench::pages::BenchPagesArgs),
+    Pages(BenchPagesArgs),
     /// `kneerig compare` of two DKB recordings (one per side), timed on one
     /// core; without files, two 5-cycle DKBs of the study's rig are made
     /// first (noise seeds 1 and 2).
     Compare(BenchCompareArgs),
+}
+
+/// `kneerig bench pages`
+#[derive(Debug, Args)]
+pub struct BenchPagesArgs {
+    /// Config of the paced run the daemon serves during the test.
+    #[arg(long, default_value = "configs/sim-dkb.toml")]
+    pub config: PathBuf,
+    /// Pages open in the windows with pages.
+    #[arg(long, default_value_t = 3)]
+    pub pages: usize,
+    /// Windows of each kind (without pages, with pages), alternating.
+    #[arg(long, default_value_t = 5)]
+    pub windows: usize,
+    /// Length of each window (s).
+    #[arg(long, default_value_t = 3.0)]
+    pub seconds: f64,
+    /// SCHED_FIFO priority of the daemon's loop (overrides the config's).
+    #[arg(long)]
+    pub priority: Option<i32>,
+    /// CPU of the daemon's loop (overrides the config's); the page clients
+    /// and the daemon's other threads keep off it.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// Print the results as one JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `kneerig bench compare`

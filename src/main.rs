@@ -257,7 +257,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 }
             }
             if let Some(tidy) = tidy {
-                let rows = kneerig::mcaptools::export_tidy(&file, &tidy, condition.as_deref())?;
+                let rows = kneerig::compare::export_tidy(&file, &tidy, condition.as_deref())?;
                 println!("{} ({rows} rows, tidy)", tidy.display());
             }
             Ok(ExitCode::SUCCESS)
@@ -267,7 +267,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench(BenchCommand::Compare(args)) => {
-            let r = kneerig::compare::bench::bench_compare(&kneerig::compare::bench::BenchOptions {
+            let r = kneerig::bench::compare::bench_compare(&kneerig::bench::compare::BenchOptions {
                 experiment: args.experiment,
                 model: args.model,
                 data_dir: args.data_dir,

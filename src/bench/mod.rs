@@ -5,6 +5,7 @@
 //! rig in manual mode, with every tick's wake-up latency logged; then the
 //! lockstep DKB's real-time factor through the full daemon.
 
+pub mod compare;
 pub mod http;
 pub mod pages;
 

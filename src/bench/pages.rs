@@ -10,6 +10,7 @@
 //! comparison: the page windows must fall within the range of the windows
 //! without.
 
+pub use crate::cli::BenchPagesArgs;
 use serde::Serialize;
 use std::io::{BufRead, BufReader, Read};
 use std::process::{Child, Command, Stdio};
@@ -20,33 +21,6 @@ use std::time::{Duration, Instant};
 /// The decimation of the page's stream (one event per 5 status snapshots
 /// of 10 ms: 20 events/s); `assets/app.js` opens exactly this.
 pub const PAGE_STREAM_DECIMATION: u32 = 5;
-
-/// `kneerig bench pages`
-#[derive(Debug, clap::Args)]
-pub struct BenchPagesArgs {
-    /// Config of the paced run the daemon serves during the test.
-    #[arg(long, default_value = "configs/sim-dkb.toml")]
-    pub config: std::path::PathBuf,
-    /// Pages open in the windows with pages.
-    #[arg(long, default_value_t = 3)]
-    pub pages: usize,
-    /// Windows of each kind (without pages, with pages), alternating.
-    #[arg(long, default_value_t = 5)]
-    pub windows: usize,
-    /// Length of each window (s).
-    #[arg(long, default_value_t = 3.0)]
-    pub seconds: f64,
-    /// SCHED_FIFO priority of the daemon's loop (overrides the config's).
-    #[arg(long)]
-    pub priority: Option<i32>,
-    /// CPU of the daemon's loop (overrides the config's); the page clients
-    /// and the daemon's other threads keep off it.
-    #[arg(long)]
-    pub cpu: Option<usize>,
-    /// Print the results as one JSON object.
-    #[arg(long)]
-    pub json: bool,
-}
 
 /// The loop's figures over one window.
 #[derive(Debug, Clone, Copy, Serialize, PartialEq)]

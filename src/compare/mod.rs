@@ -7,7 +7,8 @@
 //! draws) and one self-contained `report.html`.
 //!
 //! - [`channel`] — the channels, units and sign conventions.
-//! - [`load`] — recordings read into runs, with their provenance.
+//! - [`run`] — the runs compared and their provenance.
+//! - [`load`] — recordings read into runs.
 //! - [`tidy`] — the tidy CSV format, written (`kneerig export --tidy`) and read.
 //! - [`align`] — quadriceps peaks (isolated) and flexion bins (DKB).
 //! - [`pair`] — matching experiment and model, aligning each pair.
@@ -15,13 +16,12 @@
 //! - [`tables`] — the four tables.
 //! - [`svg`], [`figures`] — the figures.
 //! - [`report`] — `report.html`.
-//! - [`mod@bench`] — `kneerig bench compare`.
 //!
 //! The module depends on the recording formats only, never on the HTTP
-//! server; only [`mod@bench`] runs the study commands, to make recordings.
+//! server or the study commands (`kneerig bench compare`, which makes its
+//! recordings with them, is [`crate::bench::compare`]).
 
 pub mod align;
-pub mod bench;
 pub mod channel;
 pub mod error;
 pub mod figures;
@@ -29,6 +29,7 @@ pub mod load;
 pub mod metrics;
 pub mod pair;
 pub mod report;
+pub mod run;
 pub mod svg;
 pub mod tables;
 pub mod tidy;
@@ -51,9 +52,9 @@ pub struct CompareReport {
     /// The figures written (SVG and CSV), by id.
     pub figures: Vec<String>,
     /// The experiment's inputs.
-    pub experiment: Vec<load::Provenance>,
+    pub experiment: Vec<run::Provenance>,
     /// The model's inputs.
-    pub model: Vec<load::Provenance>,
+    pub model: Vec<run::Provenance>,
     /// The output folder.
     pub out: PathBuf,
     /// Every file written.
@@ -77,8 +78,21 @@ pub fn run(experiment: &[Input], model: &[Input], out: &Path, progress: bool) ->
     compare_runs(&e, &m, out)
 }
 
+/// `kneerig export --tidy`: a recording's phase-locked samples in the
+/// tidy CSV format this module reads (docs/tidy-csv.md); `condition`
+/// names the condition when the profile does not. Returns the rows
+/// written.
+pub fn export_tidy(path: &Path, out: &Path, condition: Option<&str>) -> Result<u64, CompareError> {
+    let input = Input {
+        condition: condition.map(str::to_string),
+        path: path.to_path_buf(),
+    };
+    let runs = load::read_inputs(&[input], true)?;
+    tidy::write(&runs, out)
+}
+
 /// Compare runs already read, and write the outputs into `out`.
-pub fn compare_runs(experiment: &[load::Run], model: &[load::Run], out: &Path) -> Result<CompareReport, CompareError> {
+pub fn compare_runs(experiment: &[run::Run], model: &[run::Run], out: &Path) -> Result<CompareReport, CompareError> {
     let c = pair::compare(experiment, model)?;
     let tables = tables::tables(&c)?;
     let figs = figures::figures(&c);

@@ -4,7 +4,7 @@
 use super::align::{self, Curves, Peaks};
 use super::channel::{self, CHANNELS};
 use super::error::CompareError;
-use super::load::{Protocol, Provenance, Run};
+use super::run::{Protocol, Provenance, Run};
 use std::collections::BTreeMap;
 
 /// Isolated loading at one flexion, both sides aligned.

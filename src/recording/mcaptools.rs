@@ -280,14 +280,6 @@ pub fn export_csv(path: &Path, dir: &Path) -> Result<Vec<(PathBuf, u64)>, ToolEr
     Ok(out)
 }
 
-/// Export a recording's phase-locked samples in the tidy CSV format
-/// `kneerig compare` reads (docs/tidy-csv.md); `condition` names the
-/// condition when the profile does not. Returns the rows written.
-pub fn export_tidy(path: &Path, out: &Path, condition: Option<&str>) -> Result<u64, crate::compare::CompareError> {
-    let run = crate::compare::load::read_mcap(path, condition, &progress(0, "reading"))?;
-    crate::compare::tidy::write(&[run], out)
-}
-
 /// What `recover` rebuilt.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Recovery {

@@ -9,12 +9,12 @@
 //! the e-stop itself and every read are open. The OpenAPI document at
 //! `/api/v1/openapi.json` describes exactly these routes.
 
-use crate::server::api_bodies::Bodies;
 use crate::run::runner::LoopCommand;
-use crate::server::listen::{ConnCounters, ConnLimits};
 use crate::runs::{RunError, RunManager};
-use crate::status::status_json;
+use crate::server::api_bodies::Bodies;
+use crate::server::listen::{ConnCounters, ConnLimits};
 use crate::server::validate::BodyLimits;
+use crate::status::status_json;
 use axum::Router;
 use axum::body::Bytes;
 use axum::extract::{Query, Request, State};

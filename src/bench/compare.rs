@@ -5,8 +5,8 @@
 //! comparison reads both recordings, aligns, computes the tables and
 //! figures and writes them all, as the command does.
 
-use super::error::CompareError;
-use super::load::Input;
+use crate::compare::CompareError;
+use crate::compare::Input;
 use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -136,9 +136,9 @@ pub fn bench_compare(o: &BenchOptions) -> Result<BenchCompare, CompareError> {
     let mut samples = 0;
     for _ in 0..o.repeat.max(1) {
         let (t, c0) = (Instant::now(), crate::study::bench::process_cpu_s());
-        let e = super::load::read_inputs(&ei, false)?;
-        let m = super::load::read_inputs(&mi, false)?;
-        super::compare_runs(&e, &m, &out)?;
+        let e = crate::compare::load::read_inputs(&ei, false)?;
+        let m = crate::compare::load::read_inputs(&mi, false)?;
+        crate::compare::compare_runs(&e, &m, &out)?;
         cpu_s.push(crate::study::bench::process_cpu_s() - c0);
         wall_s.push(t.elapsed().as_secs_f64());
         samples = e.iter().chain(&m).map(|r| r.samples.len()).sum();
