@@ -198,7 +198,7 @@ pub struct TuneArgs {
     pub preload: Option<f64>,
     /// Experiment, overriding `tune.method`.
     #[arg(long, value_enum)]
-    pub method: Option<crate::tune::settings::Method>,
+    pub method: Option<crate::config::tune::Method>,
     /// Tuning rule, overriding `tune.rule`.
     #[arg(long, value_enum)]
     pub rule: Option<crate::tune::rules::Rule>,

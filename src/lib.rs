@@ -25,18 +25,3 @@ pub mod safety;
 pub mod server;
 pub mod study;
 pub mod tune;
-
-// The modules' paths before the layout of folders, kept so that code
-// written against them still compiles; new code names the folders.
-#[doc(hidden)]
-pub use bench::http as bench_http;
-#[doc(hidden)]
-pub use recording::{derived, mcaptools, record, recorder};
-#[doc(hidden)]
-pub use run as daemon;
-#[doc(hidden)]
-pub use run::status;
-#[doc(hidden)]
-pub use server as serve;
-#[doc(hidden)]
-pub use server::{http, openapi, runs};

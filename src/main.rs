@@ -5,8 +5,8 @@ use anyhow::Context;
 use clap::Parser;
 use kneerig::cli::{BenchCommand, Cli, Command, SimCommand};
 use kneerig::config::LoadedConfig;
-use kneerig::daemon::{self, RunOverrides};
 use kneerig::profile::LoadedProfile;
+use kneerig::run::{self, RunOverrides};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -177,7 +177,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench(BenchCommand::Http(args)) => {
-            let r = kneerig::bench_http::bench_http(&args)?;
+            let r = kneerig::bench::http::bench_http(&args)?;
             if args.json {
                 println!("{}", serde_json::to_string(&r)?);
             } else {
@@ -204,7 +204,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Inspect { file, json } => {
-            let i = kneerig::mcaptools::inspect(&file)?;
+            let i = kneerig::recording::mcaptools::inspect(&file)?;
             if json {
                 println!("{}", serde_json::to_string(&i)?);
                 return Ok(ExitCode::SUCCESS);
@@ -251,7 +251,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
             condition,
         } => {
             if let Some(csv) = csv {
-                let files = kneerig::mcaptools::export_csv(&file, &csv)?;
+                let files = kneerig::recording::mcaptools::export_csv(&file, &csv)?;
                 for (p, rows) in files {
                     println!("{} ({rows} rows)", p.display());
                 }
@@ -284,7 +284,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
         }
         Command::Recover { file, out } => {
             let out = out.unwrap_or_else(|| file.with_extension("recovered.mcap"));
-            let r = kneerig::mcaptools::recover(&file, &out)?;
+            let r = kneerig::recording::mcaptools::recover(&file, &out)?;
             println!(
                 "recovered {} messages up to {:.3} s into {}{}",
                 r.messages,
@@ -445,7 +445,7 @@ fn sim_command(cmd: SimCommand) -> anyhow::Result<ExitCode> {
     let ctx = RunContext {
         data_dir: common.data_dir.clone(),
         progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
-        stop: daemon::signal_flag()?,
+        stop: run::signal_flag()?,
     };
     let json = common.json;
     let ok = match cmd {

@@ -6,11 +6,11 @@
 use firmware_protocol::ActuatorCommand;
 use kneerig::backend::sim::SimBackend;
 use kneerig::backend::{BackendError, BackendInfo, RigBackend, RigEvent};
+use kneerig::config::tune::TuneSettings;
 use kneerig::control::pid::PidParams;
 use kneerig::rt::clock::TickClock;
 use kneerig::tune::experiment::{self, ExperimentReport};
 use kneerig::tune::plant::LinearPlant;
-use kneerig::tune::settings::TuneSettings;
 use kneerig::tune::{TuneError, hold_program};
 use sim_backend::RigParams;
 

@@ -2,12 +2,12 @@
 //! are known: the same experiment code as on the rig, behind the same
 //! backend trait, on the lockstep clock.
 
+use kneerig::config::tune::{Method, TuneSettings};
 use kneerig::control::pid::PidParams;
 use kneerig::rt::clock::TickClock;
 use kneerig::tune::TuneError;
 use kneerig::tune::experiment::{self, ExperimentReport};
 use kneerig::tune::plant::LinearPlant;
-use kneerig::tune::settings::{Method, TuneSettings};
 
 /// Settings for a noise-free plant of unit-ish gain held at 10 around a
 /// band of ±2.

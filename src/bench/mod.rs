@@ -14,11 +14,11 @@ use crate::config::{ClockMode, ControlMode, LoadedConfig};
 use crate::control::phase::PhaseTracker;
 use crate::control::pid::PidParams;
 use crate::control::sequencer::Sequencer;
-use crate::daemon::{self, DaemonError, RunOverrides};
-use crate::recorder::RecordSink;
+use crate::recording::recorder::RecordSink;
 use crate::rt::{RtReport, RtRequest};
 use crate::run::runner::{self, LoopCommand, LoopIo, LoopSetup};
-use crate::status::LoopStatus;
+use crate::run::status::LoopStatus;
+use crate::run::{self, DaemonError, RunOverrides};
 use serde::Serialize;
 use sim_backend::{RigParams, VivoProgram};
 use std::sync::atomic::AtomicBool;
@@ -150,8 +150,8 @@ pub fn bench_loop(args: &crate::cli::BenchLoopArgs) -> Result<LoopBench, DaemonE
             data_dir: Some(dir.clone()),
             ..Default::default()
         };
-        daemon::apply_overrides(&mut cfg, &overrides)?;
-        let summary = daemon::run_lockstep(&cfg, &overrides)?;
+        run::apply_overrides(&mut cfg, &overrides)?;
+        let summary = run::run_lockstep(&cfg, &overrides)?;
         out.lockstep_dkb_realtime_factor = Some(summary.realtime_factor);
         out.lockstep_dkb_wall_s = Some(summary.wall_time_s);
         let _ = std::fs::remove_dir_all(dir);

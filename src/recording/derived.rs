@@ -6,7 +6,7 @@
 
 use crate::backend::RigEvent;
 use crate::kinematics::{CondyleParams, axial_rotation_deg, grood_suntay, isometry, lowest_points};
-use crate::record::{CH_LOG, CH_LOWEST, CH_PF_KIN, CH_TF, CH_TF_KIN, Record};
+use crate::recording::record::{CH_LOG, CH_LOWEST, CH_PF_KIN, CH_TF, CH_TF_KIN, Record};
 use firmware_protocol::{JointCoords, RigidBody, TrackerFrame};
 use serde::Serialize;
 

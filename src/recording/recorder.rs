@@ -9,9 +9,9 @@
 //! The file is finished when the loop's end of the queue goes away,
 //! whichever way the loop ended.
 
-use crate::derived::Deriver;
 use crate::kinematics::CondyleParams;
-use crate::record::{CHANNELS, Record, json_schema};
+use crate::recording::derived::Deriver;
+use crate::recording::record::{CHANNELS, Record, json_schema};
 use mcap::records::MessageHeader;
 use mcap::{Compression, WriteOptions};
 use std::collections::BTreeMap;
@@ -413,7 +413,7 @@ fn log_transition(t: &crate::safety::SupervisorRecord) {
 
 /// The recorder is where loop events reach the log: the loop itself never
 /// formats or writes text.
-fn log_event(e: &crate::record::EventRecord) {
+fn log_event(e: &crate::recording::record::EventRecord) {
     let t_s = e.t_us as f64 * 1e-6;
     if e.kind.is_warning() {
         tracing::warn!(rig_time_s = t_s, kind = ?e.kind, state = e.state.name(), value = e.value, "loop event");

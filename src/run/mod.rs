@@ -16,9 +16,11 @@ use crate::config::{BackendKind, ClockMode, ConfigError, ControlMode, LoadedConf
 use crate::control::phase::PhaseTracker;
 use crate::control::sequencer::Sequencer;
 use crate::profile::LoadedProfile;
-use crate::recorder::{self, RecordSink, Recorder, RecorderError, RecorderOptions, RecordingSummary, RunMetadata};
+use crate::recording::recorder::{
+    self, RecordSink, Recorder, RecorderError, RecorderOptions, RecordingSummary, RunMetadata,
+};
 use crate::rt::RtRequest;
-use crate::status::{LoopStatus, StaticStatus};
+use crate::run::status::{LoopStatus, StaticStatus};
 use crate::tune::file::{ResolvedGains, resolve_gains};
 use runner::{LoopCommand, LoopIo, LoopReport, LoopSetup, ScriptedCommand};
 use serde::Serialize;
@@ -496,7 +498,9 @@ pub fn prepare(
     // The bring-up, step by step, as events before the loop's first.
     let bringup = backend.bringup().to_vec();
     for (k, s) in bringup.iter().enumerate() {
-        sink.push(crate::record::Record::Event(crate::record::BringUpDetail::event(k, s)));
+        sink.push(crate::recording::record::Record::Event(
+            crate::recording::record::BringUpDetail::event(k, s),
+        ));
     }
     tracing::info!(path = %path.display(), run_id = %run_id, "recording");
     let vivo = &profile.profile.vivo;

@@ -5,9 +5,9 @@
 //! act, and the OpenAPI document prints the same specs, so both always say
 //! the same and show the limits in force.
 
+use crate::config::tune::Method;
 use crate::server::validate::{BodySpec, Field, Kind, Shape};
 use crate::tune::rules::Rule;
-use crate::tune::settings::Method;
 use axum::http::StatusCode;
 use sim_backend::FaultKind;
 

@@ -10,11 +10,11 @@
 //! `/api/v1/openapi.json` describes exactly these routes.
 
 use crate::run::runner::LoopCommand;
-use crate::runs::{RunError, RunManager};
+use crate::run::status::status_json;
 use crate::server::api_bodies::Bodies;
 use crate::server::listen::{ConnCounters, ConnLimits};
+use crate::server::runs::{RunError, RunManager};
 use crate::server::validate::BodyLimits;
-use crate::status::status_json;
 use axum::Router;
 use axum::body::Bytes;
 use axum::extract::{Query, Request, State};
@@ -36,7 +36,7 @@ use tokio::net::TcpListener;
 /// Interval of the status snapshots the stream decimates (the loop
 /// publishes status every 10 ticks, 10 ms at 1 kHz).
 const STREAM_BASE: Duration = Duration::from_millis(10);
-pub use crate::status::MAX_DECIMATION;
+pub use crate::run::status::MAX_DECIMATION;
 
 /// Shared state of the handlers.
 #[derive(Clone)]
@@ -386,7 +386,7 @@ async fn post_runs(State(s): State<ApiState>, body: Bytes) -> Response {
 struct TuneBody {
     flexion_deg: Option<f64>,
     preload_n: Option<f64>,
-    method: Option<crate::tune::settings::Method>,
+    method: Option<crate::config::tune::Method>,
     rule: Option<crate::tune::rules::Rule>,
     /// One plain file name (checked by the spec: no separators, no NUL,
     /// at most [`crate::server::api_bodies::MAX_FILE_NAME`] characters) under
@@ -745,5 +745,5 @@ async fn metrics(State(s): State<ApiState>) -> Response {
 }
 
 async fn openapi_json(State(s): State<ApiState>) -> Response {
-    axum::Json(crate::openapi::document(&s.bodies)).into_response()
+    axum::Json(crate::server::openapi::document(&s.bodies)).into_response()
 }

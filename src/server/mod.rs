@@ -14,8 +14,8 @@ pub mod validate;
 pub mod web;
 
 use crate::config::LoadedConfig;
-use crate::daemon::{DaemonError, RunOverrides, RunSummary, signal_flag};
-use crate::runs::RunManager;
+use crate::run::{DaemonError, RunOverrides, RunSummary, signal_flag};
+use crate::server::runs::RunManager;
 use http::ApiState;
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
@@ -71,7 +71,7 @@ pub fn serve_daemon(cfg: LoadedConfig, overrides: RunOverrides) -> Result<RunSum
     let stop = signal_flag()?;
     let mgr = Arc::new(RunManager::new(cfg, overrides, stop.clone())?);
     mgr.start(None).map_err(|e| match e {
-        crate::runs::RunError::Daemon(d) => d,
+        crate::server::runs::RunError::Daemon(d) => d,
         other => DaemonError::Unsupported(other.to_string()),
     })?;
     let io = |what: &str| {

@@ -174,7 +174,7 @@ pub fn document(bodies: &Bodies) -> Value {
         }
         if path == "/api/v1/stream" {
             op["parameters"] = json!([{"name": "decimation", "in": "query", "required": false,
-                "schema": {"type": "integer", "minimum": 1, "maximum": crate::status::MAX_DECIMATION, "default": 10},
+                "schema": {"type": "integer", "minimum": 1, "maximum": crate::run::status::MAX_DECIMATION, "default": 10},
                 "description": "one event per this many 10 ms status snapshots"}]);
         }
         let entry = paths.entry(path.to_string()).or_insert_with(|| json!({}));

@@ -4,11 +4,11 @@
 //! with their files once its loop has ended.
 
 use crate::config::LoadedConfig;
-use crate::daemon::{self, DaemonError, RunOverrides, RunSummary};
 use crate::profile::LoadedProfile;
-use crate::recorder::{Recorder, RecorderCounters};
+use crate::recording::recorder::{Recorder, RecorderCounters};
 use crate::run::runner::{self, LoopCommand, LoopIo, LoopReport};
-use crate::status::{LoopStatus, StaticStatus};
+use crate::run::status::{LoopStatus, StaticStatus};
+use crate::run::{self, DaemonError, RunOverrides, RunSummary};
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -141,7 +141,7 @@ impl RunManager {
     /// A manager over the profiles `cfg` offers; `stop` is the signal flag
     /// every run's loop watches.
     pub fn new(cfg: LoadedConfig, overrides: RunOverrides, stop: Arc<AtomicBool>) -> Result<Self, DaemonError> {
-        let profiles = daemon::load_profiles(&cfg)?;
+        let profiles = run::load_profiles(&cfg)?;
         Ok(RunManager {
             cfg,
             overrides,
@@ -208,7 +208,7 @@ impl RunManager {
                     })?
             }
         };
-        let mut p = daemon::prepare(&self.cfg, lp, &self.overrides)?;
+        let mut p = run::prepare(&self.cfg, lp, &self.overrides)?;
         // A faulted run stays up, drive disabled, so a reset can see its
         // cause clear.
         p.setup.stay_after_fault = true;
@@ -389,7 +389,7 @@ impl RunManager {
         let joined = a.handle.join();
         let rec = a.recorder.finish();
         let result = match joined {
-            Ok(report) => daemon::summarize(&report, rec, &a.view.info),
+            Ok(report) => run::summarize(&report, rec, &a.view.info),
             Err(_) => Err(DaemonError::Unsupported("the control loop thread panicked".into())),
         };
         let mut info = a.info;

@@ -16,8 +16,8 @@
 use super::StudyError;
 use super::execute::completed;
 use super::setup::{self, Patella, StudyRig};
-use crate::daemon::{self, RunOverrides};
-use crate::recorder::RecordSink;
+use crate::recording::recorder::RecordSink;
+use crate::run::{self, RunOverrides};
 use serde::Serialize;
 use sim_backend::knee::full::protocols::{DkbConfig, deep_knee_bend};
 use sim_backend::knee::full::{FullKneeParams, KneeGeometry};
@@ -129,13 +129,13 @@ fn closed_loop(
     data_dir: &std::path::Path,
     record: bool,
     what: &'static str,
-) -> Result<(Measured, daemon::RunSummary), StudyError> {
+) -> Result<(Measured, run::RunSummary), StudyError> {
     let overrides = RunOverrides {
         clock: Some(crate::config::ClockMode::Lockstep),
         data_dir: Some(data_dir.to_path_buf()),
         ..RunOverrides::default()
     };
-    let mut p = daemon::prepare(cfg, profile, &overrides)?;
+    let mut p = run::prepare(cfg, profile, &overrides)?;
     let unrecorded = if record {
         None
     } else {
@@ -146,7 +146,7 @@ fn closed_loop(
     };
     let stop = Arc::new(AtomicBool::new(false));
     let cpu0 = process_cpu_s();
-    let s = daemon::run_to_end(p, stop)?;
+    let s = run::run_to_end(p, stop)?;
     let cpu = process_cpu_s() - cpu0;
     if let Some(path) = unrecorded {
         let _ = std::fs::remove_file(path);

@@ -2,7 +2,7 @@
 //! came from.
 
 use crate::config::ConfigError;
-use crate::daemon::DaemonError;
+use crate::run::DaemonError;
 use std::path::PathBuf;
 
 /// A study command that cannot run or whose recording cannot be analysed.

@@ -4,8 +4,8 @@
 
 use super::StudyError;
 use crate::config::{ClockMode, LoadedConfig};
-use crate::daemon::{self, RunOverrides, RunSummary};
 use crate::profile::LoadedProfile;
+use crate::run::{self, RunOverrides, RunSummary};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -50,7 +50,7 @@ pub fn run_lockstep(cfg: &LoadedConfig, profile: &LoadedProfile, ctx: &RunContex
     let name = profile.profile.name.clone();
     let total_s = expected_rig_time_s(profile);
     tracing::info!(run = %name, rig_time_s = total_s, "study run starting");
-    let prepared = daemon::prepare(cfg, profile, &overrides)?;
+    let prepared = run::prepare(cfg, profile, &overrides)?;
     let bar = if ctx.progress {
         ProgressBar::with_draw_target(Some((total_s * 10.0) as u64), ProgressDrawTarget::stderr())
     } else {
@@ -62,7 +62,7 @@ pub fn run_lockstep(cfg: &LoadedConfig, profile: &LoadedProfile, ctx: &RunContex
             .progress_chars("=> "),
     );
     bar.set_message(name.clone());
-    let summary = daemon::run_to_end_with(prepared, ctx.stop.clone(), &mut |s| {
+    let summary = run::run_to_end_with(prepared, ctx.stop.clone(), &mut |s| {
         bar.set_position((s.rig_time_us as f64 * 1e-5) as u64);
     })?;
     bar.finish_and_clear();

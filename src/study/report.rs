@@ -4,7 +4,7 @@
 //! [`super::table`] prints and writes them.
 
 use super::setup::Patella;
-use crate::daemon::RunSummary;
+use crate::run::RunSummary;
 use serde::Serialize;
 use std::path::PathBuf;
 

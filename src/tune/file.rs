@@ -6,8 +6,8 @@
 //! metadata says which.
 
 use super::rules::Rule;
-use super::settings::Method;
 use super::step::StepReport;
+use crate::config::tune::Method;
 use crate::config::{ConfigError, LoadedConfig, parse_toml};
 use crate::control::pid::PidParams;
 use serde::{Deserialize, Serialize};

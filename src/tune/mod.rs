@@ -11,7 +11,7 @@
 //! force error, the plant (strap chain behind the drive's velocity loop) an
 //! integrator with delay and lag.
 //!
-//! - [`settings`]: the `[tune]` config section;
+//! - [`crate::config::tune`]: the `[tune]` config section (read here);
 //! - [`session`]: the guarded tick-by-tick session (faults, band, maximum
 //!   force, abort = actuator disabled);
 //! - [`growth`]: the growing-oscillation watch;
@@ -34,12 +34,12 @@ pub mod plant;
 pub mod relay;
 pub mod rules;
 pub mod session;
-pub use crate::config::tune as settings;
 pub mod step;
 pub mod ultimate;
 
 use crate::backend::sim::SimBackend;
 use crate::backend::{BackendError, RigBackend};
+use crate::config::tune::{Method, TuneSettings};
 use crate::config::{BackendKind, ClockMode, ConfigError, LoadedConfig};
 use crate::control::pid::PidParams;
 use crate::rt::RtRequest;
@@ -49,7 +49,6 @@ use firmware_protocol::FaultSource;
 use relay::RelayReport;
 use rules::Rule;
 use serde::Serialize;
-use settings::{Method, TuneSettings};
 use sim_backend::{VivoProgram, VivoProgramKind};
 use std::path::{Path, PathBuf};
 use step::StepReport;

@@ -32,7 +32,7 @@
 
 use super::TuneError;
 use super::session::Session;
-use super::settings::TuneSettings;
+use crate::config::tune::TuneSettings;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 

@@ -6,7 +6,7 @@
 
 use super::TuneError;
 use super::session::Session;
-use super::settings::TuneSettings;
+use crate::config::tune::TuneSettings;
 use crate::control::pid::{Pid, PidParams};
 use serde::{Deserialize, Serialize};
 

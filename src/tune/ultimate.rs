@@ -10,7 +10,7 @@
 
 use super::TuneError;
 use super::session::Session;
-use super::settings::TuneSettings;
+use crate::config::tune::TuneSettings;
 use serde::{Deserialize, Serialize};
 
 /// Decay ratio at which the oscillation counts as sustained.

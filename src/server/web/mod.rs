@@ -11,7 +11,7 @@
 
 pub mod download;
 
-use crate::runs::RunManager;
+use crate::server::runs::RunManager;
 use axum::Router;
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -186,12 +186,12 @@ mod tests {
         }
         assert!(paths.len() >= 20, "{paths:?}");
         for (id, path) in paths {
-            let (topic, schema) = crate::record::CHANNELS
+            let (topic, schema) = crate::recording::record::CHANNELS
                 .iter()
                 .filter(|(t, _)| path == *t || path.starts_with(&format!("{t}.")))
                 .max_by_key(|(t, _)| t.len())
                 .unwrap_or_else(|| panic!("{id}: {path} names no recorded channel"));
-            let mut node = crate::record::json_schema(schema);
+            let mut node = crate::recording::record::json_schema(schema);
             for field in path[topic.len()..].split('.').filter(|f| !f.is_empty()) {
                 node = node["properties"][field].clone();
                 assert!(!node.is_null(), "{id}: {path}: no field {field:?} in {schema}");
