@@ -27,6 +27,10 @@ pub enum Command {
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// The sensitivity study: Latin-hypercube trials of a DKB, correlations
+    /// and slopes between inputs and outputs (`docs/sweep.md`); sharded for
+    /// Slurm, merged.
+    Sweep(crate::sweep::cli::SweepArgs),
     /// The rig emulator: the simulated rig behind the real wire protocols
     /// (cannelloni drive node, DAQ board and tracker bridge on ptys).
     Emulate(EmulateArgs),
@@ -292,6 +296,9 @@ pub enum BenchCommand {
     /// lockstep: real-time factor on one core and where the time goes
     /// (knee step, loop and rig, recorder).
     Dkb(BenchDkbArgs),
+    /// The sensitivity sweep (default the study's 100 trials to 120°) at 1
+    /// and more jobs: wall time, CPU time per trial, scaling.
+    Sweep(crate::sweep::cli::BenchSweepArgs),
 }
 
 /// `kneerig bench http`

@@ -86,6 +86,10 @@ pub struct RunOverrides {
     pub priority: Option<i32>,
     /// CPU of the loop thread, overriding `loop.cpu`.
     pub cpu: Option<usize>,
+    /// The simulated full knee's geometry, prebuilt for this config's
+    /// `sim.full_knee` (`KneeGeometry::for_params`) and shared between runs
+    /// (`kneerig sweep`); `None` builds it per run.
+    pub knee_geometry: Option<std::sync::Arc<sim_backend::knee::full::KneeGeometry>>,
 }
 
 /// One fault of a run, as the summary lists it: an injected fault matched
@@ -459,7 +463,21 @@ pub fn prepare(
     // lockstep clock.
     let mut backend_cfg = cfg.clone();
     backend_cfg.config.hardware.lockstep &= clock == ClockMode::Lockstep;
-    let backend = make_backend(&backend_cfg, profile, seed, &overrides.inject)?;
+    let backend = match &overrides.knee_geometry {
+        Some(geo) if c.rig.backend == BackendKind::Sim && c.sim.knee_model == sim_backend::params::KneeKind::Full => {
+            let mut params = c.sim.clone();
+            params.faults.extend_from_slice(&overrides.inject);
+            let b =
+                SimBackend::with_knee_geometry(params, profile.profile.vivo, seed, geo.clone()).map_err(|source| {
+                    DaemonError::SimParams {
+                        file: cfg.path.clone(),
+                        source,
+                    }
+                })?;
+            Box::new(b)
+        }
+        _ => make_backend(&backend_cfg, profile, seed, &overrides.inject)?,
+    };
     let info = backend.info();
     if clock == ClockMode::Lockstep && !info.lockstep {
         return Err(DaemonError::Unsupported(format!(

@@ -13,7 +13,8 @@
 //! [`safety`] (the supervisor: limits, watchdogs, reactions),
 //! [`status`] and [`http`] (the API), [`daemon`] (wiring), [`mod@bench`],
 //! [`study`] (the study's protocols on the full knee, `kneerig sim`),
-//! [`tune`] (Ziegler–Nichols tuning of the force loop), and [`cli`].
+//! [`sweep`] (the sensitivity study, `kneerig sweep`), [`tune`]
+//! (Ziegler–Nichols tuning of the force loop), and [`cli`].
 
 pub mod backend;
 pub mod bench;
@@ -37,4 +38,5 @@ pub mod safety;
 pub mod serve;
 pub mod status;
 pub mod study;
+pub mod sweep;
 pub mod tune;

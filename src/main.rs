@@ -39,6 +39,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 tare_at_s: args.tare_at,
                 priority: args.priority,
                 cpu: args.cpu,
+                knee_geometry: None,
             };
             let summary = daemon::run(cfg, overrides).context("run failed")?;
             if args.json {
@@ -90,6 +91,8 @@ fn real_main() -> anyhow::Result<ExitCode> {
             })
         }
         Command::Sim(cmd) => sim_command(cmd),
+        Command::Sweep(args) => Ok(kneerig::sweep::cli::sweep_command(args)?),
+        Command::Bench(BenchCommand::Sweep(args)) => Ok(kneerig::sweep::cli::bench_command(args)?),
         Command::Bench(BenchCommand::Dkb(args)) => {
             let rig = kneerig::study::StudyRig::from_option(args.config.as_deref())?;
             let r = kneerig::study::bench::bench_dkb_on(&rig, args.patella, args.cycles, &args.data_dir, args.cpu)

@@ -99,6 +99,18 @@ impl RecordSink {
         }
     }
 
+    /// A sink feeding `producer`, for a consumer of the loop's records in
+    /// the same process (the sweep's unrecorded trials): it waits on a full
+    /// queue if `blocking` (lockstep), else drops and counts.
+    pub fn to_queue(producer: rtrb::Producer<Record>, blocking: bool) -> Self {
+        RecordSink {
+            producer: Some(producer),
+            blocking,
+            pushed: 0,
+            dropped: 0,
+        }
+    }
+
     /// Queue one record; never allocates. On a full queue, waits if the sink
     /// is blocking (lockstep), else drops and counts.
     pub fn push(&mut self, record: Record) {

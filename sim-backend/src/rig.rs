@@ -229,6 +229,22 @@ impl SimRig {
         Self::build(params, program, seed, knee)
     }
 
+    /// A rig with the full knee on prebuilt geometry `geo` (shared between
+    /// rigs: see `KneeGeometry::for_params`), whatever `params.knee_model`
+    /// says.
+    pub fn with_full_knee_geometry(
+        params: RigParams,
+        program: VivoProgram,
+        seed: u64,
+        geo: std::sync::Arc<crate::knee::full::KneeGeometry>,
+    ) -> Result<Self, ParamError> {
+        params.validate()?;
+        program.validate()?;
+        let knee =
+            FullKnee::with_geometry(params.full_knee.clone(), geo).map_err(|e| ParamError::Model(e.to_string()))?;
+        Self::build(params, program, seed, RigKnee::Full(Box::new(knee)))
+    }
+
     /// A rig around a given knee model.
     pub fn with_knee(
         params: RigParams,

@@ -21,6 +21,18 @@ impl SimBackend {
         })
     }
 
+    /// A simulated rig whose full knee runs on prebuilt, shared geometry.
+    pub fn with_knee_geometry(
+        params: RigParams,
+        program: VivoProgram,
+        seed: u64,
+        geo: std::sync::Arc<sim_backend::knee::full::KneeGeometry>,
+    ) -> Result<Self, ParamError> {
+        Ok(SimBackend {
+            rig: SimRig::with_full_knee_geometry(params, program, seed, geo)?,
+        })
+    }
+
     /// The rig inside.
     pub fn rig(&self) -> &SimRig {
         &self.rig

@@ -142,6 +142,33 @@ impl KneeGeometry {
         })
     }
 
+    /// The geometry of `p` built on `self`, the parametric geometry of
+    /// `built_from`: when both share the implant set and its meshing
+    /// (`implant`, `mesh_edge_mm`, `sdf_spacing_mm`, `sdf_band_mm`), the
+    /// femoral distance fields, the insert and the lowest-point index are
+    /// shared, and only what the extensor mechanism changes is made again
+    /// (the button, meshed at `p.patella_composite_mm`, and the wrap
+    /// cylinder at `p.wrap_offset_mm`); otherwise it is built from scratch.
+    /// A sensitivity sweep builds the implant once and each trial from it.
+    pub fn for_params(&self, built_from: &FullKneeParams, p: &FullKneeParams) -> Result<Self, GeometryError> {
+        p.validate()?;
+        let same_implant = built_from.implant == p.implant
+            && built_from.mesh_edge_mm == p.mesh_edge_mm
+            && built_from.sdf_spacing_mm == p.sdf_spacing_mm
+            && built_from.sdf_band_mm == p.sdf_band_mm;
+        if !same_implant {
+            return Self::parametric(p);
+        }
+        let mut g = self.clone();
+        if built_from.patella_composite_mm != p.patella_composite_mm {
+            let button = p.implant.patella.mesh(p.patella_composite_mm, p.mesh_edge_mm);
+            g.triangles[2] = button.triangles.len();
+            g.button = ContactSurface::from_mesh(&button, f64::NEG_INFINITY);
+        }
+        g.wrap.r = p.implant.femur.r_trochlea + p.wrap_offset_mm;
+        Ok(g)
+    }
+
     /// Surfaces from meshes already in the model's frames (mm): one femur
     /// mesh for both contacts, the insert in the tibial frame and the button
     /// in the patella frame. The wrap cylinder and the initial-guess groove
