@@ -65,13 +65,15 @@ PartitionName=ci Nodes=$host Default=YES MaxTime=INFINITE State=UP
 CONF
     munged --force --key-file="$state/munge/munge.key" --socket="$state/munge/munge.socket" \
         --pid-file="$state/munge/munged.pid" --log-file="$state/munge/munged.log" \
-        --seed-file="$state/munge/munge.seed" --foreground &
+        --seed-file="$state/munge/munge.seed" --foreground </dev/null >>"$state/munged.out" 2>&1 &
     echo $! > "$state/munged.pid"
     for _ in $(seq 50); do [[ -S $state/munge/munge.socket ]] && break; sleep 0.1; done
     export SLURM_CONF="$state/slurm.conf"
-    slurmctld -D -f "$SLURM_CONF" &
+    # The daemons' stdio go to files: a caller capturing this script's
+    # output must see it end.
+    slurmctld -D -f "$SLURM_CONF" </dev/null >>"$state/slurmctld.out" 2>&1 &
     echo $! > "$state/slurmctld.pid"
-    slurmd -D -f "$SLURM_CONF" &
+    slurmd -D -f "$SLURM_CONF" </dev/null >>"$state/slurmd.out" 2>&1 &
     echo $! > "$state/slurmd.pid"
     for _ in $(seq 150); do
         if sinfo -h -o %T 2>/dev/null | grep -qE '^(idle|mixed|allocated)'; then
