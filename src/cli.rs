@@ -27,6 +27,10 @@ pub enum Command {
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// The sensitivity study: Latin-hypercube trials of a DKB, correlations
+    /// and slopes between inputs and outputs (`docs/sweep.md`); sharded for
+    /// Slurm, merged.
+    Sweep(crate::sweep::cli::SweepArgs),
     /// The rig emulator: the simulated rig behind the real wire protocols
     /// (cannelloni drive node, DAQ board and tracker bridge on ptys).
     Emulate(EmulateArgs),
@@ -343,6 +347,9 @@ pub enum BenchCommand {
     /// core; without files, two 5-cycle DKBs of the study's rig are made
     /// first (noise seeds 1 and 2).
     Compare(BenchCompareArgs),
+    /// The sensitivity sweep (default the study's 100 trials to 120°) at 1
+    /// and more jobs: wall time, CPU time per trial, scaling.
+    Sweep(crate::sweep::cli::BenchSweepArgs),
 }
 
 /// `kneerig bench pages`

@@ -7,7 +7,9 @@
 //! ([`hardware`]) or the simulated one behind one [`backend`] trait, closes
 //! the quadriceps force loop ([`control`]) under the [`safety`] supervisor
 //! and writes an MCAP [`recording`]. Each module uses only modules that do
-//! not use it back (`tests/module_cycles.rs` checks every folder level).
+//! not use it back (`tests/module_cycles.rs` checks every folder level). On
+//! top of runs sit the study's commands ([`study`], [`sweep`], [`compare`]),
+//! tuning ([`tune`]) and the benchmarks ([`mod@bench`]).
 
 pub mod backend;
 pub mod bench;
@@ -24,4 +26,5 @@ pub mod run;
 pub mod safety;
 pub mod server;
 pub mod study;
+pub mod sweep;
 pub mod tune;
