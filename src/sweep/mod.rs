@@ -11,6 +11,7 @@
 //! - [`outputs`]: the outputs of a trial's series at the problem's angles.
 //! - [`store`]: the sweep's folder: manifest, one file per trial, resume, shards, merge.
 //! - [`analysis`]: correlations and slopes, tables.
+//! - [`results`]: the results folder written (tables, heatmaps).
 //! - [`figures`]: the heatmap and scatter plots (SVG).
 //! - [`run`]: the trials on all cores, with progress.
 //! - [`cli`]: the `kneerig sweep` and `kneerig bench sweep` commands.
@@ -27,6 +28,7 @@ pub mod error;
 pub mod figures;
 pub mod outputs;
 pub mod problem;
+pub mod results;
 pub mod run;
 pub mod store;
 pub mod trial;

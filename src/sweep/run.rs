@@ -5,9 +5,9 @@
 //! were running are not stored, so the next run on the folder runs them.
 
 use super::SweepError;
-use super::analysis::write_results;
 use super::design::{design_csv, latin_hypercube, read_design};
 use super::problem::{Problem, sweep_hash};
+use super::results::write_results;
 use super::store::{self, Manifest, ProblemSummary, Shard};
 use super::trial::{SharedKnee, TrialEnv, run_trial};
 use crate::study::bench::process_cpu_s;
