@@ -14,7 +14,7 @@
 //! SDs over cycles are sample SDs (n − 1; NaN with one cycle).
 
 use super::channel::{self, N};
-use super::run::{Run, Sample};
+use super::data::{Run, Sample};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -200,7 +200,7 @@ pub fn curves(runs: &[&Run]) -> Curves {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::compare::run::{Protocol, Provenance};
+    use crate::compare::data::{Protocol, Provenance};
 
     fn run(samples: Vec<Sample>) -> Run {
         Run::new(Provenance::default(), Protocol::Dkb, "neutral".into(), samples)

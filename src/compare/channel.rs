@@ -1,6 +1,6 @@
 //! The channels a comparison knows: their names in the tidy CSV, units,
 //! what they are and their sign conventions. The order here is the order of
-//! the value array every [`super::run::Sample`] carries.
+//! the value array every [`super::data::Sample`] carries.
 
 /// Number of channels.
 pub const N: usize = 26;

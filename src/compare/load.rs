@@ -10,8 +10,8 @@
 //! the cycle is the whole part of the VIVO phase (`/control`).
 
 use super::channel::{self, N};
+pub use super::data::{Protocol, Provenance, Run, Sample, sha256_hex};
 use super::error::CompareError;
-pub use super::run::{Protocol, Provenance, Run, Sample, sha256_hex};
 use mcap::records::Record;
 use serde::Deserialize;
 use sim_backend::VivoProgramKind;

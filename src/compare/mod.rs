@@ -7,7 +7,7 @@
 //! draws) and one self-contained `report.html`.
 //!
 //! - [`channel`] — the channels, units and sign conventions.
-//! - [`run`] — the runs compared and their provenance.
+//! - [`data`] — the runs compared and their provenance.
 //! - [`load`] — recordings read into runs.
 //! - [`tidy`] — the tidy CSV format, written (`kneerig export --tidy`) and read.
 //! - [`align`] — quadriceps peaks (isolated) and flexion bins (DKB).
@@ -23,13 +23,13 @@
 
 pub mod align;
 pub mod channel;
+pub mod data;
 pub mod error;
 pub mod figures;
 pub mod load;
 pub mod metrics;
 pub mod pair;
 pub mod report;
-pub mod run;
 pub mod svg;
 pub mod tables;
 pub mod tidy;
@@ -52,9 +52,9 @@ pub struct CompareReport {
     /// The figures written (SVG and CSV), by id.
     pub figures: Vec<String>,
     /// The experiment's inputs.
-    pub experiment: Vec<run::Provenance>,
+    pub experiment: Vec<data::Provenance>,
     /// The model's inputs.
-    pub model: Vec<run::Provenance>,
+    pub model: Vec<data::Provenance>,
     /// The output folder.
     pub out: PathBuf,
     /// Every file written.
@@ -92,7 +92,7 @@ pub fn export_tidy(path: &Path, out: &Path, condition: Option<&str>) -> Result<u
 }
 
 /// Compare runs already read, and write the outputs into `out`.
-pub fn compare_runs(experiment: &[run::Run], model: &[run::Run], out: &Path) -> Result<CompareReport, CompareError> {
+pub fn compare_runs(experiment: &[data::Run], model: &[data::Run], out: &Path) -> Result<CompareReport, CompareError> {
     let c = pair::compare(experiment, model)?;
     let tables = tables::tables(&c)?;
     let figs = figures::figures(&c);

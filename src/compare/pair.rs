@@ -3,8 +3,8 @@
 
 use super::align::{self, Curves, Peaks};
 use super::channel::{self, CHANNELS};
+use super::data::{Protocol, Provenance, Run};
 use super::error::CompareError;
-use super::run::{Protocol, Provenance, Run};
 use std::collections::BTreeMap;
 
 /// Isolated loading at one flexion, both sides aligned.

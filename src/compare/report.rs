@@ -2,7 +2,7 @@
 //! script, no network) with the alignment, the four tables, the figures and
 //! the provenance of every input.
 
-use super::run::Provenance;
+use super::data::Provenance;
 use super::tables::{Table, esc};
 use super::{align, figures::Figure, metrics};
 use std::fmt::Write as _;

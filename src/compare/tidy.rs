@@ -5,8 +5,8 @@
 //! channel instead of `channel, value`) is read too.
 
 use super::channel::{self, CHANNELS, N};
+use super::data::{Protocol, Provenance, Run, Sample};
 use super::error::CompareError;
-use super::run::{Protocol, Provenance, Run, Sample};
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::Path;
@@ -231,7 +231,7 @@ pub fn read(path: &Path) -> Result<Vec<Run>, CompareError> {
         });
     }
     let prov = provenance_lines(&text);
-    let hash = super::run::sha256_hex(text.as_bytes());
+    let hash = super::data::sha256_hex(text.as_bytes());
     let get = |k: &str| prov.first().and_then(|m| m.get(k)).filter(|v| !v.is_empty()).cloned();
     let provenance = Provenance {
         file: path.to_path_buf(),
