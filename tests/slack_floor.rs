@@ -10,6 +10,7 @@ use kneerig::backend::{BackendError, BackendInfo, RigBackend, RigEvent};
 use kneerig::config::{ClockMode, ControlMode};
 use kneerig::control::phase::PhaseTracker;
 use kneerig::control::sequencer::{RunState, Sequencer};
+use kneerig::recording::record::Record;
 use kneerig::recording::recorder::RecordSink;
 use kneerig::rt::RtRequest;
 use kneerig::run::runner::{self, LoopIo, LoopSetup};
@@ -94,8 +95,10 @@ fn a_zero_newton_setpoint_holds_the_carriage() {
             stay_after_fault: false,
             script: Vec::new(),
         };
+        // The first records (the queue keeps what fits and drops the rest).
+        let (producer, mut consumer) = rtrb::RingBuffer::new(4096);
         let io = LoopIo {
-            sink: RecordSink::disabled(),
+            sink: RecordSink::to_queue(producer, false),
             status: status_in,
             commands: rx,
             stop: Arc::new(AtomicBool::new(false)),
@@ -111,6 +114,29 @@ fn a_zero_newton_setpoint_holds_the_carriage() {
             report.faults
         );
         assert_eq!(report.state, RunState::Manual, "seed {seed}");
+        // The held ticks say so and carry the true error (the cell's noise
+        // against 0 N), not the PID's reset terms.
+        let mut held = 0;
+        while let Ok(r) = consumer.pop() {
+            if let Record::Control(c) = r
+                && c.enabled
+            {
+                assert!(
+                    c.slack_hold,
+                    "seed {seed}: tick {} enabled at {} N and not held",
+                    c.tick, c.setpoint_n
+                );
+                assert_eq!(c.error_n, c.setpoint_n - c.measured_n, "seed {seed}: tick {}", c.tick);
+                assert_eq!(
+                    (c.p, c.i, c.command_mm_s),
+                    (0.0, 0.0, 0.0),
+                    "seed {seed}: tick {}",
+                    c.tick
+                );
+                held += 1;
+            }
+        }
+        assert!(held > 100, "seed {seed}: only {held} enabled control records");
         // Well inside the travel (±140 mm): the carriage did not wander.
         assert!(
             lo > travel.0 / 10.0 && hi < travel.1 / 10.0,

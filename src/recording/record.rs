@@ -24,7 +24,8 @@ pub struct ControlRecord {
     pub setpoint_rate_n_s: f64,
     /// Measured quadriceps force (N).
     pub measured_n: f64,
-    /// Setpoint minus measured (N).
+    /// Setpoint minus measured (N), also while the slack floor holds the
+    /// carriage (when the PID is not run).
     pub error_n: f64,
     /// Actuator velocity command (mm/s; 0 in the drive's torque modes).
     pub command_mm_s: f64,
@@ -42,6 +43,10 @@ pub struct ControlRecord {
     pub saturated: bool,
     /// Actuator enabled.
     pub enabled: bool,
+    /// The slack floor holds the carriage: enabled, but the setpoint is
+    /// below [`crate::run::runner::SLACK_FLOOR_N`], so the PID is reset and
+    /// the command is zero.
+    pub slack_hold: bool,
 }
 
 /// Kinds of loop event.
@@ -391,6 +396,7 @@ pub fn json_schema(name: &str) -> serde_json::Value {
             ("ff", num.clone()),
             ("saturated", json!({"type": "boolean"})),
             ("enabled", json!({"type": "boolean"})),
+            ("slack_hold", json!({"type": "boolean"})),
         ]),
         "kneerig.Event" => {
             let mut e = obj(&[

@@ -464,8 +464,10 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
                 LoopCommand::Inject(spec) => {
                     if backend.inject_fault(&spec).is_ok() {
                         event(sink, t_us, EventKind::FaultInjected, seq.state(), spec.at_s);
+                        ScriptOutcome::Accepted
+                    } else {
+                        ScriptOutcome::Refused("fault_table_full")
                     }
-                    ScriptOutcome::Accepted
                 }
             };
             if scripted && script_log.len() < script_log.capacity() {
@@ -554,8 +556,16 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
             error.get_or_insert(e);
             seq.stop(true);
         }
+        // The PID's terms are zero while it is not run; the record and the
+        // tracking statistics carry the true error all the same.
+        let slack_hold = enabled && !closed;
+        let error_n = if closed {
+            terms.error_n
+        } else {
+            sp.force_n - latest.quad_n
+        };
         if state == RunState::Running {
-            tracking.add(terms.error_n);
+            tracking.add(error_n);
         }
 
         // 5. Records and status.
@@ -567,7 +577,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
             setpoint_n: sp.force_n,
             setpoint_rate_n_s: sp.rate_n_per_s,
             measured_n: latest.quad_n,
-            error_n: terms.error_n,
+            error_n,
             command_mm_s: velocity,
             command_torque_nm: torque,
             p: terms.p,
@@ -576,6 +586,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
             ff: terms.ff,
             saturated: terms.saturated,
             enabled,
+            slack_hold,
         }));
         if tick.index.is_multiple_of(10)
             && let Some(truth) = backend.truth()

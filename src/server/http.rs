@@ -48,6 +48,8 @@ pub struct ApiState {
     bodies: Arc<Bodies>,
     /// Size and time a body may take (`[http]`).
     body_limits: BodyLimits,
+    /// What the accept loop did (shown in `/metrics`).
+    conns: Arc<ConnCounters>,
 }
 
 impl ApiState {
@@ -66,6 +68,7 @@ impl ApiState {
             token: token.map(Arc::from),
             bodies,
             body_limits,
+            conns: Arc::new(ConnCounters::default()),
         }
     }
 
@@ -183,7 +186,7 @@ pub async fn serve(
         header_timeout_ms = limits.header_timeout.as_millis() as u64,
         "http connection limits"
     );
-    let counters = Arc::new(ConnCounters::default());
+    let counters = state.conns.clone();
     crate::server::listen::serve(
         listener,
         router(state.clone()),
@@ -212,11 +215,7 @@ async fn blocking<T: Send + 'static>(what: &str, f: impl FnOnce() -> T + Send + 
 
 async fn require_token(State(s): State<ApiState>, headers: HeaderMap, req: Request, next: Next) -> Response {
     if let Some(token) = &s.token {
-        let given = headers
-            .get(header::AUTHORIZATION)
-            .and_then(|v| v.to_str().ok())
-            .and_then(bearer_token);
-        if given != Some(&**token) {
+        if crate::server::bearer::given(&headers) != Some(&**token) {
             let mut r = error(
                 StatusCode::UNAUTHORIZED,
                 json!({"error": "this request changes the rig's state and needs `Authorization: Bearer <token>`"}),
@@ -227,15 +226,6 @@ async fn require_token(State(s): State<ApiState>, headers: HeaderMap, req: Reque
         }
     }
     next.run(req).await
-}
-
-/// The credentials of an `Authorization: Bearer <token>` value; the scheme
-/// is case-insensitive (RFC 7235 §2.1), the token is not.
-fn bearer_token(v: &str) -> Option<&str> {
-    let (scheme, token) = v.split_once(' ')?;
-    scheme
-        .eq_ignore_ascii_case("bearer")
-        .then(|| token.trim_start_matches(' '))
 }
 
 fn status_value(s: &ApiState) -> Value {
@@ -348,7 +338,9 @@ fn run_error(e: RunError) -> Response {
         | RunError::FaultLatched(_)
         | RunError::FaultPersists { .. }
         | RunError::NotSim(_)
+        | RunError::FaultTableFull { .. }
         | RunError::DriveEnabled => StatusCode::CONFLICT,
+        RunError::CommandsFull => StatusCode::SERVICE_UNAVAILABLE,
         RunError::UnknownProfile { .. } => StatusCode::NOT_FOUND,
         RunError::Daemon(_) => StatusCode::INTERNAL_SERVER_ERROR,
     };
@@ -675,6 +667,47 @@ async fn metrics(State(s): State<ApiState>) -> Response {
         "Device link errors (damaged or lost frames; 0 without device links).",
         snap.link.map_or(0, |l| l.errors()) as f64,
     );
+    let conns = &s.conns;
+    for (name, kind, help, v) in [
+        (
+            "kneerig_http_connections_accepted_total",
+            "counter",
+            "Connections accepted into the full share.",
+            conns.accepted.load(Ordering::Relaxed) as f64,
+        ),
+        (
+            "kneerig_http_connections_reserved_total",
+            "counter",
+            "Connections served from the reserved share (e-stop and status only).",
+            conns.reserved.load(Ordering::Relaxed) as f64,
+        ),
+        (
+            "kneerig_http_connections_evicted_total",
+            "counter",
+            "Idle connections closed to make room (http.max_connections reached).",
+            conns.evicted.load(Ordering::Relaxed) as f64,
+        ),
+        (
+            "kneerig_http_connections_refused_total",
+            "counter",
+            "Connections closed at once: both shares busy.",
+            conns.refused.load(Ordering::Relaxed) as f64,
+        ),
+        (
+            "kneerig_http_accept_errors_total",
+            "counter",
+            "Accept errors (e.g. EMFILE).",
+            conns.accept_errors.load(Ordering::Relaxed) as f64,
+        ),
+        (
+            "kneerig_http_connections_open",
+            "gauge",
+            "Connections open now.",
+            conns.open.load(Ordering::Relaxed) as f64,
+        ),
+    ] {
+        metric(name, kind, help, v);
+    }
     metric(
         "kneerig_recorder_queue_depth",
         "gauge",

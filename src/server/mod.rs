@@ -5,6 +5,7 @@
 //! recording is finished before the process exits.
 
 pub mod api_bodies;
+pub mod bearer;
 pub mod fdlimit;
 pub mod http;
 pub mod listen;

@@ -9,6 +9,10 @@
 
 use crate::server::api_bodies::Bodies;
 use serde_json::{Value, json};
+/// A recording's file name as [`crate::server::web::download::plain_name`]
+/// accepts it (a test holds the two together).
+pub const RECORDING_NAME_PATTERN: &str = "^[A-Za-z0-9_+:-][A-Za-z0-9_+:.-]*\\.mcap$";
+
 /// Every route: method, path, whether it needs the bearer token, summary.
 pub const ROUTES: &[(&str, &str, bool, &str)] = &[
     (
@@ -85,6 +89,18 @@ pub const ROUTES: &[(&str, &str, bool, &str)] = &[
         "Live telemetry as server-sent events at a chosen decimation",
     ),
     ("get", "/api/v1/metrics", false, "Prometheus metrics"),
+    (
+        "get",
+        "/api/v1/session",
+        false,
+        "Whether a bearer token is configured and whether this request's is right (the operator's page)",
+    ),
+    (
+        "get",
+        "/api/v1/recordings/{file}",
+        false,
+        "Download one recording of the data folder (refused while the active run writes it)",
+    ),
     ("get", "/api/v1/openapi.json", false, "This document"),
 ];
 
@@ -131,7 +147,10 @@ fn responses(method: &str, path: &str) -> Value {
             ("200", ok_json("tuning result")),
             &body_errors(&["401", "409", "422", "500"]),
         ),
-        ("post", "/api/v1/faults/inject") => with(("200", ok_json("injected")), &body_errors(&["401", "409", "422"])),
+        ("post", "/api/v1/faults/inject") => with(
+            ("200", ok_json("injected")),
+            &body_errors(&["401", "409", "422", "503"]),
+        ),
         ("post", "/api/v1/runs/current/stop")
         | ("post", "/api/v1/estop/reset")
         | ("post", "/api/v1/faults/reset")
@@ -140,6 +159,17 @@ fn responses(method: &str, path: &str) -> Value {
         ("get", "/api/v1/stream") => json!({
             "200": {"description": "event stream of `telemetry` events", "content": {"text/event-stream": {"schema": {"type": "string"}}}},
             "400": err, "422": err}),
+        ("get", "/api/v1/recordings/{file}") => {
+            let mut r = with(
+                (
+                    "200",
+                    json!({"description": "the MCAP file", "content": {"application/octet-stream": {"schema": {"type": "string", "format": "binary"}}}}),
+                ),
+                &["403", "404", "409", "422", "500"],
+            );
+            r["404"]["description"] = json!("no such recording in the data folder");
+            r
+        }
         ("get", "/api/v1/metrics") => {
             json!({"200": {"description": "Prometheus text", "content": {"text/plain": {"schema": {"type": "string"}}}}})
         }
@@ -177,6 +207,11 @@ pub fn document(bodies: &Bodies) -> Value {
                 "schema": {"type": "integer", "minimum": 1, "maximum": crate::run::status::MAX_DECIMATION, "default": 10},
                 "description": "one event per this many 10 ms status snapshots"}]);
         }
+        if path == "/api/v1/recordings/{file}" {
+            op["parameters"] = json!([{"name": "file", "in": "path", "required": true,
+                "schema": {"type": "string", "pattern": RECORDING_NAME_PATTERN, "maxLength": 255},
+                "description": "a recording's plain file name in the data folder, e.g. run-20261217-101500-dkb-500.mcap"}]);
+        }
         let entry = paths.entry(path.to_string()).or_insert_with(|| json!({}));
         entry[method] = op;
     }
@@ -201,6 +236,31 @@ mod tests {
     fn doc() -> Value {
         let cfg = crate::config::Config::default();
         document(&Bodies::for_config(&cfg, &["dkb-500".to_string()]))
+    }
+
+    /// The documented file-name pattern and the download's own check take
+    /// the same characters, first and later.
+    #[test]
+    fn the_recording_name_pattern_is_the_downloads_check() {
+        use crate::server::web::download::plain_name;
+        let class = |i: usize| {
+            let p = RECORDING_NAME_PATTERN;
+            let open = p.match_indices('[').nth(i).unwrap().0;
+            let close = open + p[open..].find(']').unwrap();
+            let set = &p[open + 1..close];
+            move |c: char| {
+                (set.contains("A-Z") && c.is_ascii_uppercase())
+                    || (set.contains("a-z") && c.is_ascii_lowercase())
+                    || (set.contains("0-9") && c.is_ascii_digit())
+                    || set.replace("A-Z", "").replace("a-z", "").replace("0-9", "").contains(c)
+            }
+        };
+        let (first, rest) = (class(0), class(1));
+        for c in (32u8..127).map(char::from) {
+            assert_eq!(plain_name(&format!("{c}a.mcap")), first(c), "first character {c:?}");
+            assert_eq!(plain_name(&format!("a{c}.mcap")), rest(c), "later character {c:?}");
+        }
+        assert!(!plain_name(".mcap") && !plain_name("a.mcapx") && plain_name("a.mcap"));
     }
 
     #[test]

@@ -71,6 +71,15 @@ pub enum RunError {
     /// Fault injection needs the simulated rig.
     #[error("fault injection needs the simulated rig (this run's backend is {0})")]
     NotSim(&'static str),
+    /// The simulated rig's fault table is full.
+    #[error("the simulated rig holds {max} faults already (its table's size); start a new run to inject more")]
+    FaultTableFull {
+        /// The table's size.
+        max: usize,
+    },
+    /// The loop's command queue is full (it has not read the last ones).
+    #[error("the loop has not taken the last commands yet (its queue is full); try again")]
+    CommandsFull,
     /// The run could not be built.
     #[error(transparent)]
     Daemon(#[from] DaemonError),
@@ -86,6 +95,10 @@ pub struct RunView {
     pub counters: Arc<RecorderCounters>,
     /// Command channel to the loop.
     pub commands: crossbeam_channel::Sender<LoopCommand>,
+    /// Faults the simulated rig holds or has been sent (the config's and
+    /// those injected since), against its table of
+    /// [`sim_backend::faults::MAX_FAULTS`].
+    pub faults_held: std::sync::atomic::AtomicUsize,
 }
 
 impl RunView {
@@ -213,6 +226,7 @@ impl RunManager {
         // cause clear.
         p.setup.stay_after_fault = true;
         let first = p.setup.sequencer.state();
+        let faults_held = p.backend.injected_faults().len();
         let (mut io, status_out, cmd_tx) = LoopIo::new(p.sink, self.stop.clone(), p.info.rt.clone(), first, 64);
         // An e-stop that lands while this run is being prepared is seen by
         // its first tick.
@@ -231,6 +245,7 @@ impl RunManager {
             info: p.info.clone(),
             counters: p.recorder.counters.clone(),
             commands: cmd_tx,
+            faults_held: faults_held.into(),
         });
         let info = RunInfo {
             id: p.run_id,
@@ -372,7 +387,14 @@ impl RunManager {
         if a.view.info.backend != "sim" {
             return Err(RunError::NotSim(a.view.info.backend));
         }
-        let _ = a.view.commands.try_send(LoopCommand::Inject(spec));
+        let max = sim_backend::faults::MAX_FAULTS;
+        if a.view.faults_held.load(Ordering::SeqCst) >= max {
+            return Err(RunError::FaultTableFull { max });
+        }
+        if a.view.commands.try_send(LoopCommand::Inject(spec)).is_err() {
+            return Err(RunError::CommandsFull);
+        }
+        a.view.faults_held.fetch_add(1, Ordering::SeqCst);
         tracing::warn!(run = %a.info.id, kind = spec.kind.name(), at_s = spec.at_s, "fault injected");
         Ok(a.info.id.clone())
     }

@@ -105,28 +105,13 @@ fn asset(a: &'static Asset) -> Response {
     r
 }
 
-/// Whether the bearer token in `headers` is the configured one (always,
-/// when none is configured).
-pub fn authorized(token: Option<&str>, headers: &HeaderMap) -> bool {
-    match token {
-        None => true,
-        Some(t) => {
-            headers
-                .get(header::AUTHORIZATION)
-                .and_then(|v| v.to_str().ok())
-                .and_then(|v| v.strip_prefix("Bearer "))
-                == Some(t)
-        }
-    }
-}
-
 /// `GET /api/v1/session`: `token_required` (a token is configured) and
 /// `authorized` (the request's bearer token is right, or none is needed).
 /// The page enables its state-changing buttons only when `authorized`.
 async fn session(axum::extract::State(s): axum::extract::State<WebState>, headers: HeaderMap) -> Response {
     axum::Json(json!({
         "token_required": s.token.is_some(),
-        "authorized": authorized(s.token.as_deref(), &headers),
+        "authorized": crate::server::bearer::authorized(s.token.as_deref(), &headers),
     }))
     .into_response()
 }
@@ -155,17 +140,6 @@ mod tests {
                 assert!(index.contains(a.path), "index.html does not load {}", a.path);
             }
         }
-    }
-
-    #[test]
-    fn bearer_token_check() {
-        let mut h = HeaderMap::new();
-        assert!(authorized(None, &h));
-        assert!(!authorized(Some("s3cret"), &h));
-        h.insert(header::AUTHORIZATION, HeaderValue::from_static("Bearer wrong"));
-        assert!(!authorized(Some("s3cret"), &h));
-        h.insert(header::AUTHORIZATION, HeaderValue::from_static("Bearer s3cret"));
-        assert!(authorized(Some("s3cret"), &h));
     }
 
     /// Every message path of the Foxglove layout names a recorded channel
