@@ -132,6 +132,10 @@ pub struct RunArgs {
     /// other threads then keep off it.
     #[arg(long)]
     pub cpu: Option<usize>,
+    /// Run the shadow knee model beside the rig this run (`[shadow]`,
+    /// docs/shadow.md), whatever `shadow.enabled` says.
+    #[arg(long)]
+    pub shadow: bool,
 }
 
 /// `kneerig compare`
@@ -139,11 +143,16 @@ pub struct RunArgs {
 pub struct CompareArgs {
     /// The experiment's recordings (MCAP, any backend) or tidy CSV files,
     /// each `FILE` or `CONDITION=FILE` (e.g. `alta=run.mcap`).
-    #[arg(long, num_args = 1.., required = true, value_name = "EXP")]
+    #[arg(long, num_args = 1.., required_unless_present = "shadowed", value_name = "EXP")]
     pub experiment: Vec<String>,
     /// The model's recordings or tidy CSV files, as `--experiment`.
-    #[arg(long, num_args = 1.., required = true, value_name = "MODEL")]
+    #[arg(long, num_args = 1.., required_unless_present = "shadowed", value_name = "MODEL")]
     pub model: Vec<String>,
+    /// One shadowed recording (`kneerig run --shadow`), `FILE` or
+    /// `CONDITION=FILE`: its measured channels are the experiment, its
+    /// `/shadow/*` channels the model.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["experiment", "model"])]
+    pub shadowed: Option<String>,
     /// Output folder: tables, figures, `report.html`, `tables.json`.
     #[arg(long, value_name = "DIR", default_value = "data/compare")]
     pub out: PathBuf,
@@ -350,6 +359,32 @@ pub enum BenchCommand {
     /// The sensitivity sweep (default the study's 100 trials to 120°) at 1
     /// and more jobs: wall time, CPU time per trial, scaling.
     Sweep(crate::sweep::cli::BenchSweepArgs),
+    /// The loop's timing with the shadow model running against it paused,
+    /// alternating windows in one paced run, and the model's cost per tick.
+    Shadow(BenchShadowArgs),
+}
+
+/// `kneerig bench shadow`
+#[derive(Debug, Args)]
+pub struct BenchShadowArgs {
+    /// Config of the paced run (its `[shadow]` is turned on).
+    #[arg(long, default_value = "configs/sim-dkb.toml")]
+    pub config: PathBuf,
+    /// Windows of each kind (model paused, model running), alternating.
+    #[arg(long, default_value_t = 5)]
+    pub windows: usize,
+    /// Length of each window (s).
+    #[arg(long, default_value_t = 3.0)]
+    pub seconds: f64,
+    /// SCHED_FIFO priority of the loop (overrides the config's).
+    #[arg(long)]
+    pub priority: Option<i32>,
+    /// CPU of the loop (overrides the config's).
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// Print the results as one JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `kneerig bench pages`

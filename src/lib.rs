@@ -9,7 +9,8 @@
 //! and writes an MCAP [`recording`]. Each module uses only modules that do
 //! not use it back (`tests/module_cycles.rs` checks every folder level). On
 //! top of runs sit the study's commands ([`study`], [`sweep`], [`compare`]),
-//! tuning ([`tune`]) and the benchmarks ([`mod@bench`]).
+//! tuning ([`tune`]) and the benchmarks ([`mod@bench`]); [`shadow`] runs the
+//! knee model beside the rig, live.
 
 pub mod backend;
 pub mod bench;
@@ -25,6 +26,7 @@ pub mod rt;
 pub mod run;
 pub mod safety;
 pub mod server;
+pub mod shadow;
 pub mod study;
 pub mod sweep;
 pub mod tune;

@@ -40,6 +40,7 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 priority: args.priority,
                 cpu: args.cpu,
                 knee_geometry: None,
+                shadow: args.shadow,
             };
             let summary = kneerig::cli::run_daemon(cfg, overrides).context("run failed")?;
             if args.json {
@@ -150,6 +151,37 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 if let (Some(f), Some(w)) = (r.lockstep_dkb_realtime_factor, r.lockstep_dkb_wall_s) {
                     println!("lockstep DKB: {w:.2} s wall, {f:.0}x real time");
                 }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench(BenchCommand::Shadow(args)) => {
+            let r = kneerig::bench::shadow::bench_shadow(&args).context("bench shadow failed")?;
+            if args.json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                let t = &r.timing;
+                for w in &t.windows {
+                    println!(
+                        "shadow {:>3}: {:>6} ticks, {:>4} overruns ({:.2}‰), p99 {:.0} µs",
+                        if w.pages > 0 { "on" } else { "off" },
+                        w.ticks,
+                        w.overruns,
+                        w.overrun_per_mille,
+                        w.p99_us
+                    );
+                }
+                println!(
+                    "overruns ‰ off {:?} on {:?}; p99 µs off {:?} on {:?}; within range: {}",
+                    t.overrun_per_mille_without,
+                    t.overrun_per_mille_with,
+                    t.p99_us_without,
+                    t.p99_us_with,
+                    t.within_range
+                );
+                println!(
+                    "model cost per tick: mean {:.1} µs, max {:.0} µs (real-time factor {:.1}); {} ticks, {} skipped, {} dropped by the loop",
+                    r.step_cost_us.0, r.step_cost_us.1, r.model_realtime_factor, r.inputs, r.skipped, r.loop_dropped
+                );
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -266,6 +298,16 @@ fn real_main() -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Compare(args) => {
+            if let Some(f) = &args.shadowed {
+                let input = kneerig::compare::Input::parse(f);
+                let r = kneerig::compare::run_shadowed(&input, &args.out).context("compare failed")?;
+                if args.json {
+                    println!("{}", serde_json::to_string(&r)?);
+                } else {
+                    print!("{}", r.markdown());
+                }
+                return Ok(ExitCode::SUCCESS);
+            }
             compare_command(&args.experiment, &args.model, &args.out, args.json)?;
             Ok(ExitCode::SUCCESS)
         }

@@ -114,6 +114,7 @@ fn missing_and_late_steps_are_detected_and_recorded() {
         estop: Arc::new(AtomicBool::new(false)),
         rt_report: Arc::new(OnceLock::new()),
         latency_log: None,
+        shadow: kneerig::shadow::ShadowFeed::disabled(),
     };
     let report = runner::run(Box::new(backend), setup, io);
     rec.finish().unwrap();

@@ -102,6 +102,7 @@ fn a_zero_newton_setpoint_holds_the_carriage() {
             estop: Arc::new(AtomicBool::new(false)),
             rt_report: Arc::new(OnceLock::new()),
             latency_log: None,
+            shadow: kneerig::shadow::ShadowFeed::disabled(),
         };
         let report = runner::run(Box::new(backend), setup, io);
         let (lo, hi) = *range_mm.lock().unwrap();

@@ -8,6 +8,7 @@
 pub mod compare;
 pub mod http;
 pub mod pages;
+pub mod shadow;
 
 use crate::backend::sim::SimBackend;
 use crate::config::{ClockMode, ControlMode, LoadedConfig};
@@ -113,6 +114,7 @@ pub fn bench_loop(args: &crate::cli::BenchLoopArgs) -> Result<LoopBench, DaemonE
         estop: Arc::new(AtomicBool::new(false)),
         rt_report: Arc::new(OnceLock::new()),
         latency_log: Some(Vec::with_capacity(ticks as usize)),
+        shadow: crate::shadow::ShadowFeed::disabled(),
     };
     let h = runner::spawn(Box::new(backend), setup, io, || {}).map_err(|source| DaemonError::Io {
         what: "starting the loop thread".into(),

@@ -50,6 +50,28 @@ enum Slot {
     Lowest,
 }
 
+/// Which side of a recording is read: what the rig measured, or what its
+/// shadow model predicted (`/shadow/*`, docs/shadow.md) beside the same
+/// `/control` and the measured quadriceps force the model was driven by.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Side {
+    /// The measured channels.
+    Measured,
+    /// The shadow model's channels.
+    Shadow,
+}
+
+fn slot_of(topic: &str, side: Side) -> Option<Slot> {
+    match side {
+        Side::Measured => slot(topic),
+        Side::Shadow => match topic {
+            "/quad/load" | "/control" => slot(topic),
+            t => slot(t.strip_prefix("/shadow")?)
+                .filter(|s| *s != Slot::Quad && *s != Slot::Control && *s != Slot::Truth),
+        },
+    }
+}
+
 fn slot(topic: &str) -> Option<Slot> {
     Some(match topic {
         "/quad/load" => Slot::Quad,
@@ -196,6 +218,16 @@ impl Latest {
 
 /// A recording read: the run, or what it lacks.
 pub fn read_mcap(path: &Path, condition: Option<&str>, progress: &indicatif::ProgressBar) -> Result<Run, CompareError> {
+    read_mcap_side(path, condition, progress, Side::Measured)
+}
+
+/// [`read_mcap`] of one `side` of a (shadowed) recording.
+pub fn read_mcap_side(
+    path: &Path,
+    condition: Option<&str>,
+    progress: &indicatif::ProgressBar,
+    side: Side,
+) -> Result<Run, CompareError> {
     let rec = |reason: String| CompareError::Recording {
         path: path.to_path_buf(),
         reason,
@@ -215,7 +247,7 @@ pub fn read_mcap(path: &Path, condition: Option<&str>, progress: &indicatif::Pro
         let Ok(r) = r else { break };
         match r {
             Record::Channel(c) => {
-                if let Some(s) = slot(&c.topic) {
+                if let Some(s) = slot_of(&c.topic, side) {
                     slots.insert(c.id, s);
                 }
             }
@@ -267,7 +299,10 @@ pub fn read_mcap(path: &Path, condition: Option<&str>, progress: &indicatif::Pro
         run_id: meta.get("run_id").cloned(),
         git_revision: meta.get("git_revision").cloned(),
         config_hash,
-        backend: meta.get("backend").cloned(),
+        backend: match side {
+            Side::Measured => meta.get("backend").cloned(),
+            Side::Shadow => Some("shadow".into()),
+        },
         profile: name.clone(),
     };
     let Some(profile) = profile else {

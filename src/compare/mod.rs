@@ -78,6 +78,17 @@ pub fn run(experiment: &[Input], model: &[Input], out: &Path, progress: bool) ->
     compare_runs(&e, &m, out)
 }
 
+/// `kneerig compare --shadowed FILE`: one shadowed recording read as both
+/// sides, the experiment its measured channels and the model its
+/// `/shadow/*` predictions; then as [`run`].
+pub fn run_shadowed(file: &Input, out: &Path) -> Result<CompareReport, CompareError> {
+    let bar = indicatif::ProgressBar::hidden();
+    let c = file.condition.as_deref();
+    let e = load::read_mcap_side(&file.path, c, &bar, load::Side::Measured)?;
+    let m = load::read_mcap_side(&file.path, c, &bar, load::Side::Shadow)?;
+    compare_runs(&[e], &[m], out)
+}
+
 /// `kneerig export --tidy`: a recording's phase-locked samples in the
 /// tidy CSV format this module reads (docs/tidy-csv.md); `condition`
 /// names the condition when the profile does not. Returns the rows

@@ -288,6 +288,8 @@ pub struct Config {
     pub tune: tune::TuneSettings,
     /// `[safety]`: the supervisor's limits, deadlines and reactions.
     pub safety: crate::safety::SafetySection,
+    /// `[shadow]`: the knee model beside the rig (off by default).
+    pub shadow: crate::shadow::ShadowSection,
 }
 
 impl Config {
@@ -396,6 +398,9 @@ impl LoadedConfig {
         }
         if let Err((key, value, reason)) = ctl.pid.validate() {
             return Err(self.invalid(&format!("control.pid.{key}"), value, reason));
+        }
+        if let Err((key, value, reason)) = c.shadow.validate() {
+            return Err(self.invalid(&format!("shadow.{key}"), value, reason));
         }
         if let Err((key, value, reason)) = c.kinematics.validate() {
             return Err(self.invalid(&format!("kinematics.{key}"), value, reason));

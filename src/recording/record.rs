@@ -88,6 +88,11 @@ pub enum EventKind {
     QuadTareRefused,
     /// A fault reset was refused (`value` = the persisting cause's code).
     ResetRefused,
+    /// The shadow model and the rig parted ways on a channel (`value` =
+    /// the channel's index in `shadow::divergence::CHANNELS`).
+    ShadowDivergence,
+    /// The shadow model fell behind and skipped ticks (`value` = how many).
+    ShadowBehind,
 }
 
 impl EventKind {
@@ -104,6 +109,8 @@ impl EventKind {
                 | EventKind::EStop
                 | EventKind::QuadTareRefused
                 | EventKind::ResetRefused
+                | EventKind::ShadowDivergence
+                | EventKind::ShadowBehind
         )
     }
 }
@@ -195,6 +202,54 @@ pub enum Record {
     Truth(Truth),
     /// A supervisor state transition.
     Supervisor(SupervisorRecord),
+    /// A prediction of the shadow knee model (`/shadow/*`).
+    Shadow(ShadowRecord),
+}
+
+/// `kneerig.JointKinematics` of the shadow model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ShadowKinematics {
+    /// Rig time (µs).
+    pub t_us: u64,
+    /// Evaluation number of the shadow.
+    pub frame: u32,
+    /// `tibia` or `patella`.
+    pub body: &'static str,
+    /// `femur`.
+    pub relative_to: &'static str,
+    /// Grood–Suntay coordinates.
+    pub coords: firmware_protocol::JointCoords,
+}
+
+/// `kneerig.LowestPoints` of the shadow model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ShadowLowest {
+    /// Rig time (µs).
+    pub t_us: u64,
+    /// Evaluation number of the shadow.
+    pub frame: u32,
+    /// Medial condyle's lowest point, tibial frame (mm).
+    pub medial_mm: [f64; 3],
+    /// Lateral condyle's lowest point, tibial frame (mm).
+    pub lateral_mm: [f64; 3],
+    /// Axial rotation from the two points (degrees, + tibia external).
+    pub axial_rotation_deg: f64,
+}
+
+/// What the shadow model predicts, each in the schema of the measured
+/// channel it shadows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ShadowRecord {
+    /// `/shadow/pf/load`.
+    Pf(firmware_protocol::PfLoadSample),
+    /// `/shadow/vivo/state`: the tibial load cell and stage kinematics.
+    Vivo(firmware_protocol::VivoState),
+    /// `/shadow/kinematics/tibiofemoral`.
+    TfKinematics(ShadowKinematics),
+    /// `/shadow/kinematics/patellofemoral`.
+    PfKinematics(ShadowKinematics),
+    /// `/shadow/kinematics/lowest_points`.
+    Lowest(ShadowLowest),
 }
 
 /// Names of the supervisor's states, in schema order.
@@ -230,6 +285,12 @@ pub const CHANNELS: &[(&str, &str)] = &[
     ("/kinematics/lowest_points", "kneerig.LowestPoints"),
     // Supervisor state transitions, with their causes.
     ("/supervisor", "kneerig.SupervisorTransition"),
+    // The shadow knee model's predictions (`[shadow]`, docs/shadow.md).
+    ("/shadow/pf/load", "kneerig.PfLoadSample"),
+    ("/shadow/vivo/state", "kneerig.VivoState"),
+    ("/shadow/kinematics/tibiofemoral", "kneerig.JointKinematics"),
+    ("/shadow/kinematics/patellofemoral", "kneerig.JointKinematics"),
+    ("/shadow/kinematics/lowest_points", "kneerig.LowestPoints"),
 ];
 
 /// Index of `/tf` in [`CHANNELS`].
@@ -244,6 +305,9 @@ pub const CH_PF_KIN: usize = 16;
 pub const CH_LOWEST: usize = 17;
 /// Index of `/supervisor`.
 pub const CH_SUPERVISOR: usize = 18;
+/// Index of `/shadow/pf/load`; the shadow's other channels follow in
+/// [`ShadowRecord`]'s order.
+pub const CH_SHADOW: usize = 19;
 
 impl Record {
     /// Index into [`CHANNELS`] and the record's rig time (µs).
@@ -263,6 +327,13 @@ impl Record {
             Record::Timing(t) => (11, t.t_us),
             Record::Truth(t) => (12, t.t_us),
             Record::Supervisor(s) => (CH_SUPERVISOR, s.t_us),
+            Record::Shadow(s) => match s {
+                ShadowRecord::Pf(p) => (CH_SHADOW, p.t_us),
+                ShadowRecord::Vivo(v) => (CH_SHADOW + 1, v.t_us),
+                ShadowRecord::TfKinematics(k) => (CH_SHADOW + 2, k.t_us),
+                ShadowRecord::PfKinematics(k) => (CH_SHADOW + 3, k.t_us),
+                ShadowRecord::Lowest(l) => (CH_SHADOW + 4, l.t_us),
+            },
         }
     }
 
@@ -284,6 +355,12 @@ impl Record {
             Record::Timing(t) => serde_json::to_writer(buf, t),
             Record::Truth(t) => serde_json::to_writer(buf, t),
             Record::Supervisor(s) => serde_json::to_writer(buf, s),
+            Record::Shadow(s) => match s {
+                ShadowRecord::Pf(p) => serde_json::to_writer(buf, p),
+                ShadowRecord::Vivo(v) => serde_json::to_writer(buf, v),
+                ShadowRecord::TfKinematics(k) | ShadowRecord::PfKinematics(k) => serde_json::to_writer(buf, k),
+                ShadowRecord::Lowest(l) => serde_json::to_writer(buf, l),
+            },
         }
     }
 }

@@ -209,6 +209,18 @@ const FLUSH_EVERY: Duration = Duration::from_secs(1);
 
 /// Create the file at `path` and start recording into it.
 pub fn start(path: &Path, meta: RunMetadata, opts: RecorderOptions) -> Result<(RecordSink, Recorder), RecorderError> {
+    start_with_side(path, meta, opts, 0).map(|(sink, rec, _)| (sink, rec))
+}
+
+/// [`start`], with a second queue of `side_capacity` records (0: none) that
+/// the recorder thread drains too, for a producer beside the loop (the
+/// shadow model's thread). The file is finished once both ends are gone.
+pub fn start_with_side(
+    path: &Path,
+    meta: RunMetadata,
+    opts: RecorderOptions,
+    side_capacity: usize,
+) -> Result<(RecordSink, Recorder, Option<RecordSink>), RecorderError> {
     let RecorderOptions {
         capacity,
         zstd_level,
@@ -264,6 +276,12 @@ pub fn start(path: &Path, meta: RunMetadata, opts: RecorderOptions) -> Result<(R
     }
 
     let (producer, mut consumer) = rtrb::RingBuffer::<Record>::new(capacity);
+    let (side_sink, mut side) = if side_capacity > 0 {
+        let (p, c) = rtrb::RingBuffer::<Record>::new(side_capacity);
+        (Some(RecordSink::to_queue(p, blocking)), Some(c))
+    } else {
+        (None, None)
+    };
     let counters = Arc::new(RecorderCounters::default());
     let c = counters.clone();
     let p = path.to_path_buf();
@@ -285,7 +303,7 @@ pub fn start(path: &Path, meta: RunMetadata, opts: RecorderOptions) -> Result<(R
             let mut last_flush = Instant::now();
             loop {
                 let mut drained = 0u64;
-                while let Ok(r) = consumer.pop() {
+                while let Ok(r) = consumer.pop().or_else(|e| side.as_mut().map_or(Err(e), |s| s.pop())) {
                     drained += 1;
                     let (ch, t_us) = r.channel();
                     if let Record::Event(e) = &r {
@@ -315,7 +333,8 @@ pub fn start(path: &Path, meta: RunMetadata, opts: RecorderOptions) -> Result<(R
                     last_flush = Instant::now();
                 }
                 if drained == 0 {
-                    if consumer.is_abandoned() && consumer.is_empty() {
+                    let side_done = side.as_ref().is_none_or(|s| s.is_abandoned() && s.is_empty());
+                    if consumer.is_abandoned() && consumer.is_empty() && side_done {
                         break;
                     }
                     std::thread::sleep(Duration::from_micros(500));
@@ -359,6 +378,7 @@ pub fn start(path: &Path, meta: RunMetadata, opts: RecorderOptions) -> Result<(R
             thread,
             counters,
         },
+        side_sink,
     ))
 }
 

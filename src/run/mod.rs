@@ -99,6 +99,9 @@ pub struct RunOverrides {
     /// `sim.full_knee` (`KneeGeometry::for_params`) and shared between runs
     /// (`kneerig sweep`); `None` builds it per run.
     pub knee_geometry: Option<std::sync::Arc<sim_backend::knee::full::KneeGeometry>>,
+    /// `--shadow`: run the shadow model this run, whatever `shadow.enabled`
+    /// says.
+    pub shadow: bool,
 }
 
 /// One fault of a run, as the summary lists it: an injected fault matched
@@ -272,6 +275,9 @@ pub struct RunSummary {
     /// Scripted resets and tares (lockstep `--reset-at`, `--tare-at`).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub resets: Vec<ScriptSummary>,
+    /// How the shadow model went, on a shadowed run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shadow: Option<crate::shadow::ShadowReport>,
 }
 
 /// A backend per the config, with `inject` added to the simulated rig's
@@ -423,6 +429,8 @@ pub struct PreparedRun {
     /// `<profile name>-<UTC start>`, also the recording's file stem (a
     /// `-2`, `-3`, … suffix if that file exists).
     pub run_id: String,
+    /// The shadow model, built, on a shadowed run.
+    pub shadow: Option<crate::shadow::Shadow>,
 }
 
 /// The loaded profiles a config offers, by name: `control.profile` first,
@@ -512,7 +520,26 @@ pub fn prepare(
         blocking: clock == ClockMode::Lockstep,
         condyles: c.condyles(),
     };
-    let (mut sink, recorder) = recorder::start(&path, meta, opts)?;
+    let shadowed = c.shadow.enabled || overrides.shadow;
+    if shadowed {
+        meta.fields.insert("shadow".into(), "on".into());
+    }
+    let side = if shadowed { c.shadow.record_capacity } else { 0 };
+    let (mut sink, recorder, side_sink) = recorder::start_with_side(&path, meta, opts, side)?;
+    let shadow = if shadowed {
+        let s = crate::shadow::build(
+            &c.shadow,
+            &c.sim.full_knee,
+            profile.profile.vivo,
+            c.condyles(),
+            clock == ClockMode::Lockstep,
+            side_sink,
+        )
+        .map_err(|e| DaemonError::Unsupported(format!("{}: {e}", cfg.path.display())))?;
+        Some(s)
+    } else {
+        None
+    };
     // The bring-up, step by step, as events before the loop's first.
     let bringup = backend.bringup().to_vec();
     for (k, s) in bringup.iter().enumerate() {
@@ -559,6 +586,7 @@ pub fn prepare(
         gains_source: gains.source(),
         rt: Arc::new(OnceLock::new()),
         bringup,
+        shadow: shadow.as_ref().map(|s| s.monitor.clone()),
     });
     Ok(PreparedRun {
         backend,
@@ -567,6 +595,7 @@ pub fn prepare(
         recorder,
         info,
         run_id,
+        shadow,
     })
 }
 
@@ -609,6 +638,7 @@ pub fn summarize(
         supervisor_state: report.supervisor_state.name(),
         faults: fault_summaries(report),
         resets: script_summaries(report),
+        shadow: None,
     })
 }
 
@@ -675,15 +705,32 @@ pub fn run_to_end_with(
     progress: &mut dyn FnMut(&LoopStatus),
 ) -> Result<RunSummary, DaemonError> {
     let first = p.setup.sequencer.state();
-    let (io, mut status_out, _cmd_tx) = LoopIo::new(p.sink, stop, p.info.rt.clone(), first, 4);
+    let (mut io, mut status_out, _cmd_tx) = LoopIo::new(p.sink, stop.clone(), p.info.rt.clone(), first, 4);
+    let shadow = match p.shadow {
+        Some(s) => {
+            io.shadow = s.feed;
+            let flags = crate::shadow::ReactionFlags {
+                stop: Box::new(move || stop.store(true, std::sync::atomic::Ordering::SeqCst)),
+                estop: io.estop.clone(),
+            };
+            Some(crate::shadow::thread::start(s.pending, flags).map_err(io_err("starting the shadow thread"))?)
+        }
+        None => None,
+    };
     let h = runner::spawn(p.backend, p.setup, io, || {}).map_err(io_err("starting the loop thread"))?;
     while !h.is_finished() {
         std::thread::sleep(PROGRESS_POLL);
         progress(status_out.read());
     }
     let joined = h.join();
+    // The shadow ends once the loop's end of its queue is gone.
+    let shadow = shadow.map(|h| h.join());
     // The recording is finished whatever happened to the loop.
     let rec = p.recorder.finish();
     let report = joined.map_err(|_| DaemonError::Unsupported("the control loop thread panicked".into()))?;
-    summarize(&report, rec, &p.info)
+    let mut summary = summarize(&report, rec, &p.info)?;
+    if let Some(s) = shadow {
+        summary.shadow = Some(s.map_err(|_| DaemonError::Unsupported("the shadow thread panicked".into()))?);
+    }
+    Ok(summary)
 }

@@ -148,6 +148,9 @@ pub struct LoopIo {
     /// Every tick's timing, for benchmarks; preallocated, filled up to its
     /// capacity.
     pub latency_log: Option<Vec<TickTrace>>,
+    /// What the rig measured, to the shadow model (disabled unless
+    /// `[shadow]` is on).
+    pub shadow: crate::shadow::ShadowFeed,
 }
 
 impl LoopIo {
@@ -179,6 +182,7 @@ impl LoopIo {
             estop: Arc::new(AtomicBool::new(false)),
             rt_report,
             latency_log: None,
+            shadow: crate::shadow::ShadowFeed::disabled(),
         };
         (io, status_out, cmd_tx)
     }
@@ -313,6 +317,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
     let mut t_us: u64;
     let (mut win_max, mut win_sum, mut win_n, mut win_busy, mut max_busy) = (0u64, 0u64, 0u64, 0u64, 0u64);
     let sink = &mut io.sink;
+    let shadow = &mut io.shadow;
     let event = |sink: &mut RecordSink, t_us, kind, state, value| {
         sink.push(Record::Event(EventRecord {
             t_us,
@@ -347,6 +352,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
         // 1. What the devices said.
         let state_now = seq.state();
         let result = backend.sync(t_us, &mut |ev| {
+            shadow.observe(&ev);
             match ev {
                 RigEvent::Quad(s) => {
                     sup.on_quad(t_us, &s);
@@ -577,6 +583,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
             saturated: terms.saturated,
             enabled,
         }));
+        shadow.push(t_us, state, sp.phase);
         if tick.index.is_multiple_of(10)
             && let Some(truth) = backend.truth()
         {

@@ -101,6 +101,8 @@ pub struct StaticStatus {
     pub rt: Arc<OnceLock<RtReport>>,
     /// The hardware bring-up, step by step (empty for the simulated rig).
     pub bringup: Vec<crate::backend::bringup::BringUpStep>,
+    /// The shadow model's monitor, on a shadowed run.
+    pub shadow: Option<Arc<crate::shadow::ShadowMonitor>>,
 }
 
 /// The supervisor's part of the status.
@@ -194,5 +196,6 @@ pub fn status_json(s: &LoopStatus, info: &StaticStatus, recorder_written: u64, r
             "written": recorder_written,
             "errors": recorder_errors,
         },
+        "shadow": info.shadow.as_ref().map(|m| m.json()),
     })
 }

@@ -217,6 +217,22 @@ impl RunManager {
         // An e-stop that lands while this run is being prepared is seen by
         // its first tick.
         io.estop = self.estop.clone();
+        if let Some(s) = p.shadow.take() {
+            io.shadow = s.feed;
+            let tx = cmd_tx.clone();
+            let flags = crate::shadow::ReactionFlags {
+                stop: Box::new(move || {
+                    let _ = tx.try_send(LoopCommand::Stop);
+                }),
+                estop: self.estop.clone(),
+            };
+            // Detached: it ends once the loop's end of its queue is gone,
+            // and the recorder waits for it.
+            crate::shadow::thread::start(s.pending, flags).map_err(|source| DaemonError::Io {
+                what: "starting the shadow thread".into(),
+                source,
+            })?;
+        }
         let ended = Arc::new(AtomicBool::new(false));
         let e = ended.clone();
         let handle =

@@ -314,6 +314,32 @@ function renderStatus(s) {
   text("rec-errors", r.errors ?? "—");
   renderLinks(s.link);
   renderSupervisor(s);
+  renderShadow(s.shadow);
+}
+
+// The shadow model's channels beside the rig's (GET /api/v1/status "shadow").
+function renderShadow(sh) {
+  const body = $("shadow-channels");
+  body.textContent = "";
+  if (!sh) {
+    text("shadow-state", "no shadow on this run (kneerig run --shadow, docs/shadow.md)");
+    return;
+  }
+  text("shadow-state", "model " + sh.state + " at " + fmt(sh.rig_time_s, 1) + " s; " + sh.warnings + " warning(s)" +
+    (sh.diverging.length ? ", diverging now: " + sh.diverging.join(", ") : "") +
+    "; skipped " + sh.skipped + ", dropped " + sh.loop_dropped + "; reaction " + sh.reaction);
+  for (const [name, c] of Object.entries(sh.channels)) {
+    const tr = document.createElement("tr");
+    if (c.warning) tr.className = "bad";
+    cell(tr, name);
+    cell(tr, fmt(c.measured, 2));
+    cell(tr, fmt(c.predicted, 2));
+    cell(tr, fmt(c.diff, 2));
+    cell(tr, fmt(c.rmse, 2));
+    cell(tr, fmt(c.bound_rmse, 1) + " / " + fmt(c.bound_abs, 1));
+    cell(tr, c.warning ? "DIVERGING" : c.warnings ? "ok (" + c.warnings + " before)" : "ok");
+    body.appendChild(tr);
+  }
 }
 
 function renderLinks(link) {
