@@ -34,10 +34,9 @@ fn root() -> PathBuf {
 }
 
 /// configs/emulated-rig.toml in `dir` on the lockstep clock with the full
-/// knee on the emulator (its patellar tendon `emu_tendon_mm`, its faults
-/// `faults` as `[[sim.faults]]` TOML) and the shadow on with a neutral
-/// patella (60 mm).
-fn config(dir: &Path, emu_tendon_mm: f64, faults: &str) -> LoadedConfig {
+/// knee on the emulator (its patellar tendon `emu_tendon_mm`) and the
+/// shadow on with a neutral patella (60 mm).
+fn config(dir: &Path, emu_tendon_mm: f64) -> LoadedConfig {
     let profile = dir.join("profile.toml");
     std::fs::write(&profile, PROFILE).unwrap();
     let text = std::fs::read_to_string(root().join("configs/emulated-rig.toml")).unwrap();
@@ -56,7 +55,7 @@ fn config(dir: &Path, emu_tendon_mm: f64, faults: &str) -> LoadedConfig {
         .replace("drive_timeout_ms = 1000", "drive_timeout_ms = 20000")
         .replace("lockstep_timeout_ms = 10000", "lockstep_timeout_ms = 60000");
     let text = format!(
-        "{text}\n[sim]\nknee_model = \"full\"\n\n[sim.full_knee]\npatellar_tendon_mm = {emu_tendon_mm}\n\n{faults}\n\
+        "{text}\n[sim]\nknee_model = \"full\"\n\n[sim.full_knee]\npatellar_tendon_mm = {emu_tendon_mm}\n\n\
          [shadow]\nenabled = true\n\n[shadow.knee]\npatellar_tendon_mm = 60.0\n"
     );
     let path = dir.join("rig.toml");
@@ -64,15 +63,21 @@ fn config(dir: &Path, emu_tendon_mm: f64, faults: &str) -> LoadedConfig {
     LoadedConfig::load(&path).unwrap()
 }
 
-/// The emulator serving one session on a thread, the config's gateway set
-/// to the port it bound; then the daemon's lockstep run of the config.
-fn run(mut cfg: LoadedConfig) -> RunSummary {
+/// The emulator serving one session on a thread (its simulated rig with
+/// `faults` injected), the config's gateway set to the port it bound; then
+/// the daemon's lockstep run of the config.
+fn run(mut cfg: LoadedConfig, faults: &[&str]) -> RunSummary {
     let profile = kneerig::profile::LoadedProfile::load(&cfg.profile_path()).unwrap();
     let mut hw = cfg.config.hardware.clone();
     emulator_inproc::generous(&mut hw);
+    let mut sim = cfg.config.sim.clone();
+    sim.faults = faults
+        .iter()
+        .map(|f| sim_backend::FaultSpec::parse(f).unwrap())
+        .collect();
     let setup = EmulatorSetup {
         hardware: hw.clone(),
-        sim: cfg.config.sim.clone(),
+        sim,
         program: profile.profile.vivo,
         seed: 3,
         period_us: cfg.config.loop_.period_us,
@@ -88,14 +93,15 @@ fn run(mut cfg: LoadedConfig) -> RunSummary {
     let summary = kneerig::run::run_lockstep(&cfg, &RunOverrides::default()).unwrap();
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     h.join().unwrap();
+    eprintln!("shadow: {:?}", summary.shadow);
     summary
 }
 
 #[test]
 fn same_knee_stays_within_bounds_through_a_dkb_and_compares_from_one_file() {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path(), 60.0, "");
-    let s = run(cfg);
+    let cfg = config(dir.path(), 60.0);
+    let s = run(cfg, &[]);
     assert_eq!(s.state, "done", "{s:?}");
     let sh = s.shadow.as_ref().expect("a shadow report");
     // The whole phase-locked cycle was compared, at 100 Hz.
@@ -128,8 +134,8 @@ fn same_knee_stays_within_bounds_through_a_dkb_and_compares_from_one_file() {
 fn a_different_knee_warns_within_the_first_cycle_naming_a_patellofemoral_channel() {
     let dir = tempfile::tempdir().unwrap();
     // The emulator's knee: patella alta (80 mm); the shadow's: neutral.
-    let cfg = config(dir.path(), 80.0, "");
-    let s = run(cfg);
+    let cfg = config(dir.path(), 80.0);
+    let s = run(cfg, &[]);
     let sh = s.shadow.as_ref().expect("a shadow report");
     let first = sh
         .warnings
@@ -150,9 +156,8 @@ fn a_drifting_pf_cell_warns_within_a_cycle_naming_its_axis() {
     let dir = tempfile::tempdir().unwrap();
     // The P-F cell's A-P axis drifts by 100 N/s from 8 s of rig time.
     let at_s = 8.0;
-    let faults = format!("[[sim.faults]]\nkind = \"pf_drift\"\nat_s = {at_s}\nmagnitude = 100.0\n");
-    let cfg = config(dir.path(), 60.0, &faults);
-    let s = run(cfg);
+    let cfg = config(dir.path(), 60.0);
+    let s = run(cfg, &["pf_drift@8*100"]);
     let sh = s.shadow.as_ref().expect("a shadow report");
     let first = sh
         .warnings
