@@ -247,9 +247,9 @@ fn run(mut p: PendingShadow, flags: ReactionFlags) -> ShadowReport {
                         upd(5 + a, mt[a], pt[a]);
                         upd(11 + a, mp[a], pp[a]);
                     }
-                    for c in 0..2 {
-                        for a in 0..3 {
-                            upd(17 + 3 * c + a, lo[c][a], pred.lowest_mm[c][a]);
+                    for (c, (m3, p3)) in lo.iter().zip(&pred.lowest_mm).enumerate() {
+                        for (a, (m, pr)) in m3.iter().zip(p3).enumerate() {
+                            upd(17 + 3 * c + a, *m, *pr);
                         }
                     }
                 }
