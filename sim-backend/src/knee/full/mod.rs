@@ -16,6 +16,8 @@ pub mod model;
 pub mod params;
 pub mod protocols;
 pub mod straps;
+pub mod wrap_onset;
+pub mod wrap_path;
 
 pub use geometry::{GeometryError, KneeGeometry, StlSet, place_stl_set};
 pub use model::{FullKnee, FullKneeDetails};

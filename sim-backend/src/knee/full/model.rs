@@ -10,6 +10,7 @@ use super::geometry::{GeometryError, KneeGeometry};
 use super::grood_suntay as gs;
 use super::params::FullKneeParams;
 use super::straps::QuadPath;
+use super::wrap_path::GrooveObstacle;
 use crate::knee::{DofTarget, KneeModel, KneeOutputs, VivoTargets};
 use nalgebra::{Isometry3, Rotation3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3};
 use std::sync::Arc;
@@ -127,6 +128,10 @@ pub struct FullKnee {
     pub(super) law_pf: Foundation,
     pub(super) fric: Friction,
     pub(super) quad_ref: Vector3<f64>,
+    /// The quadriceps wrap obstacle: the geometry's cylinder, grown by the
+    /// band's lift on the groove flanks (`wrap_band_flanks`), and the
+    /// straight groove above it (`wrap_proximal_surface`).
+    pub(super) wrap: GrooveObstacle,
     pub(super) quad_local: Vector3<f64>,
     pub(super) pt_local: Vector3<f64>,
     pub(super) tuberosity: Vector3<f64>,
@@ -207,12 +212,20 @@ impl FullKnee {
         let k_found = p.foundation_modulus();
         let f = &p.implant.femur;
         let base = Vector3::new(f.groove_ml, f.groove_ap + p.quad_attach_height_mm, 0.0);
-        let dir = Vector3::new(
-            p.q_angle_deg.to_radians().tan(),
-            p.quad_sagittal_deg.to_radians().tan(),
-            1.0,
-        )
-        .normalize();
+        let dir = p.quad_line_dir();
+        let mut cylinder = geo.wrap;
+        if p.wrap_band_flanks {
+            cylinder.r += super::wrap_onset::band_lift_mm(f, 0.5 * p.strap_width_mm);
+        }
+        let wrap = GrooveObstacle {
+            cylinder,
+            // without the straight part: a top edge at the arc's centre
+            top_z: if p.wrap_proximal_surface {
+                f.groove_top + f.anterior_extension
+            } else {
+                f64::NEG_INFINITY
+            },
+        };
         let insert_low = geo
             .insert
             .points
@@ -234,6 +247,7 @@ impl FullKnee {
                 eps: p.friction_slip_mm_s,
             },
             quad_ref: base + dir * p.quad_reference_mm,
+            wrap,
             quad_local: Vector3::new(
                 0.0,
                 p.quad_attach_height_mm - p.patella_composite_mm,

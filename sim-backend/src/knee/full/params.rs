@@ -116,6 +116,18 @@ pub struct FullKneeParams {
     pub strap_torsion_nm_rad: f64,
     /// Extra radius of the quadriceps wrap cylinder over the groove's arc.
     pub wrap_offset_mm: f64,
+    /// The quadriceps strap wraps as a flat band of `strap_width_mm` on the
+    /// groove's flanks, which it touches before the floor: the wrap
+    /// cylinder grows by the flanks' height at half the strap width
+    /// (`wrap_onset::band_lift_mm`, 0.24 mm for the parametric groove;
+    /// issue 21). `false`: a line on the groove's floor.
+    pub wrap_band_flanks: bool,
+    /// The quadriceps strap wraps the straight groove and the anterior
+    /// cortex above the arc as well (up to `groove_top + anterior_extension`
+    /// of the implant; `wrap_path`, issue 21). `false`: the arc's cylinder
+    /// alone, through which a strap running up and back toward the actuator
+    /// could pass into the femur proximal to the arc.
+    pub wrap_proximal_surface: bool,
 
     /// Mass of the patella fixture with its button (kg).
     pub patella_mass_kg: f64,
@@ -188,6 +200,8 @@ impl Default for FullKneeParams {
             hinge_bending_nm_rad: 20.0,
             strap_torsion_nm_rad: 1.0,
             wrap_offset_mm: 1.5,
+            wrap_band_flanks: true,
+            wrap_proximal_surface: true,
             patella_mass_kg: 0.15,
             tibia_mass_kg: 2.0,
             femur_mass_kg: 2.0,
@@ -298,6 +312,18 @@ impl FullKneeParams {
     pub fn foundation_modulus(&self) -> f64 {
         let nu = self.poly_poisson;
         (1.0 - nu) * self.poly_modulus_mpa / ((1.0 + nu) * (1.0 - 2.0 * nu))
+    }
+
+    /// Unit direction of the quadriceps line of action from its base point
+    /// toward the reference point (femur frame): the quadriceps sagittal
+    /// angle anterior, the Q-angle lateral.
+    pub fn quad_line_dir(&self) -> nalgebra::Vector3<f64> {
+        nalgebra::Vector3::new(
+            self.q_angle_deg.to_radians().tan(),
+            self.quad_sagittal_deg.to_radians().tan(),
+            1.0,
+        )
+        .normalize()
     }
 
     /// Axial stiffness of a strap of length `len_mm` (N/mm).

@@ -1,0 +1,186 @@
+//! The wrap-onset study of issue 21 on the knee alone: the flexing half of
+//! a DKB to 120° (500 N, 200 N, I-E locked, 0.015 Hz, 1 ms tick) for each
+//! patella height, with the strap clearances of
+//! `sim_backend::knee::full::wrap_onset` at every degree: where each
+//! mechanism would make the strap touch the femur, the model's wrap force
+//! against flexion with and without the band on the flanks, and how the
+//! onset moves with the fixture's dimensions.
+//!
+//! `cargo run --release -p sim-backend --example wrap_onset [-- csv DIR]`
+
+use sim_backend::knee::full::wrap_onset::{MECHANISMS, WrapOnset};
+use sim_backend::knee::full::{FullKnee, FullKneeParams, PatellaHeight};
+use sim_backend::knee::{KneeModel, VivoTargets};
+
+/// One degree of the flexing branch.
+struct Row {
+    flex: f64,
+    wrap_n: f64,
+    pf_n: f64,
+    clear: [f64; 5],
+    clear_woven: f64,
+    hinge: [f64; 2],
+}
+
+fn run(p: FullKneeParams) -> Vec<Row> {
+    let mut k = FullKnee::new(p).expect("model");
+    let solid = WrapOnset::solid_bending_n_mm2(&k);
+    let w = WrapOnset::of(&k, solid);
+    // a woven strap: its fibres slide, ≈ 1 % of the solid section's EI
+    let woven = WrapOnset::of(&k, 0.01 * solid);
+    let dt = 0.001;
+    let half = 0.5 / 0.015;
+    let steps = (half / dt) as usize;
+    let mut rows = Vec::new();
+    let mut next = 0.0;
+    let mut path0 = None;
+    for i in 0..=steps {
+        let t = i as f64 * dt;
+        let flex = 60.0 * (1.0 - (std::f64::consts::TAU * 0.015 * t).cos());
+        let o = k.step(&VivoTargets::study(flex, 200.0, true), 500.0, dt);
+        let p0 = *path0.get_or_insert(o.quad_path_mm);
+        if flex + 1e-9 < next {
+            continue;
+        }
+        let pose = o.poses[2];
+        let c = w.clearance(&pose, 500.0, o.quad_path_mm - p0);
+        let h = w.hinge(&pose);
+        rows.push(Row {
+            flex: next,
+            wrap_n: o.wrap_force_n,
+            pf_n: o.pf_force_n.iter().map(|v| v * v).sum::<f64>().sqrt(),
+            clear: c.values(),
+            clear_woven: woven.clearance(&pose, 500.0, o.quad_path_mm - p0).bending_mm,
+            hinge: [h.y, h.z],
+        });
+        next += 1.0;
+    }
+    rows
+}
+
+fn onset(rows: &[Row], f: impl Fn(&Row) -> f64) -> String {
+    rows.iter()
+        .find(|r| f(r) < 0.0)
+        .map(|r| format!("{:.0}°", r.flex))
+        .unwrap_or_else(|| "none".into())
+}
+
+fn at(rows: &[Row], deg: f64) -> &Row {
+    rows.iter()
+        .min_by(|a, b| (a.flex - deg).abs().total_cmp(&(b.flex - deg).abs()))
+        .expect("rows")
+}
+
+fn main() {
+    let csv_dir = std::env::args().skip_while(|a| a != "csv").nth(1);
+    let heights = [
+        ("baja", PatellaHeight::Baja),
+        ("neutral", PatellaHeight::Neutral),
+        ("alta", PatellaHeight::Alta),
+    ];
+    println!("# wrap onset per mechanism (flexing, 500 N), and the clearance at 60° (mm)");
+    for (name, h) in heights {
+        let rows = run(FullKneeParams::with_height(h));
+        let r60 = at(&rows, 60.0);
+        let mut line = format!("{name:8}");
+        for (k, m) in MECHANISMS.iter().enumerate() {
+            line += &format!("  {m} {} ({:+.1})", onset(&rows, |r| r.clear[k]), r60.clear[k]);
+        }
+        line += &format!(
+            "  bending-woven {} ({:+.1})  hinge at 60° y {:.1} z {:.1}",
+            onset(&rows, |r| r.clear_woven),
+            r60.clear_woven,
+            r60.hinge[0],
+            r60.hinge[1]
+        );
+        println!("{line}");
+    }
+    println!(
+        "\n# wrap force (N) and |P-F| (N) against flexion: adopted (band on the flanks, proximal surface) / before (line over the arc)"
+    );
+    let mut tables = Vec::new();
+    for (name, h) in heights {
+        let after = run(FullKneeParams::with_height(h));
+        let before = run(FullKneeParams {
+            wrap_band_flanks: false,
+            wrap_proximal_surface: false,
+            ..FullKneeParams::with_height(h)
+        });
+        let a80 = at(&after, 80.0);
+        let b80 = at(&before, 80.0);
+        println!(
+            "{name:8} P-F/quad at 80°: {:.1} % after, {:.1} % before; onset {} after, {} before",
+            a80.pf_n / 5.0,
+            b80.pf_n / 5.0,
+            onset(&after, |r| -r.wrap_n),
+            onset(&before, |r| -r.wrap_n)
+        );
+        for d in (60..=120).step_by(10) {
+            let (a, b) = (at(&after, d as f64), at(&before, d as f64));
+            println!(
+                "  {d:3}°  wrap {:6.1} / {:6.1} N   |P-F| {:6.1} / {:6.1} N",
+                a.wrap_n, b.wrap_n, a.pf_n, b.pf_n
+            );
+        }
+        tables.push((name, after, before));
+    }
+    println!("\n# neutral onset (wrap force > 0) against the fixture's dimensions, one at a time");
+    let base = FullKneeParams::default();
+    type Set = fn(&mut FullKneeParams, f64);
+    let knobs: [(&str, Set, [f64; 4]); 5] = [
+        (
+            "quad_attach_height_mm",
+            |p, v| p.quad_attach_height_mm = v,
+            [14.5, 10.5, 6.5, 2.5],
+        ),
+        (
+            "quad_attach_si_mm",
+            |p, v| p.quad_attach_si_mm = v,
+            [20.0, 15.0, 10.0, 5.0],
+        ),
+        (
+            "quad_sagittal_deg",
+            |p, v| p.quad_sagittal_deg = v,
+            [-5.0, -7.5, -10.0, -15.0],
+        ),
+        (
+            "patella_composite_mm",
+            |p, v| p.patella_composite_mm = v,
+            [22.0, 19.0, 16.0, 25.0],
+        ),
+        (
+            "quad_reference_mm",
+            |p, v| p.quad_reference_mm = v,
+            [300.0, 200.0, 150.0, 500.0],
+        ),
+    ];
+    for (key, set, values) in knobs {
+        let mut line = format!("{key:22}");
+        for v in values {
+            let mut p = base.clone();
+            set(&mut p, v);
+            let rows = run(p);
+            line += &format!(
+                "  {v}: onset {} (60°: {:+.1} mm, |P-F|80 {:.0} N)",
+                onset(&rows, |r| -r.wrap_n),
+                at(&rows, 60.0).clear[1],
+                at(&rows, 80.0).pf_n
+            );
+        }
+        println!("{line}");
+    }
+    if let Some(dir) = csv_dir {
+        std::fs::create_dir_all(&dir).expect("csv dir");
+        let mut text = String::from("patella,model,flexion_deg,wrap_force_n,pf_resultant_n\n");
+        for (name, after, before) in &tables {
+            for (model, rows) in [("after", after), ("before", before)] {
+                for r in rows.iter() {
+                    text += &format!("{name},{model},{},{:.3},{:.3}\n", r.flex, r.wrap_n, r.pf_n);
+                }
+            }
+        }
+        let path = std::path::Path::new(&dir).join("wrap-force.csv");
+        std::fs::write(&path, text).expect("write csv");
+        println!("\nwrote {}", path.display());
+    }
+}
