@@ -182,5 +182,118 @@ fn main() {
         let path = std::path::Path::new(&dir).join("wrap-force.csv");
         std::fs::write(&path, text).expect("write csv");
         println!("\nwrote {}", path.display());
+        let colours = ["rgb(200,60,40)", "rgb(40,90,200)", "rgb(40,150,60)"];
+        let mut wrap = Vec::new();
+        let mut pf = Vec::new();
+        for (k, (name, after, before)) in tables.iter().enumerate() {
+            for (model, rows, dashed) in [("after", after, false), ("before", before, true)] {
+                let label = format!("{name}, {model}");
+                let pts = |f: &dyn Fn(&Row) -> f64| rows.iter().map(|r| (r.flex, f(r))).collect::<Vec<_>>();
+                wrap.push((label.clone(), colours[k], dashed, pts(&|r| 100.0 * r.wrap_n / 500.0)));
+                pf.push((label, colours[k], dashed, pts(&|r| 100.0 * r.pf_n / 500.0)));
+            }
+        }
+        for (file, title, ylabel, series) in [
+            (
+                "wrap-force.svg",
+                "Quadriceps wrap contact force, DKB flexing, 500 N (model alone)",
+                "wrap force / quadriceps load (%)",
+                &wrap,
+            ),
+            (
+                "pf-resultant.svg",
+                "P-F resultant, DKB flexing, 500 N (model alone); study: 110 % at 80° (neutral)",
+                "|P-F| / quadriceps load (%)",
+                &pf,
+            ),
+        ] {
+            let path = std::path::Path::new(&dir).join(file);
+            std::fs::write(&path, svg_lines(title, ylabel, series)).expect("write svg");
+            println!("wrote {}", path.display());
+        }
     }
+}
+
+/// A line chart as SVG text (the style of the sweep's figures: no fonts
+/// embedded, no rasteriser): flexion 0–120° on x, `series` as polylines
+/// (dashed where asked), a legend, and a mark at 60° and 80°.
+fn svg_lines(title: &str, ylabel: &str, series: &[(String, &str, bool, Vec<(f64, f64)>)]) -> String {
+    use std::fmt::Write as _;
+    let (w, h, l, r, t, b) = (720.0, 420.0, 70.0, 170.0, 40.0, 50.0);
+    let ymax = series
+        .iter()
+        .flat_map(|s| s.3.iter().map(|p| p.1))
+        .fold(10.0_f64, f64::max);
+    let ymax = (ymax / 20.0).ceil() * 20.0;
+    let x = |f: f64| l + (w - l - r) * f / 120.0;
+    let y = |v: f64| h - b - (h - t - b) * v / ymax;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="11">"#
+    );
+    let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
+    let _ = writeln!(s, r#"<text x="{l}" y="20" font-size="12">{title}</text>"#);
+    for k in 0..=6 {
+        let f = 20.0 * k as f64;
+        let _ = writeln!(
+            s,
+            r#"<line x1="{0}" y1="{1}" x2="{0}" y2="{2}" stroke="rgb(230,230,230)"/><text x="{0}" y="{3}" text-anchor="middle">{f}°</text>"#,
+            x(f),
+            y(0.0),
+            y(ymax),
+            h - b + 16.0
+        );
+    }
+    for k in 0..=4 {
+        let v = ymax * k as f64 / 4.0;
+        let _ = writeln!(
+            s,
+            r#"<line x1="{0}" y1="{2}" x2="{1}" y2="{2}" stroke="rgb(230,230,230)"/><text x="{3}" y="{4}" text-anchor="end">{v:.0}</text>"#,
+            x(0.0),
+            x(120.0),
+            y(v),
+            l - 6.0,
+            y(v) + 4.0
+        );
+    }
+    for f in [60.0, 80.0] {
+        let _ = writeln!(
+            s,
+            r#"<line x1="{0}" y1="{1}" x2="{0}" y2="{2}" stroke="rgb(150,150,150)" stroke-dasharray="2,3"/>"#,
+            x(f),
+            y(0.0),
+            y(ymax)
+        );
+    }
+    let _ = writeln!(
+        s,
+        r#"<text x="{}" y="{}" text-anchor="middle">flexion</text><text transform="translate(16,{}) rotate(-90)" text-anchor="middle">{ylabel}</text>"#,
+        x(60.0),
+        h - 12.0,
+        y(ymax / 2.0)
+    );
+    for (k, (name, colour, dashed, pts)) in series.iter().enumerate() {
+        let dash = if *dashed { r#" stroke-dasharray="6,4""# } else { "" };
+        let mut d = String::new();
+        for (f, v) in pts {
+            let _ = write!(d, "{:.1},{:.1} ", x(*f), y(*v));
+        }
+        let _ = writeln!(
+            s,
+            r#"<polyline fill="none" stroke="{colour}" stroke-width="1.6"{dash} points="{}"/>"#,
+            d.trim_end()
+        );
+        let ly = t + 16.0 * k as f64;
+        let _ = writeln!(
+            s,
+            r#"<line x1="{0}" y1="{ly}" x2="{1}" y2="{ly}" stroke="{colour}" stroke-width="1.6"{dash}/><text x="{2}" y="{3}">{name}</text>"#,
+            w - r + 10.0,
+            w - r + 34.0,
+            w - r + 40.0,
+            ly + 4.0
+        );
+    }
+    s.push_str("</svg>\n");
+    s
 }
