@@ -217,7 +217,10 @@ fn main() {
 /// A line chart as SVG text (the style of the sweep's figures: no fonts
 /// embedded, no rasteriser): flexion 0–120° on x, `series` as polylines
 /// (dashed where asked), a legend, and a mark at 60° and 80°.
-fn svg_lines(title: &str, ylabel: &str, series: &[(String, &str, bool, Vec<(f64, f64)>)]) -> String {
+/// One line of [`svg_lines`]: label, colour, dashed, (flexion, value) points.
+type Series<'a> = (String, &'a str, bool, Vec<(f64, f64)>);
+
+fn svg_lines(title: &str, ylabel: &str, series: &[Series]) -> String {
     use std::fmt::Write as _;
     let (w, h, l, r, t, b) = (720.0, 420.0, 70.0, 170.0, 40.0, 50.0);
     let ymax = series
