@@ -215,7 +215,7 @@ impl FullKnee {
         let dir = p.quad_line_dir();
         let mut cylinder = geo.wrap;
         if p.wrap_band_flanks {
-            cylinder.r += super::wrap_onset::band_lift_mm(f, 0.5 * p.strap_width_mm);
+            cylinder.r += super::wrap_path::band_lift_mm(f, 0.5 * p.strap_width_mm);
         }
         let wrap = GrooveObstacle {
             cylinder,

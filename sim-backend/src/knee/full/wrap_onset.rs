@@ -24,7 +24,7 @@
 
 use super::model::FullKnee;
 use super::straps::WrapCylinder;
-use crate::mesh::FemurDims;
+pub use super::wrap_path::band_lift_mm;
 use nalgebra::{Isometry3, Vector3};
 
 /// Sagittal clearances of the quadriceps strap from the femur (mm; negative:
@@ -63,17 +63,6 @@ impl StrapClearance {
 
 /// Names of the mechanisms, in the order of [`StrapClearance::values`].
 pub const MECHANISMS: [&str; 5] = ["line", "band", "proximal", "carriage", "bending"];
-
-/// How far above the groove floor a flat band of half-width `half_width_mm`
-/// rests on the trochlear flanks of `f` (mm): the groove section's height
-/// `tan((180° − sulcus)/2)·(√(u² + b²) − b)` (b the floor rounding) at
-/// u = the half-width, limited to the facets.
-pub fn band_lift_mm(f: &FemurDims, half_width_mm: f64) -> f64 {
-    let slope = ((180.0 - f.sulcus_angle_deg) * 0.5).to_radians().tan();
-    let b = f.groove_rounding;
-    let u = half_width_mm.clamp(0.0, f.facet_half_width());
-    slope * ((u * u + b * b).sqrt() - b)
-}
 
 /// Sagittal (y, z) distance from `c` to the segment `q`–`a`.
 fn segment_distance(q: (f64, f64), a: (f64, f64), c: (f64, f64)) -> f64 {
@@ -190,6 +179,7 @@ impl WrapOnset {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mesh::FemurDims;
 
     #[test]
     fn a_band_rests_on_the_flanks_above_the_floor() {

@@ -9,7 +9,19 @@
 //! straight to the reference point, a taut string over the convex hull.
 
 use super::straps::{QuadPath, WrapCylinder, quad_path};
+use crate::mesh::FemurDims;
 use nalgebra::Vector3;
+
+/// How far above the groove floor a flat band of half-width `half_width_mm`
+/// rests on the trochlear flanks of `f` (mm): the groove section's height
+/// `tan((180° − sulcus)/2)·(√(u² + b²) − b)` (b the floor rounding) at
+/// u = the half-width, limited to the facets.
+pub fn band_lift_mm(f: &FemurDims, half_width_mm: f64) -> f64 {
+    let slope = ((180.0 - f.sulcus_angle_deg) * 0.5).to_radians().tan();
+    let b = f.groove_rounding;
+    let u = half_width_mm.clamp(0.0, f.facet_half_width());
+    slope * ((u * u + b * b).sqrt() - b)
+}
 
 /// The wrap obstacle: the groove arc's cylinder and the straight groove
 /// tangent to its anterior point, from the arc's centre height up to
