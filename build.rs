@@ -1,4 +1,6 @@
-//! Records the git revision the daemon is built from, for recordings.
+//! Records the git revision the daemon is built from, for recordings, and
+//! compiles `proto/` into the descriptor set of the recordings' protobuf
+//! schemas (with `protox`: no system `protoc`).
 fn main() {
     let rev = std::process::Command::new("git")
         .args(["rev-parse", "--short=12", "HEAD"])
@@ -24,4 +26,21 @@ fn main() {
         println!("cargo:rerun-if-changed=.git/index");
     }
     println!("cargo:rerun-if-changed=build.rs");
+    proto_descriptor_set();
+}
+
+/// `proto/**/*.proto`, imports included, as one `FileDescriptorSet` in
+/// `$OUT_DIR/recording.fds`.
+fn proto_descriptor_set() {
+    let files = ["proto/kneerig/recording.proto", "proto/foxglove/FrameTransform.proto"];
+    println!("cargo:rerun-if-changed=proto");
+    let bytes = protox::Compiler::new(["proto"])
+        .and_then(|mut c| {
+            c.include_imports(true).include_source_info(false);
+            c.open_files(files)?;
+            Ok(c.encode_file_descriptor_set())
+        })
+        .unwrap_or_else(|e| panic!("compiling {files:?}: {e:?}"));
+    let out = std::path::Path::new(&std::env::var("OUT_DIR").expect("cargo sets OUT_DIR")).join("recording.fds");
+    std::fs::write(&out, bytes).unwrap_or_else(|e| panic!("writing {}: {e}", out.display()));
 }

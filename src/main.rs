@@ -134,6 +134,11 @@ fn real_main() -> anyhow::Result<ExitCode> {
                     r.geometry_build_s,
                     r.quad_rmse_n
                 );
+                println!(
+                    "recorded run: {:.2}x the CPU time of the unrecorded one; recording {:.1} MB",
+                    r.recorded_over_unrecorded_cpu,
+                    r.recording_bytes.unwrap_or(0) as f64 * 1e-6
+                );
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -274,8 +274,9 @@ fn a_run_killed_with_sigkill_is_recovered_to_its_last_chunk() {
     // Chunks are flushed every second: at most about a second is lost.
     assert!(last > 1.5, "recovered only up to {last} s");
     assert_eq!(s.metadata_indexes.len(), 1, "the run's metadata survives");
-    // Every message recovered is intact JSON.
-    for m in ctl.iter().take(500) {
-        serde_json::from_slice::<Value>(&m.data).unwrap();
-    }
+    // Every message recovered is intact (protobuf, decoded with the
+    // schema the recovered file carries).
+    let intact = kneerig::recording::decode::json_messages(&rec, |t| t == "/control").unwrap();
+    assert_eq!(intact.len(), ctl.len());
+    assert!(intact.iter().take(500).all(|(_, _, v)| v["setpoint_n"].is_number()));
 }

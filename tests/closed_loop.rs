@@ -91,9 +91,19 @@ fn every_channel_is_recorded_with_a_schema_and_metadata() {
     }
     for c in s.channels.values() {
         let schema = c.schema.as_ref().expect("every channel has a schema");
-        assert_eq!(schema.encoding, "jsonschema");
-        let v: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
-        assert!(v["properties"].is_object(), "{}", c.topic);
+        // High-rate channels in protobuf (the default encoding), the rest
+        // JSON with JSON Schemas.
+        if c.message_encoding == "protobuf" {
+            assert_eq!(schema.encoding, "protobuf", "{}", c.topic);
+        } else {
+            assert_eq!(schema.encoding, "jsonschema", "{}", c.topic);
+            let v: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+            assert!(v["properties"].is_object(), "{}", c.topic);
+        }
+    }
+    for t in ["/control", "/quad/load", "/tracker/femur", "/tf", "/sim/truth"] {
+        let c = s.channels.values().find(|c| c.topic == t).unwrap();
+        assert_eq!(c.message_encoding, "protobuf", "{t}");
     }
     let stats = s.stats.unwrap();
     assert_eq!(stats.message_count, summary["recording_messages"].as_u64().unwrap());

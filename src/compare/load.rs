@@ -204,6 +204,8 @@ pub fn read_mcap(path: &Path, condition: Option<&str>, progress: &indicatif::Pro
     let opts = enumset::enum_set!(mcap::read::Options::IgnoreEndMagic);
     let records = mcap::read::ChunkFlattener::new_with_options(&bytes, opts).map_err(|e| rec(e.to_string()))?;
     let mut slots: HashMap<u16, Slot> = HashMap::new();
+    let mut decoder = crate::recording::decode::Decoder::new();
+    let mut scratch = Vec::new();
     let mut latest = Latest::default();
     let mut samples = Vec::new();
     let mut meta: Option<std::collections::BTreeMap<String, String>> = None;
@@ -214,7 +216,11 @@ pub fn read_mcap(path: &Path, condition: Option<&str>, progress: &indicatif::Pro
         // A file cut short still gives what it holds up to the damage.
         let Ok(r) = r else { break };
         match r {
+            Record::Schema { header, data } => decoder
+                .add_schema(header.id, &header.name, &header.encoding, &data)
+                .map_err(|e| rec(e.to_string()))?,
             Record::Channel(c) => {
+                decoder.add_channel(c.id, c.schema_id, &c.message_encoding);
                 if let Some(s) = slot(&c.topic) {
                     slots.insert(c.id, s);
                 }
@@ -227,20 +233,22 @@ pub fn read_mcap(path: &Path, condition: Option<&str>, progress: &indicatif::Pro
                 let Some(s) = slots.get(&header.channel_id) else {
                     continue;
                 };
-                let keep = |b: &mut Vec<u8>| {
-                    b.clear();
-                    b.extend_from_slice(&data);
-                };
+                let id = header.channel_id;
+                let mut keep = |b: &mut Vec<u8>| decoder.json_into(id, &data, b).map_err(|e| rec(e.to_string()));
                 match s {
-                    Slot::Quad => keep(&mut latest.quad),
-                    Slot::Pf => keep(&mut latest.pf),
-                    Slot::Control => keep(&mut latest.control),
-                    Slot::Vivo => keep(&mut latest.vivo),
-                    Slot::TfKin => keep(&mut latest.tf),
-                    Slot::PfKin => keep(&mut latest.pfk),
-                    Slot::Truth => keep(&mut latest.truth),
+                    Slot::Quad => keep(&mut latest.quad)?,
+                    Slot::Pf => keep(&mut latest.pf)?,
+                    Slot::Control => keep(&mut latest.control)?,
+                    Slot::Vivo => keep(&mut latest.vivo)?,
+                    Slot::TfKin => keep(&mut latest.tf)?,
+                    Slot::PfKin => keep(&mut latest.pfk)?,
+                    Slot::Truth => keep(&mut latest.truth)?,
                     Slot::Lowest => {
-                        if let Some(s) = latest.sample(path, &data)? {
+                        let mut lowest = std::mem::take(&mut scratch);
+                        keep(&mut lowest)?;
+                        let got = latest.sample(path, &lowest);
+                        scratch = lowest;
+                        if let Some(s) = got? {
                             samples.push(s);
                         }
                     }

@@ -249,6 +249,21 @@ pub struct RecordingSection {
     pub queue_capacity: usize,
     /// zstd level of the MCAP chunks.
     pub zstd_level: u32,
+    /// Message encoding of the high-rate channels: `"protobuf"` (the
+    /// default: smaller and cheaper to write, see the README's benchmark)
+    /// or `"json"`; low-rate channels are JSON either way.
+    pub encoding: RecordingEncoding,
+}
+
+/// `recording.encoding`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RecordingEncoding {
+    /// Protobuf (MCAP `protobuf`, `FileDescriptorSet` schemas).
+    #[default]
+    Protobuf,
+    /// JSON with JSON Schemas.
+    Json,
 }
 
 impl Default for RecordingSection {
@@ -257,6 +272,7 @@ impl Default for RecordingSection {
             data_dir: PathBuf::from("data"),
             queue_capacity: 65_536,
             zstd_level: 1,
+            encoding: RecordingEncoding::default(),
         }
     }
 }

@@ -6,7 +6,8 @@
 
 use crate::backend::RigEvent;
 use crate::kinematics::{CondyleParams, axial_rotation_deg, grood_suntay, isometry, lowest_points};
-use crate::recording::record::{CH_LOG, CH_LOWEST, CH_PF_KIN, CH_TF, CH_TF_KIN, Record};
+use crate::recording::proto::{self, Encoding};
+use crate::recording::record::{CH_LOG, CH_LOWEST, CH_PF_KIN, CH_TF, CH_TF_KIN, CHANNELS, Record};
 use firmware_protocol::{JointCoords, RigidBody, TrackerFrame};
 use serde::Serialize;
 
@@ -17,6 +18,7 @@ pub struct Deriver {
     condyles: CondyleParams,
     latest: [Option<TrackerFrame>; 3],
     buf: Vec<u8>,
+    encoding: Encoding,
 }
 
 #[derive(Serialize)]
@@ -90,17 +92,28 @@ struct Lowest {
 }
 
 impl Deriver {
-    /// A deriver using `condyles` for the lowest points.
+    /// A deriver using `condyles` for the lowest points, writing JSON.
     pub fn new(condyles: CondyleParams) -> Self {
+        Self::with_encoding(condyles, Encoding::Json)
+    }
+
+    /// A deriver writing its channels in `encoding` (protobuf where the
+    /// channel's schema has a protobuf form).
+    pub fn with_encoding(condyles: CondyleParams, encoding: Encoding) -> Self {
         Deriver {
             condyles,
             latest: [None; 3],
             buf: Vec::with_capacity(512),
+            encoding,
         }
     }
 
+    fn protobuf(&self, ch: usize) -> bool {
+        self.encoding.protobuf_for(CHANNELS[ch].1)
+    }
+
     /// The derived messages of `record`, each handed to `out` as (channel
-    /// index, rig time µs, its JSON payload). Typed payloads serialised
+    /// index, rig time µs, its payload in the channel's encoding). Typed payloads serialised
     /// straight into one reused buffer: nothing is allocated per message.
     pub fn derive(&mut self, record: &Record, out: &mut impl FnMut(usize, u64, serde_json::Result<&[u8]>)) {
         match record {
@@ -137,7 +150,12 @@ impl Deriver {
     }
 
     fn tracker(&mut self, f: &TrackerFrame, out: &mut impl FnMut(usize, u64, serde_json::Result<&[u8]>)) {
-        if f.visible {
+        if f.visible && self.protobuf(CH_TF) {
+            let [w, x, y, z] = f.pose.q_wxyz.map(f64::from);
+            let t_m = f.pose.t_mm.map(|v| v as f64 * 1e-3);
+            proto::frame_transform(&mut self.buf, f.t_us, "tracker", f.body.name(), t_m, [x, y, z, w]);
+            out(CH_TF, f.t_us, Ok(&self.buf));
+        } else if f.visible {
             let [w, x, y, z] = f.pose.q_wxyz;
             let [tx, ty, tz] = f.pose.t_mm;
             let tf = FrameTransform {
@@ -171,9 +189,24 @@ impl Deriver {
             relative_to: "femur",
             coords,
         };
-        self.emit(CH_TF_KIN, f.t_us, &kin("tibia", grood_suntay(&femur, &tibia)), out);
-        self.emit(CH_PF_KIN, f.t_us, &kin("patella", grood_suntay(&femur, &patella)), out);
+        let tf_kin = kin("tibia", grood_suntay(&femur, &tibia));
+        let pf_kin = kin("patella", grood_suntay(&femur, &patella));
         let [m, l] = lowest_points(&femur, &tibia, &self.condyles);
+        if self.protobuf(CH_TF_KIN) {
+            for (ch, k) in [(CH_TF_KIN, &tf_kin), (CH_PF_KIN, &pf_kin)] {
+                proto::joint_kinematics(&mut self.buf, k.t_us, k.frame, k.body, k.relative_to, &k.coords);
+                out(ch, f.t_us, Ok(&self.buf));
+            }
+        } else {
+            self.emit(CH_TF_KIN, f.t_us, &tf_kin, out);
+            self.emit(CH_PF_KIN, f.t_us, &pf_kin, out);
+        }
+        if self.protobuf(CH_LOWEST) {
+            let axial = axial_rotation_deg(&[m, l]);
+            proto::lowest_points(&mut self.buf, f.t_us, f.frame, &m, &l, axial);
+            out(CH_LOWEST, f.t_us, Ok(&self.buf));
+            return;
+        }
         let lowest = Lowest {
             t_us: f.t_us,
             frame: f.frame,

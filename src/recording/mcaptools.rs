@@ -1,8 +1,9 @@
 //! Tools over recordings: `inspect` (channels, counts, time range,
 //! metadata), `export` (one CSV per channel, for spreadsheets, MATLAB or
-//! pandas; or the tidy CSV `kneerig compare` reads) and `recover` (a file cut short by a crash or power loss, rebuilt
+//! pandas; or the tidy CSV `kneerig compare` reads; either message encoding) and `recover` (a file cut short by a crash or power loss, rebuilt
 //! up to its last complete chunk).
 
+use crate::recording::decode::Decoder;
 use indicatif::{ProgressBar, ProgressStyle};
 use mcap::records::Record;
 use serde_json::Value;
@@ -224,11 +225,12 @@ pub fn export_csv(path: &Path, dir: &Path) -> Result<Vec<(PathBuf, u64)>, ToolEr
             path: path.to_path_buf(),
             source,
         })?;
+    let mut decoder = Decoder::new();
     for m in stream {
         let Ok(m) = m else { break };
         bar.inc(1);
         let topic = m.channel.topic.clone();
-        let value: Value = serde_json::from_slice(&m.data).unwrap_or(Value::Null);
+        let value: Value = decoder.value_of(&m.channel, &m.data).unwrap_or(Value::Null);
         row.clear();
         flatten("", &value, &mut row);
         if !sheets.contains_key(&topic) {

@@ -1,9 +1,13 @@
 //! The run's recording: the record types and their MCAP channels, the
 //! recorder thread that writes them, the channels derived from the tracker
 //! and the model while recording, and `inspect`/`export`/`recover` for
-//! files already written.
+//! files already written, in either message encoding (protobuf for the
+//! high-rate channels, or JSON).
 
+pub mod decode;
 pub mod derived;
 pub mod mcaptools;
+pub mod pb;
+pub mod proto;
 pub mod record;
 pub mod recorder;

@@ -1,6 +1,7 @@
 //! The recorder: a thread that drains the loop's records from a wait-free
-//! bounded queue and writes them to an MCAP file (zstd chunks, JSON messages
-//! with JSON Schemas), with the run's metadata and the config and profile
+//! bounded queue and writes them to an MCAP file (zstd chunks; protobuf
+//! messages for the high-rate channels and JSON with JSON Schemas for the
+//! rest, or JSON throughout: [`RecorderOptions::encoding`]), with the run's metadata and the config and profile
 //! as attachments, so a recording alone says how it was made.
 //!
 //! The loop never waits for the recorder on the paced clock: a full queue
@@ -11,6 +12,7 @@
 
 use crate::kinematics::CondyleParams;
 use crate::recording::derived::Deriver;
+use crate::recording::proto::{self, Encoding};
 use crate::recording::record::{CHANNELS, Record, json_schema};
 use mcap::records::MessageHeader;
 use mcap::{Compression, WriteOptions};
@@ -190,6 +192,8 @@ pub struct RecorderOptions {
     pub blocking: bool,
     /// Condyle geometry for the derived lowest points.
     pub condyles: CondyleParams,
+    /// Message encoding (`recording.encoding`).
+    pub encoding: Encoding,
 }
 
 impl Default for RecorderOptions {
@@ -199,6 +203,7 @@ impl Default for RecorderOptions {
             zstd_level: 1,
             blocking: true,
             condyles: CondyleParams::default(),
+            encoding: Encoding::default(),
         }
     }
 }
@@ -214,6 +219,7 @@ pub fn start(path: &Path, meta: RunMetadata, opts: RecorderOptions) -> Result<(R
         zstd_level,
         blocking,
         condyles,
+        encoding,
     } = opts;
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(|source| RecorderError::Create {
@@ -242,10 +248,22 @@ pub fn start(path: &Path, meta: RunMetadata, opts: RecorderOptions) -> Result<(R
         .create(BufWriter::with_capacity(1 << 16, file))
         .map_err(mcap_err)?;
     let mut ids = Vec::with_capacity(CHANNELS.len());
+    let mut protobuf = Vec::with_capacity(CHANNELS.len());
     for (topic, schema) in CHANNELS {
-        let data = serde_json::to_vec(&json_schema(schema)).expect("schemas serialise");
-        let sid = w.add_schema(schema, "jsonschema", &data).map_err(mcap_err)?;
-        ids.push(w.add_channel(sid, topic, "json", &BTreeMap::new()).map_err(mcap_err)?);
+        let pb = encoding.protobuf_for(schema);
+        let sid = if pb {
+            w.add_schema(schema, "protobuf", proto::DESCRIPTOR_SET)
+        } else {
+            let data = serde_json::to_vec(&json_schema(schema)).expect("schemas serialise");
+            w.add_schema(schema, "jsonschema", &data)
+        }
+        .map_err(mcap_err)?;
+        let message_encoding = if pb { "protobuf" } else { "json" };
+        ids.push(
+            w.add_channel(sid, topic, message_encoding, &BTreeMap::new())
+                .map_err(mcap_err)?,
+        );
+        protobuf.push(pb);
     }
     w.write_metadata(&mcap::records::Metadata {
         name: "kneerig.run".into(),
@@ -281,7 +299,7 @@ pub fn start(path: &Path, meta: RunMetadata, opts: RecorderOptions) -> Result<(R
                 counters: c,
                 first_error: None,
             };
-            let mut deriver = Deriver::new(condyles);
+            let mut deriver = Deriver::with_encoding(condyles, encoding);
             let mut last_flush = Instant::now();
             loop {
                 let mut drained = 0u64;
@@ -294,9 +312,13 @@ pub fn start(path: &Path, meta: RunMetadata, opts: RecorderOptions) -> Result<(R
                     if let Record::Supervisor(t) = &r {
                         log_transition(t);
                     }
-                    match r.write_json(&mut buf) {
-                        Ok(()) => out.write(&mut w, ch, t_us, &buf),
-                        Err(e) => out.fail(mcap::McapError::Io(std::io::Error::other(e))),
+                    if protobuf[ch] && proto::encode_record(&r, &mut buf) {
+                        out.write(&mut w, ch, t_us, &buf);
+                    } else {
+                        match r.write_json(&mut buf) {
+                            Ok(()) => out.write(&mut w, ch, t_us, &buf),
+                            Err(e) => out.fail(mcap::McapError::Io(std::io::Error::other(e))),
+                        }
                     }
                     deriver.derive(&r, &mut |ch, t, payload| match payload {
                         Ok(bytes) => out.write(&mut w, ch, t, bytes),

@@ -511,6 +511,10 @@ pub fn prepare(
         zstd_level: c.recording.zstd_level,
         blocking: clock == ClockMode::Lockstep,
         condyles: c.condyles(),
+        encoding: match c.recording.encoding {
+            crate::config::RecordingEncoding::Protobuf => crate::recording::proto::Encoding::Protobuf,
+            crate::config::RecordingEncoding::Json => crate::recording::proto::Encoding::Json,
+        },
     };
     let (mut sink, recorder) = recorder::start(&path, meta, opts)?;
     // The bring-up, step by step, as events before the loop's first.

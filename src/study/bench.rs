@@ -90,7 +90,7 @@ pub struct Breakdown {
     pub loop_and_rig_us: f64,
     /// What the full knee adds inside the loop (3 − 2).
     pub full_knee_in_loop_us: f64,
-    /// The recorder thread: JSON, derived channels, zstd, file (4 − 3).
+    /// The recorder thread: encoding, derived channels, zstd, file (4 − 3).
     pub recorder_us: f64,
 }
 
@@ -118,6 +118,10 @@ pub struct DkbBench {
     pub quad_rmse_n: f64,
     /// The recorded run's recording.
     pub recording: Option<PathBuf>,
+    /// Its size (bytes).
+    pub recording_bytes: Option<u64>,
+    /// CPU time of the recorded full-knee run over the unrecorded one.
+    pub recorded_over_unrecorded_cpu: f64,
     /// The CPU every thread of the bench was pinned to, if any: then wall
     /// time is one core's too.
     pub pinned_cpu: Option<usize>,
@@ -269,16 +273,23 @@ pub fn bench_dkb(
         recorder_us: rec.cpu_us_per_tick - full.cpu_us_per_tick,
     };
     let factor = rec.realtime_factor_cpu;
+    let (rec, full) = (&rec, &full);
     Ok(DkbBench {
         cycles,
         patella,
         period_us,
         geometry_build_s,
-        measured: vec![knee, loop_rig, full, rec],
+        measured: vec![knee, loop_rig, full.clone(), rec.clone()],
         breakdown,
         realtime_factor_one_core: factor,
         meets_target: factor >= TARGET_FACTOR,
         quad_rmse_n: s.quad_rmse_n,
+        recording_bytes: s
+            .recording
+            .as_ref()
+            .and_then(|p| std::fs::metadata(p).ok())
+            .map(|m| m.len()),
+        recorded_over_unrecorded_cpu: rec.cpu_s / full.cpu_s,
         recording: s.recording,
         pinned_cpu: None,
     })

@@ -111,7 +111,7 @@ pub fn run_dkb(rig: &StudyRig, opts: &DkbOptions, ctx: &RunContext) -> Result<Dk
     }
     let cfg = rig.config_for(opts.patella)?;
     let profile = setup::dkb_profile(opts.max_flexion_deg, opts.cycles, opts.frequency_hz, opts.patella);
-    let summary = run_lockstep(&cfg, &profile, ctx)?;
+    let summary = run_lockstep(&cfg, &profile, rig.geometry_for(&cfg)?, ctx)?;
     let runs = vec![RunInfo::new(&profile.profile.name, &summary)];
     let ended_cleanly = completed(&summary);
     let mut report = DkbReport {

@@ -7,6 +7,7 @@ use crate::config::{ClockMode, LoadedConfig};
 use crate::profile::LoadedProfile;
 use crate::run::{self, RunOverrides, RunSummary};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use sim_backend::knee::full::KneeGeometry;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -39,12 +40,19 @@ pub fn expected_rig_time_s(profile: &LoadedProfile) -> f64 {
     v.start_delay_s + v.cycles as f64 / v.frequency_hz + 1.0
 }
 
-/// Run `profile` on `cfg` to its end on the lockstep clock; the summary
-/// names the recording.
-pub fn run_lockstep(cfg: &LoadedConfig, profile: &LoadedProfile, ctx: &RunContext) -> Result<RunSummary, StudyError> {
+/// Run `profile` on `cfg` to its end on the lockstep clock, the full knee
+/// on `knee_geometry` (built for `cfg`: [`super::StudyRig::geometry_for`]);
+/// the summary names the recording.
+pub fn run_lockstep(
+    cfg: &LoadedConfig,
+    profile: &LoadedProfile,
+    knee_geometry: Arc<KneeGeometry>,
+    ctx: &RunContext,
+) -> Result<RunSummary, StudyError> {
     let overrides = RunOverrides {
         clock: Some(ClockMode::Lockstep),
         data_dir: ctx.data_dir.clone(),
+        knee_geometry: Some(knee_geometry),
         ..RunOverrides::default()
     };
     let name = profile.profile.name.clone();

@@ -116,11 +116,12 @@ pub fn run_isolated(rig: &StudyRig, opts: &IsolatedOptions, ctx: &RunContext) ->
         });
     }
     let cfg = rig.config_for(opts.patella)?;
+    let geo = rig.geometry_for(&cfg)?;
     let mut results = Vec::new();
     let mut runs = Vec::new();
     for &flex in &opts.flexions_deg {
         let profile = setup::isolated_profile(flex, opts.cycles, opts.frequency_hz, opts.patella);
-        let summary = run_lockstep(&cfg, &profile, ctx)?;
+        let summary = run_lockstep(&cfg, &profile, geo.clone(), ctx)?;
         runs.push(RunInfo::new(&profile.profile.name, &summary));
         let Some(path) = summary.recording.clone() else {
             continue;

@@ -7,6 +7,7 @@
 //! (`/sim/truth`: tendon tension, wrap force, T-F compression).
 
 use super::StudyError;
+use crate::recording::decode::Decoder;
 use serde::Deserialize;
 use std::path::Path;
 
@@ -104,7 +105,19 @@ fn coords(k: Kin) -> [f64; 6] {
     [c.flexion_deg, c.varus_deg, c.internal_deg, c.ml_mm, c.ap_mm, c.si_mm]
 }
 
-/// Read `path` back into its series.
+/// The topics a series is read from.
+const TOPICS: [&str; 8] = [
+    "/quad/load",
+    "/pf/load",
+    "/control",
+    "/vivo/state",
+    "/kinematics/tibiofemoral",
+    "/kinematics/patellofemoral",
+    "/kinematics/lowest_points",
+    "/sim/truth",
+];
+
+/// Read `path` back into its series (either message encoding).
 pub fn read_series(path: &Path) -> Result<Vec<Sample>, StudyError> {
     let err = |reason: String| StudyError::Recording {
         path: path.to_path_buf(),
@@ -117,9 +130,15 @@ pub fn read_series(path: &Path) -> Result<Vec<Sample>, StudyError> {
         ..Sample::default()
     };
     let mut out = Vec::new();
+    let mut decoder = Decoder::new();
     for m in stream {
         let m = m.map_err(|e| err(e.to_string()))?;
-        let data = &m.data[..];
+        if !TOPICS.contains(&m.channel.topic.as_str()) {
+            continue;
+        }
+        let data = decoder
+            .json(&m.channel, &m.data)
+            .map_err(|e| err(format!("message on {}: {e}", m.channel.topic)))?;
         let bad = |topic: &str, e: serde_json::Error| err(format!("message on {topic}: {e}"));
         match m.channel.topic.as_str() {
             t @ "/quad/load" => cur.quad_n = serde_json::from_slice::<Quad>(data).map_err(|e| bad(t, e))?.force_n,

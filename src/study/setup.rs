@@ -7,10 +7,11 @@ use super::StudyError;
 use crate::config::{BackendKind, ClockMode, LoadedConfig, parse_toml};
 use crate::profile::{LoadedProfile, Profile, QuadProfile};
 use serde::Serialize;
-use sim_backend::knee::full::PatellaHeight;
+use sim_backend::knee::full::{KneeGeometry, PatellaHeight};
 use sim_backend::params::KneeKind;
 use sim_backend::vivo::{VivoProgram, VivoProgramKind};
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, OnceLock};
 
 /// Where the built-in config says it came from (recordings, errors).
 pub const BUILTIN_PATH: &str = "built-in:configs/study/full-knee.toml";
@@ -73,6 +74,10 @@ impl Patella {
 pub struct StudyRig {
     /// The config, as loaded.
     pub base: LoadedConfig,
+    /// The base config's implant geometry, built on first use and shared by
+    /// every run of the command (the implant surfaces do not change between
+    /// angles or patella heights; see [`StudyRig::geometry_for`]).
+    geometry: OnceLock<Arc<KneeGeometry>>,
 }
 
 impl StudyRig {
@@ -121,7 +126,10 @@ impl StudyRig {
                 reason: "the study runs on the full knee: set knee_model = \"full\"",
             });
         }
-        Ok(StudyRig { base })
+        Ok(StudyRig {
+            base,
+            geometry: OnceLock::new(),
+        })
     }
 
     /// The config of one run: the base with the patella height set (and
@@ -140,6 +148,33 @@ impl StudyRig {
         ));
         cfg.validate()?;
         Ok(cfg)
+    }
+
+    /// The knee geometry of `cfg` (a config from [`StudyRig::config_for`]),
+    /// built from the base config's once per command and shared:
+    /// `KneeGeometry::for_params` keeps the femoral distance fields, the
+    /// insert and the lowest-point index, and remakes only what the
+    /// extensor mechanism changes.
+    pub fn geometry_for(&self, cfg: &LoadedConfig) -> Result<Arc<KneeGeometry>, StudyError> {
+        let built_from = &self.base.config.sim.full_knee;
+        let bad = |e: sim_backend::knee::full::GeometryError| StudyError::Rig {
+            file: cfg.path.clone(),
+            key: "sim.full_knee",
+            value: e.to_string(),
+            reason: "the knee's geometry could not be built",
+        };
+        let base = match self.geometry.get() {
+            Some(g) => g.clone(),
+            None => {
+                let g = Arc::new(KneeGeometry::parametric(built_from).map_err(bad)?);
+                self.geometry.get_or_init(|| g).clone()
+            }
+        };
+        let p = &cfg.config.sim.full_knee;
+        if p == built_from {
+            return Ok(base);
+        }
+        Ok(Arc::new(base.for_params(built_from, p).map_err(bad)?))
     }
 }
 

@@ -202,11 +202,13 @@ fn read_paths(path: &Path) -> Result<Vec<f64>, String> {
     let bytes = std::fs::read(path).map_err(|e| e.to_string())?;
     let stream = mcap::MessageStream::new(&bytes).map_err(|e| e.to_string())?;
     let mut out = Vec::new();
+    let mut decoder = crate::recording::decode::Decoder::new();
     for m in stream {
         let m = m.map_err(|e| e.to_string())?;
         if m.channel.topic == "/sim/truth" {
             out.push(
-                serde_json::from_slice::<T>(&m.data)
+                decoder
+                    .decode::<T>(&m.channel, &m.data)
                     .map_err(|e| e.to_string())?
                     .quad_path_mm,
             );

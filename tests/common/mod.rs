@@ -76,9 +76,10 @@ pub fn messages(bytes: &[u8], keep: impl Fn(&str) -> bool) -> Vec<Msg> {
 
 /// Messages of one topic as JSON.
 pub fn json_of(bytes: &[u8], topic: &str) -> Vec<Value> {
-    messages(bytes, |t| t == topic)
-        .iter()
-        .map(|m| serde_json::from_slice(&m.data).expect("JSON payload"))
+    kneerig::recording::decode::json_messages(bytes, |t| t == topic)
+        .expect("readable messages")
+        .into_iter()
+        .map(|(_, _, v)| v)
         .collect()
 }
 
@@ -100,8 +101,8 @@ pub fn tracking(bytes: &[u8]) -> (f64, f64, usize, f64, f64) {
     let mut max: f64 = 0.0;
     let mut n = 0;
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for m in messages(bytes, |t| t == "/control") {
-        let c: Control = serde_json::from_slice(&m.data).expect("control record");
+    for v in json_of(bytes, "/control") {
+        let c: Control = serde_json::from_value(v).expect("control record");
         if c.state != "running" {
             continue;
         }

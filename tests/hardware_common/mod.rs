@@ -251,14 +251,11 @@ pub fn run_daemon_lockstep_with(s: &Setup, data_dir: &Path, extra: &[&str]) -> R
 
 /// Every message of a recording on `topic`, as JSON.
 pub fn json_of(bytes: &[u8], topic: &str) -> Vec<Value> {
-    let mut out = Vec::new();
-    for m in mcap::MessageStream::new(bytes).expect("valid MCAP") {
-        let m = m.expect("readable message");
-        if m.channel.topic == topic {
-            out.push(serde_json::from_slice(&m.data).unwrap());
-        }
-    }
-    out
+    kneerig::recording::decode::json_messages(bytes, |t| t == topic)
+        .expect("valid MCAP")
+        .into_iter()
+        .map(|(_, _, v)| v)
+        .collect()
 }
 
 /// Tracking RMSE over the `running` ticks of a recording, and their count.

@@ -1,0 +1,218 @@
+//! Reading messages back whatever their encoding: a JSON payload is used as
+//! it is; a protobuf payload is decoded with the descriptor set its schema
+//! record carries and written as the JSON the JSON encoding would have
+//! recorded (the proto field names, enum value names, 64-bit integers as
+//! numbers, fields at their default written out). Every reader of
+//! recordings (inspect/export, the study, compare, sweep, the tests) goes
+//! through here.
+//!
+//! One difference remains: `foxglove.FrameTransform`'s `timestamp` is a
+//! `google.protobuf.Timestamp`, written as its RFC 3339 string.
+
+use prost_reflect::{DescriptorPool, DynamicMessage, MessageDescriptor, SerializeOptions};
+use serde_json::Value;
+use std::collections::HashMap;
+
+/// A message that cannot be read.
+#[derive(Debug, thiserror::Error)]
+pub enum DecodeError {
+    /// A protobuf schema record whose descriptor set does not parse, or
+    /// does not define the schema's message.
+    #[error("schema {schema}: {reason}")]
+    Schema {
+        /// The schema's name.
+        schema: String,
+        /// What is wrong with its data.
+        reason: String,
+    },
+    /// A message on a channel no channel record announced.
+    #[error("message on unknown channel {0}")]
+    UnknownChannel(u16),
+    /// A payload that does not decode with its schema.
+    #[error("message of {schema}: {reason}")]
+    Message {
+        /// The schema's name.
+        schema: String,
+        /// From the protobuf or JSON decoder.
+        reason: String,
+    },
+}
+
+/// The descriptor of a protobuf schema, or `None` for JSON.
+type Form = Option<MessageDescriptor>;
+
+/// Per-recording decoding state: the schemas and channels seen so far.
+#[derive(Debug, Default)]
+pub struct Decoder {
+    schemas: HashMap<u16, Form>,
+    channels: HashMap<u16, Form>,
+    /// Descriptor pools already built, by their schema data.
+    pools: HashMap<Vec<u8>, DescriptorPool>,
+    buf: Vec<u8>,
+}
+
+fn options() -> SerializeOptions {
+    SerializeOptions::new()
+        .use_proto_field_name(true)
+        .stringify_64_bit_integers(false)
+        .skip_default_fields(false)
+}
+
+impl Decoder {
+    /// A decoder that knows no schema yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Register a schema record. Schemas encoded `protobuf` are read as a
+    /// `FileDescriptorSet` defining the message `name`; any other encoding
+    /// is taken for JSON.
+    pub fn add_schema(&mut self, id: u16, name: &str, encoding: &str, data: &[u8]) -> Result<(), DecodeError> {
+        let form = if encoding == "protobuf" {
+            let bad = |reason: String| DecodeError::Schema {
+                schema: name.to_string(),
+                reason,
+            };
+            if !self.pools.contains_key(data) {
+                let pool = DescriptorPool::decode(data).map_err(|e| bad(e.to_string()))?;
+                self.pools.insert(data.to_vec(), pool);
+            }
+            let pool = &self.pools[data];
+            Some(
+                pool.get_message_by_name(name)
+                    .ok_or_else(|| bad("its descriptor set does not define it".into()))?,
+            )
+        } else {
+            None
+        };
+        self.schemas.insert(id, form);
+        Ok(())
+    }
+
+    /// Register a channel record. Its payloads are protobuf when its
+    /// message encoding is `protobuf` and its schema is known.
+    pub fn add_channel(&mut self, id: u16, schema_id: u16, message_encoding: &str) {
+        let form = match message_encoding {
+            "protobuf" => self.schemas.get(&schema_id).cloned().flatten(),
+            _ => None,
+        };
+        self.channels.insert(id, form);
+    }
+
+    fn register(&mut self, channel: &mcap::Channel) -> Result<(), DecodeError> {
+        if self.channels.contains_key(&channel.id) {
+            return Ok(());
+        }
+        let schema_id = match &channel.schema {
+            Some(s) => {
+                self.add_schema(s.id, &s.name, &s.encoding, &s.data)?;
+                s.id
+            }
+            None => 0,
+        };
+        self.add_channel(channel.id, schema_id, &channel.message_encoding);
+        Ok(())
+    }
+
+    /// The JSON of a message on channel `channel_id` (registered), written
+    /// into `out` (cleared first).
+    pub fn json_into(&mut self, channel_id: u16, data: &[u8], out: &mut Vec<u8>) -> Result<(), DecodeError> {
+        out.clear();
+        match self.channels.get(&channel_id) {
+            None => Err(DecodeError::UnknownChannel(channel_id)),
+            Some(None) => {
+                out.extend_from_slice(data);
+                Ok(())
+            }
+            Some(Some(desc)) => protobuf_json(desc, data, out),
+        }
+    }
+
+    /// The JSON of a message read with `mcap::MessageStream` (its channel
+    /// carries its schema): `data` itself for JSON channels.
+    pub fn json<'a>(&'a mut self, channel: &mcap::Channel, data: &'a [u8]) -> Result<&'a [u8], DecodeError> {
+        self.register(channel)?;
+        match self.channels.get(&channel.id) {
+            Some(Some(desc)) => {
+                let desc = desc.clone();
+                protobuf_json(&desc, data, &mut self.buf)?;
+                Ok(&self.buf)
+            }
+            _ => Ok(data),
+        }
+    }
+
+    /// A message of `schema` read into `T` from its JSON (see [`Decoder::json`]).
+    pub fn decode<T: serde::de::DeserializeOwned>(
+        &mut self,
+        channel: &mcap::Channel,
+        data: &[u8],
+    ) -> Result<T, DecodeError> {
+        let schema = channel.schema.as_ref().map_or("", |s| s.name.as_str()).to_string();
+        let json = self.json(channel, data)?;
+        serde_json::from_slice(json).map_err(|e| DecodeError::Message {
+            schema,
+            reason: e.to_string(),
+        })
+    }
+
+    /// A message as a JSON value, with every field of its schema present:
+    /// an unset `optional` field of a protobuf message is `null`, as the
+    /// JSON encoding writes it.
+    pub fn value(&mut self, channel_id: u16, data: &[u8]) -> Result<Value, DecodeError> {
+        let mut out = std::mem::take(&mut self.buf);
+        let res = self.json_into(channel_id, data, &mut out);
+        let v = res.and_then(|()| {
+            serde_json::from_slice::<Value>(&out).map_err(|e| DecodeError::Message {
+                schema: format!("channel {channel_id}"),
+                reason: e.to_string(),
+            })
+        });
+        self.buf = out;
+        let mut v = v?;
+        if let (Some(Some(desc)), Value::Object(m)) = (self.channels.get(&channel_id), &mut v) {
+            for f in desc.fields() {
+                m.entry(f.name().to_string()).or_insert(Value::Null);
+            }
+        }
+        Ok(v)
+    }
+}
+
+impl Decoder {
+    /// [`Decoder::value`] of a message read with `mcap::MessageStream`.
+    pub fn value_of(&mut self, channel: &mcap::Channel, data: &[u8]) -> Result<Value, DecodeError> {
+        self.register(channel)?;
+        self.value(channel.id, data)
+    }
+}
+
+fn protobuf_json(desc: &MessageDescriptor, data: &[u8], out: &mut Vec<u8>) -> Result<(), DecodeError> {
+    let bad = |reason: String| DecodeError::Message {
+        schema: desc.full_name().to_string(),
+        reason,
+    };
+    out.clear();
+    let msg = DynamicMessage::decode(desc.clone(), data).map_err(|e| bad(e.to_string()))?;
+    let mut ser = serde_json::Serializer::new(&mut *out);
+    msg.serialize_with_options(&mut ser, &options())
+        .map_err(|e| bad(e.to_string()))
+}
+
+/// Every message of `bytes` (an MCAP file, finished or not) on topics that
+/// `keep` accepts, as (topic, log time ns, JSON value), in file order: for
+/// tests and tools that look at a recording as JSON.
+pub fn json_messages(bytes: &[u8], keep: impl Fn(&str) -> bool) -> Result<Vec<(String, u64, Value)>, String> {
+    let opts = enumset::enum_set!(mcap::read::Options::IgnoreEndMagic);
+    let mut d = Decoder::new();
+    let mut out = Vec::new();
+    for m in mcap::MessageStream::new_with_options(bytes, opts).map_err(|e| e.to_string())? {
+        let m = m.map_err(|e| e.to_string())?;
+        if !keep(&m.channel.topic) {
+            continue;
+        }
+        let v: Value = d.decode(&m.channel, &m.data).map_err(|e| e.to_string())?;
+        out.push((m.channel.topic.clone(), m.log_time, v));
+    }
+    Ok(out)
+}

@@ -1,0 +1,138 @@
+#!/usr/bin/env python3
+"""Check a protobuf recording against the JSON recording of the same
+lockstep run, with the reference readers (`mcap`, `mcap-protobuf-support`):
+the same topics, message counts and times, and every field of every message
+equal (float fields compared at float32).
+
+Each protobuf message is walked through its descriptor and every JSON
+object key must be a field of it, so a field added to a record but not to
+`proto/` (or the other way round) fails here.
+
+usage: recording_protobuf.py PROTOBUF.mcap JSON.mcap
+"""
+import json
+import math
+import struct
+import sys
+from collections import defaultdict
+
+from google.protobuf.descriptor import FieldDescriptor
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+# JSON names of the fields of Foxglove's messages that differ from theirs.
+RENAMED = {"google.protobuf.Timestamp": {"seconds": "sec", "nanos": "nsec"}}
+
+
+def f32(x):
+    return struct.unpack("<f", struct.pack("<f", x))[0]
+
+
+def same_scalar(field, p, j, where):
+    if field.type == FieldDescriptor.TYPE_ENUM:
+        name = field.enum_type.values_by_number[p].name
+        return None if name == j else f"{where}: enum {name} != {j!r}"
+    if field.type in (FieldDescriptor.TYPE_FLOAT, FieldDescriptor.TYPE_DOUBLE):
+        if j is None:  # JSON writes non-finite numbers as null
+            return None if not math.isfinite(p) else f"{where}: {p} != null"
+        want = f32(j) if field.type == FieldDescriptor.TYPE_FLOAT else float(j)
+        return None if p == want else f"{where}: {p!r} != {j!r}"
+    if field.type == FieldDescriptor.TYPE_BOOL:
+        return None if p is j else f"{where}: {p!r} != {j!r}"
+    return None if p == j else f"{where}: {p!r} != {j!r}"
+
+
+def compare(msg, j, where, errors):
+    if not isinstance(j, dict):
+        errors.append(f"{where}: JSON {j!r} is not an object")
+        return
+    renamed = RENAMED.get(msg.DESCRIPTOR.full_name, {})
+    names = set()
+    for field in msg.DESCRIPTOR.fields:
+        key = renamed.get(field.name, field.name)
+        names.add(key)
+        w = f"{where}.{key}"
+        if key not in j:
+            errors.append(f"{w}: in the protobuf schema, not in the JSON")
+            continue
+        jv = j[key]
+        if field.label == FieldDescriptor.LABEL_REPEATED:
+            pv = list(getattr(msg, field.name))
+            if not isinstance(jv, list) or len(pv) != len(jv):
+                errors.append(f"{w}: {pv!r} != {jv!r}")
+                continue
+            for k, (a, b) in enumerate(zip(pv, jv)):
+                if field.type == FieldDescriptor.TYPE_MESSAGE:
+                    compare(a, b, f"{w}[{k}]", errors)
+                else:
+                    e = same_scalar(field, a, b, f"{w}[{k}]")
+                    if e:
+                        errors.append(e)
+        elif field.type == FieldDescriptor.TYPE_MESSAGE:
+            compare(getattr(msg, field.name), jv, w, errors)
+        elif field.has_presence and not msg.HasField(field.name):
+            if jv is not None:
+                errors.append(f"{w}: unset in protobuf, {jv!r} in JSON")
+        else:
+            e = same_scalar(field, getattr(msg, field.name), jv, w)
+            if e:
+                errors.append(e)
+    for key in set(j) - names:
+        errors.append(f"{where}.{key}: in the JSON, not in the protobuf schema {msg.DESCRIPTOR.full_name}")
+
+
+def read(path):
+    """topic -> [(log_time, encoding, schema name, payload or decoded)]"""
+    out = defaultdict(list)
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+            if channel.message_encoding == "protobuf":
+                value = decoded
+            else:
+                value = json.loads(message.data)
+            out[channel.topic].append((message.log_time, channel.message_encoding, schema.name, value))
+    return out
+
+
+def main():
+    pb, js = read(sys.argv[1]), read(sys.argv[2])
+    errors = []
+    if sorted(pb) != sorted(js):
+        errors.append(f"topics differ: {sorted(pb)} vs {sorted(js)}")
+    protobuf_topics = 0
+    fields_checked = 0
+    for topic in sorted(set(pb) & set(js)):
+        a, b = pb[topic], js[topic]
+        if len(a) != len(b):
+            errors.append(f"{topic}: {len(a)} protobuf messages, {len(b)} JSON")
+        if b and b[0][1] != "json":
+            errors.append(f"{topic}: the JSON recording has {b[0][1]}")
+        if a and a[0][1] == "protobuf":
+            protobuf_topics += 1
+        for k, (x, y) in enumerate(zip(a, b)):
+            where = f"{topic}#{k}"
+            if x[0] != y[0]:
+                errors.append(f"{where}: log time {x[0]} != {y[0]}")
+            if x[2] != y[2]:
+                errors.append(f"{where}: schema {x[2]} != {y[2]}")
+            if x[1] == "protobuf":
+                n = len(errors)
+                compare(x[3], y[3], where, errors)
+                fields_checked += 1
+                if len(errors) > n and len(errors) > 50:
+                    break
+            elif x[3] != y[3]:
+                errors.append(f"{where}: {x[3]!r} != {y[3]!r}")
+            if len(errors) > 50:
+                break
+    if protobuf_topics == 0:
+        errors.append("no protobuf channel in the protobuf recording")
+    if errors:
+        print("\n".join(errors[:50]))
+        sys.exit(1)
+    print(f"{len(pb)} topics, {protobuf_topics} protobuf, {fields_checked} protobuf messages equal to JSON field by field")
+
+
+if __name__ == "__main__":
+    main()

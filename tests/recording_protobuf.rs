@@ -1,0 +1,123 @@
+//! The protobuf encoding carries what the JSON encoding does: the same
+//! lockstep run recorded both ways, checked field by field by the reference
+//! python reader (`tests/recording_protobuf.py`: `mcap` and
+//! `mcap-protobuf-support`), and read back by kneerig's own readers
+//! (`inspect`, `export --csv`) to the same tables.
+
+mod common;
+
+use common::*;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// A short DKB (one 5 s cycle, as tests/determinism.rs runs it) with `encoding`, on the full knee's sim
+/// config.
+fn config(dir: &Path, encoding: &str) -> PathBuf {
+    let profile = dir.join("short.toml");
+    std::fs::write(
+        &profile,
+        "name = \"short-dkb\"\n[vivo]\nmotion = { kind = \"cosine\", min_deg = 0.0, max_deg = 80.0 }\n\
+         frequency_hz = 0.2\ncycles = 1\nsteps_per_cycle = 100\nstart_delay_s = 2.0\n\
+         [quad]\nkind = \"constant\"\nforce_n = 300.0\n",
+    )
+    .unwrap();
+    let base = std::fs::read_to_string(root().join("configs/sim-dkb.toml")).unwrap();
+    let tuning = root().join("configs/tuning/sim-30.toml");
+    let text = base
+        .replace("profiles/dkb-500.toml", profile.to_str().unwrap())
+        .replace("tuning/sim-30.toml", tuning.to_str().unwrap())
+        .replace("[recording]\n", &format!("[recording]\nencoding = \"{encoding}\"\n"));
+    assert!(text.contains("encoding = "), "sim-dkb.toml has a [recording] table");
+    let cfg = dir.join(format!("short-{encoding}.toml"));
+    std::fs::write(&cfg, text).unwrap();
+    cfg
+}
+
+fn record(dir: &Path, encoding: &str) -> PathBuf {
+    let s = run_lockstep(&config(dir, encoding), &dir.join(encoding), &["--seed", "3"]);
+    PathBuf::from(s["recording"].as_str().unwrap())
+}
+
+fn python_has_readers() -> bool {
+    Command::new("python3")
+        .args(["-c", "import mcap, mcap_protobuf"])
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+#[test]
+fn protobuf_and_json_recordings_agree_field_by_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let pb = record(dir.path(), "protobuf");
+    let js = record(dir.path(), "json");
+    let (a, b) = (read_file(&pb), read_file(&js));
+    assert!(
+        a.len() * 2 < b.len(),
+        "protobuf {} bytes, JSON {} bytes",
+        a.len(),
+        b.len()
+    );
+
+    // kneerig's own readers see the same messages in both.
+    let x = kneerig::recording::decode::json_messages(&a, |_| true).unwrap();
+    let y = kneerig::recording::decode::json_messages(&b, |_| true).unwrap();
+    assert_eq!(x.len(), y.len());
+    for (p, j) in x.iter().zip(&y) {
+        assert_eq!((&p.0, p.1), (&j.0, j.1));
+        if p.0 != "/tf" {
+            // (/tf's timestamp is a google.protobuf.Timestamp in protobuf.)
+            assert_eq!(p.2, j.2, "{} at {} ns", p.0, p.1);
+        }
+    }
+    let export = |file: &Path, out: &Path| {
+        let o = kneerig()
+            .arg("export")
+            .arg(file)
+            .arg("--csv")
+            .arg(out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    let (ea, eb) = (dir.path().join("csv-pb"), dir.path().join("csv-json"));
+    export(&pb, &ea);
+    export(&js, &eb);
+    for t in [
+        "control",
+        "quad_load",
+        "sim_truth",
+        "vivo_state",
+        "kinematics_lowest_points",
+        "events",
+    ] {
+        let f = format!("{t}.csv");
+        assert_eq!(
+            std::fs::read_to_string(ea.join(&f)).unwrap(),
+            std::fs::read_to_string(eb.join(&f)).unwrap(),
+            "{f}"
+        );
+    }
+
+    // The reference python reader, field by field.
+    if !python_has_readers() {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "CI: python3 with mcap and mcap-protobuf-support is required (.ci/run installs them)"
+        );
+        eprintln!("skipped the python check: python3 -m pip install mcap mcap-protobuf-support");
+        return;
+    }
+    let out = Command::new("python3")
+        .arg(root().join("tests/recording_protobuf.py"))
+        .arg(&pb)
+        .arg(&js)
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "{text}");
+    eprintln!("{text}");
+}
