@@ -22,24 +22,33 @@ from mcap_protobuf.decoder import DecoderFactory
 
 # JSON names of the fields of Foxglove's messages that differ from theirs.
 RENAMED = {"google.protobuf.Timestamp": {"seconds": "sec", "nanos": "nsec"}}
+# Messages whose double fields the JSON encoding writes from float32 values
+# (the tracker's quaternion in Foxglove's double-precision Quaternion).
+FLOAT32_IN_JSON = {"foxglove.Quaternion"}
 
 
 def f32(x):
     return struct.unpack("<f", struct.pack("<f", x))[0]
 
 
-def same_scalar(field, p, j, where):
+def same_scalar(field, p, j, where, json_f32=False):
     if field.type == FieldDescriptor.TYPE_ENUM:
         name = field.enum_type.values_by_number[p].name
         return None if name == j else f"{where}: enum {name} != {j!r}"
     if field.type in (FieldDescriptor.TYPE_FLOAT, FieldDescriptor.TYPE_DOUBLE):
         if j is None:  # JSON writes non-finite numbers as null
             return None if not math.isfinite(p) else f"{where}: {p} != null"
-        want = f32(j) if field.type == FieldDescriptor.TYPE_FLOAT else float(j)
+        want = f32(j) if field.type == FieldDescriptor.TYPE_FLOAT or json_f32 else float(j)
         return None if p == want else f"{where}: {p!r} != {j!r}"
     if field.type == FieldDescriptor.TYPE_BOOL:
         return None if p is j else f"{where}: {p!r} != {j!r}"
     return None if p == j else f"{where}: {p!r} != {j!r}"
+
+
+def repeated(field):
+    if hasattr(field, "is_repeated"):  # protobuf >= 6
+        return field.is_repeated
+    return field.label == FieldDescriptor.LABEL_REPEATED
 
 
 def compare(msg, j, where, errors):
@@ -56,7 +65,7 @@ def compare(msg, j, where, errors):
             errors.append(f"{w}: in the protobuf schema, not in the JSON")
             continue
         jv = j[key]
-        if field.label == FieldDescriptor.LABEL_REPEATED:
+        if repeated(field):
             pv = list(getattr(msg, field.name))
             if not isinstance(jv, list) or len(pv) != len(jv):
                 errors.append(f"{w}: {pv!r} != {jv!r}")
@@ -74,7 +83,7 @@ def compare(msg, j, where, errors):
             if jv is not None:
                 errors.append(f"{w}: unset in protobuf, {jv!r} in JSON")
         else:
-            e = same_scalar(field, getattr(msg, field.name), jv, w)
+            e = same_scalar(field, getattr(msg, field.name), jv, w, msg.DESCRIPTOR.full_name in FLOAT32_IN_JSON)
             if e:
                 errors.append(e)
     for key in set(j) - names:
@@ -85,10 +94,13 @@ def read(path):
     """topic -> [(log_time, encoding, schema name, payload or decoded)]"""
     out = defaultdict(list)
     with open(path, "rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+        factory, decoders = DecoderFactory(), {}
+        reader = make_reader(f)
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
             if channel.message_encoding == "protobuf":
-                value = decoded
+                if schema.id not in decoders:
+                    decoders[schema.id] = factory.decoder_for(channel.message_encoding, schema)
+                value = decoders[schema.id](message.data)
             else:
                 value = json.loads(message.data)
             out[channel.topic].append((message.log_time, channel.message_encoding, schema.name, value))

@@ -200,7 +200,8 @@ fn protobuf_json(desc: &MessageDescriptor, data: &[u8], out: &mut Vec<u8>) -> Re
 }
 
 /// Every message of `bytes` (an MCAP file, finished or not) on topics that
-/// `keep` accepts, as (topic, log time ns, JSON value), in file order: for
+/// `keep` accepts, as (topic, log time ns, JSON value as [`Decoder::value`]
+/// gives it), in file order: for
 /// tests and tools that look at a recording as JSON.
 pub fn json_messages(bytes: &[u8], keep: impl Fn(&str) -> bool) -> Result<Vec<(String, u64, Value)>, String> {
     let opts = enumset::enum_set!(mcap::read::Options::IgnoreEndMagic);
@@ -211,7 +212,7 @@ pub fn json_messages(bytes: &[u8], keep: impl Fn(&str) -> bool) -> Result<Vec<(S
         if !keep(&m.channel.topic) {
             continue;
         }
-        let v: Value = d.decode(&m.channel, &m.data).map_err(|e| e.to_string())?;
+        let v = d.value_of(&m.channel, &m.data).map_err(|e| e.to_string())?;
         out.push((m.channel.topic.clone(), m.log_time, v));
     }
     Ok(out)
