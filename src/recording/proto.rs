@@ -9,7 +9,7 @@
 
 use super::pb;
 use crate::backend::{RigEvent, Truth};
-use crate::recording::record::{ControlRecord, Record};
+use crate::recording::record::{ControlRecord, Record, ShadowRecord};
 use firmware_protocol::{JointCoords, TrackerFrame, Wrench};
 
 /// The `FileDescriptorSet` of `proto/` (every file, imports included),
@@ -98,6 +98,7 @@ fn control(b: &mut Vec<u8>, c: &ControlRecord) {
     pb::double(b, 14, c.ff);
     pb::boolean(b, 15, c.saturated);
     pb::boolean(b, 16, c.enabled);
+    pb::boolean(b, 17, c.slack_hold);
 }
 
 fn truth(b: &mut Vec<u8>, t: &Truth) {
@@ -114,6 +115,23 @@ fn truth(b: &mut Vec<u8>, t: &Truth) {
     pb::optional_double(b, 11, t.tf_compression_n);
 }
 
+/// `kneerig.PfLoadSample`.
+fn pf_load(b: &mut Vec<u8>, s: &firmware_protocol::PfLoadSample) {
+    pb::uint(b, 1, u64::from(s.seq));
+    pb::uint(b, 2, s.t_us);
+    pb::float(b, 3, s.ml_n);
+    pb::float(b, 4, s.ap_n);
+    pb::float(b, 5, s.si_n);
+}
+
+/// `kneerig.VivoState`.
+fn vivo_state(b: &mut Vec<u8>, s: &firmware_protocol::VivoState) {
+    pb::uint(b, 1, u64::from(s.seq));
+    pb::uint(b, 2, s.t_us);
+    pb::message(b, 3, |b| wrench(b, &s.tibial_load));
+    pb::message(b, 4, |b| joint_coords(b, &s.kinematics));
+}
+
 /// Encode `r` as protobuf into `buf` (cleared first); `false`, with `buf`
 /// empty, for a record whose schema has no protobuf form.
 pub fn encode_record(r: &Record, buf: &mut Vec<u8>) -> bool {
@@ -126,13 +144,7 @@ pub fn encode_record(r: &Record, buf: &mut Vec<u8>) -> bool {
                 pb::uint(b, 2, s.t_us);
                 pb::float(b, 3, s.force_n);
             }
-            RigEvent::Pf(s) => {
-                pb::uint(b, 1, u64::from(s.seq));
-                pb::uint(b, 2, s.t_us);
-                pb::float(b, 3, s.ml_n);
-                pb::float(b, 4, s.ap_n);
-                pb::float(b, 5, s.si_n);
-            }
+            RigEvent::Pf(s) => pf_load(b, s),
             RigEvent::Step(s) => {
                 pb::uint(b, 1, s.t_us);
                 pb::uint(b, 2, u64::from(s.cycle));
@@ -140,12 +152,7 @@ pub fn encode_record(r: &Record, buf: &mut Vec<u8>) -> bool {
                 pb::uint(b, 4, u64::from(s.steps_per_cycle));
                 pb::float(b, 5, s.flexion_cmd_deg);
             }
-            RigEvent::Vivo(s) => {
-                pb::uint(b, 1, u64::from(s.seq));
-                pb::uint(b, 2, s.t_us);
-                pb::message(b, 3, |b| wrench(b, &s.tibial_load));
-                pb::message(b, 4, |b| joint_coords(b, &s.kinematics));
-            }
+            RigEvent::Vivo(s) => vivo_state(b, s),
             RigEvent::Tracker(f) => tracker(b, f),
             RigEvent::Drive(s) => {
                 pb::uint(b, 1, s.t_us);
@@ -158,6 +165,18 @@ pub fn encode_record(r: &Record, buf: &mut Vec<u8>) -> bool {
         },
         Record::Control(c) => control(b, c),
         Record::Truth(t) => truth(b, t),
+        // The shadow's predictions, in the schemas of the channels they
+        // shadow.
+        Record::Shadow(s) => match s {
+            ShadowRecord::Pf(p) => pf_load(b, p),
+            ShadowRecord::Vivo(v) => vivo_state(b, v),
+            ShadowRecord::TfKinematics(k) | ShadowRecord::PfKinematics(k) => {
+                joint_kinematics(b, k.t_us, k.frame, k.body, k.relative_to, &k.coords)
+            }
+            ShadowRecord::Lowest(l) => {
+                lowest_points(b, l.t_us, l.frame, &l.medial_mm, &l.lateral_mm, l.axial_rotation_deg)
+            }
+        },
         Record::Event(_) | Record::Timing(_) | Record::Supervisor(_) => return false,
     }
     true

@@ -330,8 +330,17 @@ pub fn start_with_side(
                     if let Record::Supervisor(t) = &r {
                         log_transition(t);
                     }
-                    if protobuf[ch] && proto::encode_record(&r, &mut buf) {
-                        out.write(&mut w, ch, t_us, &buf);
+                    if protobuf[ch] {
+                        // A protobuf channel never gets JSON: a record its
+                        // encoder does not know is an error, not a fallback.
+                        if proto::encode_record(&r, &mut buf) {
+                            out.write(&mut w, ch, t_us, &buf);
+                        } else {
+                            out.fail(mcap::McapError::Io(std::io::Error::other(format!(
+                                "no protobuf encoder for a record of channel {}",
+                                CHANNELS[ch].0
+                            ))));
+                        }
                     } else {
                         match r.write_json(&mut buf) {
                             Ok(()) => out.write(&mut w, ch, t_us, &buf),

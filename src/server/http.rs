@@ -214,16 +214,16 @@ async fn blocking<T: Send + 'static>(what: &str, f: impl FnOnce() -> T + Send + 
 }
 
 async fn require_token(State(s): State<ApiState>, headers: HeaderMap, req: Request, next: Next) -> Response {
-    if let Some(token) = &s.token {
-        if crate::server::bearer::given(&headers) != Some(&**token) {
-            let mut r = error(
-                StatusCode::UNAUTHORIZED,
-                json!({"error": "this request changes the rig's state and needs `Authorization: Bearer <token>`"}),
-            );
-            r.headers_mut()
-                .insert(header::WWW_AUTHENTICATE, header::HeaderValue::from_static("Bearer"));
-            return r;
-        }
+    if let Some(token) = &s.token
+        && crate::server::bearer::given(&headers) != Some(&**token)
+    {
+        let mut r = error(
+            StatusCode::UNAUTHORIZED,
+            json!({"error": "this request changes the rig's state and needs `Authorization: Bearer <token>`"}),
+        );
+        r.headers_mut()
+            .insert(header::WWW_AUTHENTICATE, header::HeaderValue::from_static("Bearer"));
+        return r;
     }
     next.run(req).await
 }
