@@ -191,11 +191,59 @@ pub const fn next_controlword(state: State, last_controlword: u16) -> BringUp {
     }
 }
 
+/// The transitions of the device control state machine (CiA 402-2,
+/// figure "state machine", and `SPEC.md` §5): number, from, to, and what
+/// triggers it. `None` as the source of 0 is the power-on; 13 leaves any
+/// state. Automatic transitions (0, 1, 12 after a stop, 13, 14) are the
+/// drive's own.
+pub const TRANSITIONS: [(u8, Option<State>, State, &str); 17] = [
+    (0, None, State::NotReadyToSwitchOn, "power on / reset (automatic)"),
+    (1, Some(State::NotReadyToSwitchOn), State::SwitchOnDisabled, "self-test done (automatic)"),
+    (2, Some(State::SwitchOnDisabled), State::ReadyToSwitchOn, "shutdown 0x0006"),
+    (3, Some(State::ReadyToSwitchOn), State::SwitchedOn, "switch on 0x0007 (3+4: 0x000F)"),
+    (4, Some(State::SwitchedOn), State::OperationEnabled, "enable operation 0x000F"),
+    (5, Some(State::OperationEnabled), State::SwitchedOn, "disable operation 0x0007 (0x605C)"),
+    (6, Some(State::SwitchedOn), State::ReadyToSwitchOn, "shutdown 0x0006"),
+    (7, Some(State::ReadyToSwitchOn), State::SwitchOnDisabled, "disable voltage 0x0000 or quick stop 0x0002"),
+    (8, Some(State::OperationEnabled), State::ReadyToSwitchOn, "shutdown 0x0006 (0x605B)"),
+    (9, Some(State::OperationEnabled), State::SwitchOnDisabled, "disable voltage 0x0000"),
+    (10, Some(State::SwitchedOn), State::SwitchOnDisabled, "disable voltage 0x0000 or quick stop 0x0002"),
+    (11, Some(State::OperationEnabled), State::QuickStopActive, "quick stop 0x0002 (0x605A)"),
+    (12, Some(State::QuickStopActive), State::SwitchOnDisabled, "disable voltage 0x0000, or stop done with 0x605A 1..3"),
+    (13, None, State::FaultReactionActive, "fault (automatic, from any state)"),
+    (14, Some(State::FaultReactionActive), State::Fault, "fault reaction done (automatic, 0x605E)"),
+    (15, Some(State::Fault), State::SwitchOnDisabled, "fault reset: rising edge of bit 7"),
+    (16, Some(State::QuickStopActive), State::OperationEnabled, "enable operation 0x000F, with 0x605A 5..8"),
+];
+
+/// The quick stop option code (0x605A) the standard gives as default:
+/// 2, slow down on the quick stop ramp, then *switch on disabled*.
+pub const DEFAULT_QUICK_STOP_OPTION: i16 = 2;
+
+/// Whether a drive with quick stop option code `code` (0x605A) stays in
+/// *quick stop active* once stopped (5..8; transition 16 possible) rather
+/// than going on to *switch on disabled* (0..3, transition 12).
+pub const fn quick_stop_holds(code: i16) -> bool {
+    matches!(code, 5..=8)
+}
+
 /// The state a drive following the standard moves to when it receives
 /// controlword `cw` in `state` (`None`: no transition defined, the drive
-/// stays). Used by emulators of the drive; automatic transitions (0, 1, 13,
-/// 14) are not included. `prev_cw` makes fault reset edge-triggered.
+/// stays), with the default quick stop option code. See
+/// [`transition_with`].
 pub const fn transition(state: State, prev_cw: u16, cw: u16) -> Option<State> {
+    transition_with(state, prev_cw, cw, DEFAULT_QUICK_STOP_OPTION)
+}
+
+/// The state a drive following the standard ([`TRANSITIONS`]) moves to when
+/// it receives controlword `cw` in `state`, its quick stop option code
+/// (0x605A) being `quick_stop_option` (it decides whether transition 16
+/// exists). `None`: no transition defined, the drive stays. Automatic
+/// transitions (0, 1, 12 after a stop, 13, 14) are not included; a drive
+/// that ramps before a transition (0x605A/B/C option codes) reports the
+/// target state once stopped. `prev_cw` makes fault reset edge-triggered.
+/// 0x000F in *ready to switch on* is transitions 3 + 4 at once.
+pub const fn transition_with(state: State, prev_cw: u16, cw: u16, quick_stop_option: i16) -> Option<State> {
     let fault_reset_edge = cw & 0x80 != 0 && prev_cw & 0x80 == 0;
     // Command decoding per CiA 402 Table (bits 7, 3, 2, 1, 0).
     let shutdown = cw & 0x87 == 0x06;
@@ -206,57 +254,58 @@ pub const fn transition(state: State, prev_cw: u16, cw: u16) -> Option<State> {
     match state {
         State::Fault => {
             if fault_reset_edge {
-                Some(State::SwitchOnDisabled)
+                Some(State::SwitchOnDisabled) // 15
             } else {
                 None
             }
         }
         State::SwitchOnDisabled => {
             if shutdown {
-                Some(State::ReadyToSwitchOn)
+                Some(State::ReadyToSwitchOn) // 2
             } else {
                 None
             }
         }
         State::ReadyToSwitchOn => {
             if switch_on {
-                Some(State::SwitchedOn)
+                Some(State::SwitchedOn) // 3
             } else if enable {
-                // Some drives go straight on (3 + 4); the standard allows it.
-                Some(State::SwitchedOn)
+                Some(State::OperationEnabled) // 3 + 4
             } else if disable_voltage || quick_stop {
-                Some(State::SwitchOnDisabled)
+                Some(State::SwitchOnDisabled) // 7
             } else {
                 None
             }
         }
         State::SwitchedOn => {
             if enable {
-                Some(State::OperationEnabled)
+                Some(State::OperationEnabled) // 4
             } else if shutdown {
-                Some(State::ReadyToSwitchOn)
+                Some(State::ReadyToSwitchOn) // 6
             } else if disable_voltage || quick_stop {
-                Some(State::SwitchOnDisabled)
+                Some(State::SwitchOnDisabled) // 10
             } else {
                 None
             }
         }
         State::OperationEnabled => {
             if switch_on {
-                Some(State::SwitchedOn)
+                Some(State::SwitchedOn) // 5
             } else if shutdown {
-                Some(State::ReadyToSwitchOn)
+                Some(State::ReadyToSwitchOn) // 8
             } else if disable_voltage {
-                Some(State::SwitchOnDisabled)
+                Some(State::SwitchOnDisabled) // 9
             } else if quick_stop {
-                Some(State::QuickStopActive)
+                Some(State::QuickStopActive) // 11
             } else {
                 None
             }
         }
         State::QuickStopActive => {
             if disable_voltage {
-                Some(State::SwitchOnDisabled)
+                Some(State::SwitchOnDisabled) // 12
+            } else if enable && quick_stop_holds(quick_stop_option) {
+                Some(State::OperationEnabled) // 16
             } else {
                 None
             }
@@ -280,6 +329,12 @@ impl DriveMode {
     /// The object 0x6060 value.
     pub const fn code(self) -> i8 {
         self as i8
+    }
+
+    /// Whether the mode is one of the cyclic synchronous modes (which
+    /// interpolate over 0x60C2).
+    pub const fn is_cyclic(self) -> bool {
+        matches!(self, DriveMode::CyclicSyncVelocity | DriveMode::CyclicSyncTorque)
     }
 
     /// Whether the mode takes a velocity target (0x60FF) rather than a

@@ -12,6 +12,7 @@
 //!   and the DAQ's PDO mappings and scaling.
 //! - [`od`]: the object dictionary indices used.
 //! - [`cia402`]: the drive state machine as pure logic.
+//! - [`setup`]: the drive's cycle objects and stop option codes.
 //! - [`cannelloni`]: CAN over UDP/TCP in the format of the cannelloni tool.
 #![cfg_attr(not(feature = "std"), no_std)]
 
@@ -23,6 +24,7 @@ pub mod od;
 pub mod pdo;
 pub mod sdo;
 pub mod serial;
+pub mod setup;
 mod wire;
 
 pub use messages::*;

@@ -42,6 +42,12 @@ pub const CONTROLWORD: u16 = 0x6040;
 pub const STATUSWORD: u16 = 0x6041;
 /// Quick stop option code (INTEGER16).
 pub const QUICK_STOP_OPTION_CODE: u16 = 0x605A;
+/// Shutdown option code (INTEGER16): 0 disable drive function, 1 slow down ramp.
+pub const SHUTDOWN_OPTION_CODE: u16 = 0x605B;
+/// Disable operation option code (INTEGER16): 0 disable drive function, 1 slow down ramp.
+pub const DISABLE_OPERATION_OPTION_CODE: u16 = 0x605C;
+/// Fault reaction option code (INTEGER16): 0 disable drive function, 1 slow down ramp, 2 quick stop ramp.
+pub const FAULT_REACTION_OPTION_CODE: u16 = 0x605E;
 /// Modes of operation (INTEGER8, rw): see [`crate::DriveMode`].
 pub const MODES_OF_OPERATION: u16 = 0x6060;
 /// Modes of operation display (INTEGER8, ro).
@@ -62,6 +68,9 @@ pub const PROFILE_ACCELERATION: u16 = 0x6083;
 pub const PROFILE_DECELERATION: u16 = 0x6084;
 /// Quick stop deceleration (UNSIGNED32).
 pub const QUICK_STOP_DECELERATION: u16 = 0x6085;
+/// Interpolation time period (RECORD): sub 1 value (UNSIGNED8), sub 2
+/// index (INTEGER8): period = value × 10^index s.
+pub const INTERPOLATION_TIME_PERIOD: u16 = 0x60C2;
 /// Target velocity (INTEGER32, velocity units).
 pub const TARGET_VELOCITY: u16 = 0x60FF;
 

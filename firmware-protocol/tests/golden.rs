@@ -936,6 +936,53 @@ fn bring_up_from_fault_reaches_operation_enabled() {
     assert_eq!(DriveMode::ProfileTorque.code(), 4);
 }
 
+#[test]
+fn transitions_follow_the_standards_table() {
+    use State::*;
+    // (state, controlword, 0x605A, expected): every commanded transition
+    // of cia402::TRANSITIONS, and 3 + 4 and 16.
+    let cases = [
+        (SwitchOnDisabled, 0x0006, 2, Some(ReadyToSwitchOn)),     // 2
+        (ReadyToSwitchOn, 0x0007, 2, Some(SwitchedOn)),           // 3
+        (ReadyToSwitchOn, 0x000F, 2, Some(OperationEnabled)),     // 3 + 4
+        (SwitchedOn, 0x000F, 2, Some(OperationEnabled)),          // 4
+        (OperationEnabled, 0x0007, 2, Some(SwitchedOn)),          // 5
+        (SwitchedOn, 0x0006, 2, Some(ReadyToSwitchOn)),           // 6
+        (ReadyToSwitchOn, 0x0000, 2, Some(SwitchOnDisabled)),     // 7
+        (ReadyToSwitchOn, 0x0002, 2, Some(SwitchOnDisabled)),     // 7
+        (OperationEnabled, 0x0006, 2, Some(ReadyToSwitchOn)),     // 8
+        (OperationEnabled, 0x0000, 2, Some(SwitchOnDisabled)),    // 9
+        (SwitchedOn, 0x0000, 2, Some(SwitchOnDisabled)),          // 10
+        (SwitchedOn, 0x0002, 2, Some(SwitchOnDisabled)),          // 10
+        (OperationEnabled, 0x0002, 2, Some(QuickStopActive)),     // 11
+        (QuickStopActive, 0x0000, 2, Some(SwitchOnDisabled)),     // 12
+        (Fault, 0x0080, 2, Some(SwitchOnDisabled)),               // 15
+        (QuickStopActive, 0x000F, 6, Some(OperationEnabled)),     // 16
+        (QuickStopActive, 0x000F, 2, None),                       // no 16 with 0x605A 0..3
+        (SwitchOnDisabled, 0x000F, 2, None),
+        (NotReadyToSwitchOn, 0x0006, 2, None),
+    ];
+    for (state, cw, qs, want) in cases {
+        assert_eq!(
+            cia402::transition_with(state, 0, cw, qs),
+            want,
+            "{state} with 0x{cw:04X}, 0x605A = {qs}"
+        );
+        // Each expected change is a row of the table.
+        if let Some(to) = want {
+            assert!(
+                cia402::TRANSITIONS
+                    .iter()
+                    .any(|&(_, f, t, _)| f == Some(state) && t == to || (state == ReadyToSwitchOn && to == OperationEnabled)),
+                "{state} → {to} is in TRANSITIONS"
+            );
+        }
+    }
+    let numbers: Vec<u8> = cia402::TRANSITIONS.iter().map(|t| t.0).collect();
+    assert_eq!(numbers, (0..=16).collect::<Vec<u8>>());
+    assert!(cia402::quick_stop_holds(5) && !cia402::quick_stop_holds(2));
+}
+
 // ------------------------------------------------------------------ cannelloni
 
 #[test]

@@ -42,6 +42,9 @@ pub enum BringUpAction {
     Cia402State,
     /// A controlword written (`value` = controlword).
     Controlword,
+    /// An object written and read back (cycle objects, stop option codes;
+    /// `value` = the value read).
+    Readback,
 }
 
 impl BringUpAction {
@@ -56,6 +59,7 @@ impl BringUpAction {
             BringUpAction::ModeReadback => "mode_readback",
             BringUpAction::Cia402State => "cia402_state",
             BringUpAction::Controlword => "controlword",
+            BringUpAction::Readback => "readback",
         }
     }
 }

@@ -454,6 +454,11 @@ impl LoadedConfig {
         if let Err((key, value, reason)) = c.hardware.validate() {
             return Err(self.invalid(&key, value, reason));
         }
+        if c.rig.backend == BackendKind::Hardware
+            && let Err((key, value, reason)) = c.hardware.validate_period(l.period_us)
+        {
+            return Err(self.invalid(&key, value, reason));
+        }
         if let Err((key, value, reason)) = c.safety.validate() {
             return Err(self.invalid(&key, value, reason));
         }

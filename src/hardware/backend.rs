@@ -154,6 +154,8 @@ impl HardwareBackend {
             heartbeat_ms: d.heartbeat_ms,
             reset: d.reset_on_start,
             guard: g.enabled.then_some((g.master_node, g.drive_timeout_ms)),
+            period_us,
+            stop: Some(d.stop.codes(&d.scaling)),
         })?;
         let bus_state = master.state;
         let mut bringup: Vec<BringUpStep> = bitrate_step.into_iter().collect();

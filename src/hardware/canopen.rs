@@ -13,7 +13,7 @@ use firmware_protocol::can::{self, CanFrame, CobKind, Emcy, NmtCommand, NmtState
 use firmware_protocol::cia402::{self, BringUp, State};
 use firmware_protocol::pdo::{DriveTpdo1, DriveTpdo2, drive_pdo_config};
 use firmware_protocol::sdo::{ObjectAddr, SdoData, SdoRequest, SdoResponse};
-use firmware_protocol::{DriveMode, od};
+use firmware_protocol::{DriveMode, od, setup};
 use std::time::{Duration, Instant};
 
 /// What the master knows of the drive from the frames it received.
@@ -291,6 +291,7 @@ impl<'a> Master<'a> {
                 format!("heartbeat consumer of master node {master}, {ms} ms"),
             )?;
         }
+        self.write_cycle_and_stop(s)?;
         let cfg = drive_pdo_config(self.node(), mode).map_err(|e| HardwareError::Can(e.to_string()))?;
         for req in cfg {
             let (action, what) = if req.addr().index == od::MODES_OF_OPERATION {
@@ -381,6 +382,64 @@ impl<'a> Master<'a> {
         }
     }
 
+    /// The cycle objects (0x1006, and 0x60C2 in the cyclic modes) from the
+    /// loop period, then the stop option codes and ramps; each written,
+    /// then read back and compared (a drive that keeps another value, or
+    /// refuses the object, stops the bring-up naming object and value).
+    fn write_cycle_and_stop(&mut self, s: &DriveSetup) -> Result<(), HardwareError> {
+        let cycle = setup::cycle_config(s.period_us, s.mode).map_err(|e| {
+            HardwareError::Drive(format!("loop period {} µs: {e}", s.period_us))
+        })?;
+        let mut writes: Vec<(SdoRequest, String)> = cycle
+            .as_slice()
+            .iter()
+            .map(|r| {
+                let what = match r.addr().index {
+                    od::COMMUNICATION_CYCLE_PERIOD => format!("communication cycle period = {} µs", s.period_us),
+                    _ => "interpolation time period (ms, index −3)".to_string(),
+                };
+                (*r, what)
+            })
+            .collect();
+        if let Some(codes) = s.stop {
+            let names = [
+                "quick stop option code",
+                "shutdown option code",
+                "disable operation option code",
+                "fault reaction option code",
+                "profile deceleration (slow-down ramp)",
+                "quick stop deceleration",
+            ];
+            writes.extend(codes.writes().into_iter().zip(names).map(|(r, n)| (r, n.to_string())));
+        }
+        for (req, what) in writes {
+            let SdoRequest::Download { addr, data } = req else { continue };
+            self.sdo(req).map_err(|e| match e {
+                HardwareError::SdoAbort { node, addr, code } => HardwareError::Drive(format!(
+                    "drive node {node} refused {what}: SDO {addr} = {} aborted: {code}",
+                    data.to_i32()
+                )),
+                e => e,
+            })?;
+            let back = self.sdo_read(addr.index, addr.sub)?;
+            let (want, got) = (data.to_i32(), back.to_i32());
+            self.note(
+                BringUpAction::Readback,
+                addr.index,
+                addr.sub,
+                got as i64,
+                format!("SDO {addr} = {want} written, read back {got}: {what}"),
+            );
+            if want != got {
+                return Err(HardwareError::Drive(format!(
+                    "drive node {} keeps SDO {addr} ({what}) at {got} after {want} was written",
+                    self.node()
+                )));
+            }
+        }
+        Ok(())
+    }
+
     /// One SDO write of the bring-up, noted once acknowledged.
     fn write_step(&mut self, action: BringUpAction, req: SdoRequest, what: String) -> Result<(), HardwareError> {
         let SdoRequest::Download { addr, data } = req else {
@@ -411,6 +470,11 @@ pub struct DriveSetup {
     /// The drive's heartbeat consumer: the master's node id and the
     /// consumer time (ms); `None` leaves 0x1016 alone.
     pub guard: Option<(u8, u16)>,
+    /// The loop period (µs), also the SYNC period: 0x1006 and 0x60C2.
+    pub period_us: u32,
+    /// The stop option codes and ramps; `None` leaves them at the drive's
+    /// defaults.
+    pub stop: Option<setup::StopCodes>,
 }
 
 /// The controlword that moves the drive towards `enabled` from `state`

@@ -188,6 +188,61 @@ pub struct DriveSection {
     pub scaling: ScalingSection,
     /// The torque modes' force loop and drive-train statics.
     pub torque: TorqueSection,
+    /// The drive's own stop reactions, written at bring-up and read back
+    /// (`[hardware.drive.stop]`; the reasoning is in `docs/hardware.md`).
+    pub stop: StopSection,
+}
+
+/// `[hardware.drive.stop]`: what the drive does by itself on each way out
+/// of *operation enabled* (CiA 402 option codes) and its ramps.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StopSection {
+    /// 0x605A quick stop option code (0–3, 5–7). Default 2: quick stop
+    /// ramp, then *switch on disabled* (power off, tendon not held).
+    pub quick_stop_option: i16,
+    /// 0x605B shutdown option code (0, 1). Default 1: slow-down ramp, then
+    /// *ready to switch on*.
+    pub shutdown_option: i16,
+    /// 0x605C disable operation option code (0, 1). Default 1: slow-down
+    /// ramp, then *switched on*.
+    pub disable_operation_option: i16,
+    /// 0x605E fault reaction option code (0–2). Default 0: power stage off
+    /// at once, motor free (a faulted drive's control is not trusted).
+    pub fault_reaction_option: i16,
+    /// 0x6084 profile deceleration, the slow-down ramp (mm/s², converted
+    /// with `drive.scaling.velocity_units_per_mm_s`).
+    pub slow_down_mm_s2: f64,
+    /// 0x6085 quick stop deceleration (mm/s², converted likewise).
+    pub quick_stop_mm_s2: f64,
+}
+
+impl Default for StopSection {
+    fn default() -> Self {
+        StopSection {
+            quick_stop_option: 2,
+            shutdown_option: 1,
+            disable_operation_option: 1,
+            fault_reaction_option: 0,
+            slow_down_mm_s2: 500.0,
+            quick_stop_mm_s2: 5000.0,
+        }
+    }
+}
+
+impl StopSection {
+    /// The option codes and ramps in the drive's units.
+    pub fn codes(&self, scaling: &ScalingSection) -> firmware_protocol::setup::StopCodes {
+        let units = |mm_s2: f64| (mm_s2 * scaling.velocity_units_per_mm_s).round().clamp(1.0, u32::MAX as f64) as u32;
+        firmware_protocol::setup::StopCodes {
+            quick_stop: self.quick_stop_option,
+            shutdown: self.shutdown_option,
+            disable_operation: self.disable_operation_option,
+            fault_reaction: self.fault_reaction_option,
+            profile_deceleration: units(self.slow_down_mm_s2),
+            quick_stop_deceleration: units(self.quick_stop_mm_s2),
+        }
+    }
 }
 
 impl Default for DriveSection {
@@ -203,6 +258,7 @@ impl Default for DriveSection {
             sync_catch_up: false,
             scaling: ScalingSection::default(),
             torque: TorqueSection::default(),
+            stop: StopSection::default(),
         }
     }
 }
@@ -347,6 +403,23 @@ impl Default for HardwareSection {
 }
 
 impl HardwareSection {
+    /// Check that the drive can follow the loop period `period_us` in its
+    /// mode (0x1006, and 0x60C2 in whole milliseconds for the cyclic
+    /// modes): `Err((key, value, reason))` naming the object.
+    pub fn validate_period(&self, period_us: u32) -> Result<(), (String, String, String)> {
+        match firmware_protocol::setup::cycle_config(period_us, self.drive.mode) {
+            Ok(_) => Ok(()),
+            Err(e) => Err((
+                "loop.period_us".to_string(),
+                period_us.to_string(),
+                format!(
+                    "the drive cannot follow it with hardware.drive.mode = {:?}: {e}",
+                    self.drive.mode
+                ),
+            )),
+        }
+    }
+
     /// Check the ranges the types do not: `Err((key, value, reason))`.
     pub fn validate(&self) -> Result<(), (String, String, String)> {
         let bad =
@@ -444,6 +517,28 @@ impl HardwareSection {
                 "drive.sdo_timeout_ms",
                 &d.sdo_timeout_ms.min(d.step_timeout_ms),
                 "timeouts must be positive",
+            );
+        }
+        let st = &d.stop;
+        for (k, v) in [
+            ("drive.stop.slow_down_mm_s2", st.slow_down_mm_s2),
+            ("drive.stop.quick_stop_mm_s2", st.quick_stop_mm_s2),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(k, &v, "must be positive");
+            }
+        }
+        if let Err((index, value)) = st.codes(&d.scaling).check() {
+            let key = match index {
+                firmware_protocol::od::QUICK_STOP_OPTION_CODE => "drive.stop.quick_stop_option",
+                firmware_protocol::od::SHUTDOWN_OPTION_CODE => "drive.stop.shutdown_option",
+                firmware_protocol::od::DISABLE_OPERATION_OPTION_CODE => "drive.stop.disable_operation_option",
+                _ => "drive.stop.fault_reaction_option",
+            };
+            return bad(
+                key,
+                &value,
+                &format!("is no option code CiA 402 defines for 0x{index:04X} (see docs/hardware.md)"),
             );
         }
         let s = &d.scaling;

@@ -1,12 +1,14 @@
 //! Real-time plumbing of the loop thread: scheduling class and priority,
 //! CPU pinning and memory locking (each reported as granted, refused with
-//! the reason, or not requested), the tick clocks, and the latency histogram.
+//! the reason, or not requested), the tick clocks, the device clocks against
+//! the loop ([`clocksync`]), and the latency histogram.
 //!
 //! The only `unsafe` of the daemon lives here and in [`clock`], as thin
 //! wrappers around libc calls.
 #![allow(unsafe_code)]
 
 pub mod clock;
+pub mod clocksync;
 pub mod histogram;
 
 use serde::Serialize;
