@@ -942,23 +942,23 @@ fn transitions_follow_the_standards_table() {
     // (state, controlword, 0x605A, expected): every commanded transition
     // of cia402::TRANSITIONS, and 3 + 4 and 16.
     let cases = [
-        (SwitchOnDisabled, 0x0006, 2, Some(ReadyToSwitchOn)),     // 2
-        (ReadyToSwitchOn, 0x0007, 2, Some(SwitchedOn)),           // 3
-        (ReadyToSwitchOn, 0x000F, 2, Some(OperationEnabled)),     // 3 + 4
-        (SwitchedOn, 0x000F, 2, Some(OperationEnabled)),          // 4
-        (OperationEnabled, 0x0007, 2, Some(SwitchedOn)),          // 5
-        (SwitchedOn, 0x0006, 2, Some(ReadyToSwitchOn)),           // 6
-        (ReadyToSwitchOn, 0x0000, 2, Some(SwitchOnDisabled)),     // 7
-        (ReadyToSwitchOn, 0x0002, 2, Some(SwitchOnDisabled)),     // 7
-        (OperationEnabled, 0x0006, 2, Some(ReadyToSwitchOn)),     // 8
-        (OperationEnabled, 0x0000, 2, Some(SwitchOnDisabled)),    // 9
-        (SwitchedOn, 0x0000, 2, Some(SwitchOnDisabled)),          // 10
-        (SwitchedOn, 0x0002, 2, Some(SwitchOnDisabled)),          // 10
-        (OperationEnabled, 0x0002, 2, Some(QuickStopActive)),     // 11
-        (QuickStopActive, 0x0000, 2, Some(SwitchOnDisabled)),     // 12
-        (Fault, 0x0080, 2, Some(SwitchOnDisabled)),               // 15
-        (QuickStopActive, 0x000F, 6, Some(OperationEnabled)),     // 16
-        (QuickStopActive, 0x000F, 2, None),                       // no 16 with 0x605A 0..3
+        (SwitchOnDisabled, 0x0006, 2, Some(ReadyToSwitchOn)),  // 2
+        (ReadyToSwitchOn, 0x0007, 2, Some(SwitchedOn)),        // 3
+        (ReadyToSwitchOn, 0x000F, 2, Some(OperationEnabled)),  // 3 + 4
+        (SwitchedOn, 0x000F, 2, Some(OperationEnabled)),       // 4
+        (OperationEnabled, 0x0007, 2, Some(SwitchedOn)),       // 5
+        (SwitchedOn, 0x0006, 2, Some(ReadyToSwitchOn)),        // 6
+        (ReadyToSwitchOn, 0x0000, 2, Some(SwitchOnDisabled)),  // 7
+        (ReadyToSwitchOn, 0x0002, 2, Some(SwitchOnDisabled)),  // 7
+        (OperationEnabled, 0x0006, 2, Some(ReadyToSwitchOn)),  // 8
+        (OperationEnabled, 0x0000, 2, Some(SwitchOnDisabled)), // 9
+        (SwitchedOn, 0x0000, 2, Some(SwitchOnDisabled)),       // 10
+        (SwitchedOn, 0x0002, 2, Some(SwitchOnDisabled)),       // 10
+        (OperationEnabled, 0x0002, 2, Some(QuickStopActive)),  // 11
+        (QuickStopActive, 0x0000, 2, Some(SwitchOnDisabled)),  // 12
+        (Fault, 0x0080, 2, Some(SwitchOnDisabled)),            // 15
+        (QuickStopActive, 0x000F, 6, Some(OperationEnabled)),  // 16
+        (QuickStopActive, 0x000F, 2, None),                    // no 16 with 0x605A 0..3
         (SwitchOnDisabled, 0x000F, 2, None),
         (NotReadyToSwitchOn, 0x0006, 2, None),
     ];
@@ -973,7 +973,8 @@ fn transitions_follow_the_standards_table() {
             assert!(
                 cia402::TRANSITIONS
                     .iter()
-                    .any(|&(_, f, t, _)| f == Some(state) && t == to || (state == ReadyToSwitchOn && to == OperationEnabled)),
+                    .any(|&(_, f, t, _)| f == Some(state) && t == to
+                        || (state == ReadyToSwitchOn && to == OperationEnabled)),
                 "{state} → {to} is in TRANSITIONS"
             );
         }

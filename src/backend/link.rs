@@ -87,7 +87,7 @@ impl SerialLinkStats {
 }
 
 /// All links of a hardware backend.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
 pub struct LinkStats {
     /// CAN bus and drive.
     pub can: CanLinkStats,
@@ -95,6 +95,31 @@ pub struct LinkStats {
     pub daq: SerialLinkStats,
     /// Tracker bridge serial link.
     pub tracker: SerialLinkStats,
+    /// The serial devices' clocks against the loop's (status `clocks`).
+    #[serde(skip)]
+    pub clocks: ClockStats,
+}
+
+/// The device clocks of the serial links against the loop clock
+/// (`rt::clocksync`), for the status's `clocks` object, the metrics and
+/// the recording's `/clock/sync`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct ClockStats {
+    /// DAQ board clock.
+    pub daq: LinkClock,
+    /// Tracker bridge clock.
+    pub tracker: LinkClock,
+}
+
+/// One device clock's estimate, and whether it is outside the configured
+/// bounds (`hardware.clocks.max_drift_ppm`, `max_jitter_us`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct LinkClock {
+    /// The estimate.
+    #[serde(flatten)]
+    pub estimate: crate::rt::clocksync::ClockEstimate,
+    /// Drift or jitter beyond the configured bound.
+    pub out_of_bounds: bool,
 }
 
 impl LinkStats {

@@ -13,6 +13,7 @@ pub mod bringup;
 pub mod link;
 pub mod sim;
 
+pub use crate::rt::clocksync::ClockMaps;
 pub use link::LinkStats;
 
 use firmware_protocol::{
@@ -128,6 +129,13 @@ pub trait RigBackend: Send {
     /// as `bring_up` events and shown in the status).
     fn bringup(&self) -> &[bringup::BringUpStep] {
         &[]
+    }
+
+    /// Device stamp → aligned loop time per serial device, as of the last
+    /// `sync` (identity where the devices share the loop's clock, as on
+    /// the simulated rig).
+    fn clock_maps(&self) -> ClockMaps {
+        ClockMaps::default()
     }
 
     /// Link statistics, for a backend with device links.

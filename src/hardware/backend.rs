@@ -21,9 +21,10 @@ use super::canopen::{BringUpStep, BusState, DriveSetup, Master, MasterTimeouts, 
 use super::config::{CanTransportKind, HardwareSection};
 use super::serial::{LinkKind, SerialItem, SerialLink};
 use super::{HEARTBEAT_LOST_CODE, STATUSWORD_FAULT_CODE, link_fault};
-use crate::backend::link::{CanLinkStats, LinkStats, SerialLinkStats};
+use crate::backend::link::{CanLinkStats, ClockStats, LinkClock, LinkStats, SerialLinkStats};
 use crate::backend::{BackendError, BackendInfo, RigBackend, RigEvent};
 use crate::rt::clock::monotonic_ns;
+use crate::rt::clocksync::{ClockEstimator, ClockMaps};
 use firmware_protocol::can::{self, NmtCommand, NmtState, error_register};
 use firmware_protocol::cia402::{Command, State};
 use firmware_protocol::pdo::{DriveScaling, DriveTpdo1};
@@ -80,6 +81,12 @@ pub struct HardwareBackend {
     lockstep: Option<Lockstep>,
     last_quad_us: Option<u64>,
     last_tracker_us: Option<u64>,
+    /// Device clock against loop clock, DAQ board and tracker bridge.
+    clock_est: [ClockEstimator; 2],
+    clock_bounds: super::config::ClockSection,
+    clock_warned: [bool; 2],
+    /// The clocks as of the last `sync` (link_stats takes `&self`).
+    clocks_snapshot: ClockStats,
 }
 
 /// What a lockstep tick waits for (rig emulator only).
@@ -90,6 +97,8 @@ struct Lockstep {
     daq_period_us: Option<u64>,
     /// Tracker frame period (µs), if the tracker link is used.
     tracker_period_us: Option<u64>,
+    /// How far the newest sample may lag and still be fresh (µs).
+    slack_us: u64,
 }
 
 impl std::fmt::Debug for HardwareBackend {
@@ -209,12 +218,17 @@ impl HardwareBackend {
                 };
                 Lockstep {
                     timeout_ns: cfg.lockstep_timeout_ms * 1_000_000,
+                    slack_us: cfg.lockstep_slack_us,
                     daq_period_us: period(&cfg.daq),
                     tracker_period_us: period(&cfg.tracker),
                 }
             }),
             last_quad_us: None,
             last_tracker_us: None,
+            clock_est: [0, 1].map(|_| ClockEstimator::new(cfg.clocks.sync_config())),
+            clock_bounds: cfg.clocks,
+            clock_warned: [false; 2],
+            clocks_snapshot: ClockStats::default(),
         })
     }
 
@@ -230,17 +244,25 @@ impl HardwareBackend {
         }
     }
 
+    /// Take what a serial link queued: each stamped sample feeds the
+    /// link's clock estimator (arrival in loop time: the tick's own time on
+    /// the lockstep clock, else the tick's time less how long ago the I/O
+    /// thread received it), and `last` becomes the newest aligned time.
+    #[allow(clippy::too_many_arguments)]
     fn drain_serial(
         link: &Option<SerialLink>,
         lat: &mut Lat,
         last: &mut Option<u64>,
+        est: &mut ClockEstimator,
+        lockstep: bool,
         t_us: u64,
         now: u64,
         sink: &mut dyn FnMut(RigEvent),
     ) {
         let Some(l) = link else { return };
         while let Ok(SerialItem { mut event, at_ns }) = l.rx.try_recv() {
-            lat.add(now.saturating_sub(at_ns));
+            let age_ns = now.saturating_sub(at_ns);
+            lat.add(age_ns);
             // The newest rig time the link has reached (any sample: one
             // lost frame must not stall a lockstep tick).
             let t = match &event {
@@ -252,7 +274,14 @@ impl HardwareBackend {
                 _ => None,
             };
             if let Some(t) = t {
-                *last = Some(last.map_or(t, |l| l.max(t)));
+                let arrival = if lockstep {
+                    t_us as i64
+                } else {
+                    t_us as i64 - (age_ns / 1000) as i64
+                };
+                est.observe(t, arrival);
+                let aligned = est.map().to_loop_us(t);
+                *last = Some(last.map_or(aligned, |l| l.max(aligned)));
             }
             if let RigEvent::Fault(f) = &mut event
                 && f.t_us == 0
@@ -260,6 +289,39 @@ impl HardwareBackend {
                 f.t_us = t_us;
             }
             sink(event);
+        }
+    }
+
+    /// The clocks' estimates, each flagged when beyond its bounds (logged
+    /// once per link).
+    fn clock_stats(&mut self) -> ClockStats {
+        let b = self.clock_bounds;
+        let mut out = [LinkClock::default(); 2];
+        for (i, o) in out.iter_mut().enumerate() {
+            let e = self.clock_est[i].estimate();
+            // Drift needs a window to mean anything.
+            let spans = e.samples > 0 && self.clock_est[i].window_us() >= 2 * b.bucket_ms * 1000;
+            let out_of_bounds = spans && (e.drift_ppm.abs() > b.max_drift_ppm || e.jitter_us > b.max_jitter_us);
+            if out_of_bounds && !self.clock_warned[i] {
+                self.clock_warned[i] = true;
+                tracing::warn!(
+                    link = ["daq", "tracker"][i],
+                    offset_us = e.offset_us,
+                    drift_ppm = e.drift_ppm,
+                    jitter_us = e.jitter_us,
+                    max_drift_ppm = b.max_drift_ppm,
+                    max_jitter_us = b.max_jitter_us,
+                    "device clock beyond hardware.clocks bounds"
+                );
+            }
+            *o = LinkClock {
+                estimate: e,
+                out_of_bounds,
+            };
+        }
+        ClockStats {
+            daq: out[0],
+            tracker: out[1],
         }
     }
 }
@@ -290,7 +352,7 @@ impl RigBackend for HardwareBackend {
             }
             let fresh = |last: Option<u64>, period: Option<u64>| match period {
                 None => true,
-                Some(p) => last.is_some_and(|l| l + p > t_us),
+                Some(p) => last.is_some_and(|l| l + p + ls.slack_us > t_us),
             };
             let b = &self.bus_state;
             if b.tpdo1_count.min(b.tpdo2_count) >= self.syncs_sent
@@ -361,6 +423,13 @@ impl RigBackend for HardwareBackend {
         self.link_stats_inner()
     }
 
+    fn clock_maps(&self) -> ClockMaps {
+        ClockMaps {
+            daq: self.clock_est[0].map(),
+            tracker: self.clock_est[1].map(),
+        }
+    }
+
     fn shutdown(&mut self) -> Result<(), BackendError> {
         self.shutdown_inner()
     }
@@ -369,11 +438,24 @@ impl RigBackend for HardwareBackend {
 impl HardwareBackend {
     fn sync_once(&mut self, t_us: u64, sink: &mut dyn FnMut(RigEvent)) -> Result<(), BackendError> {
         let now = monotonic_ns();
-        Self::drain_serial(&self.daq, &mut self.daq_lat, &mut self.last_quad_us, t_us, now, sink);
+        let lockstep = self.lockstep.is_some();
+        let [daq_est, tracker_est] = &mut self.clock_est;
+        Self::drain_serial(
+            &self.daq,
+            &mut self.daq_lat,
+            &mut self.last_quad_us,
+            daq_est,
+            lockstep,
+            t_us,
+            now,
+            sink,
+        );
         Self::drain_serial(
             &self.tracker,
             &mut self.tracker_lat,
             &mut self.last_tracker_us,
+            tracker_est,
+            lockstep,
             t_us,
             now,
             sink,
@@ -478,6 +560,7 @@ impl HardwareBackend {
                 }
             }
         }
+        self.clocks_snapshot = self.clock_stats();
         match self.pending_error.take() {
             Some(e) => Err(e),
             None => Ok(()),
@@ -550,6 +633,7 @@ impl HardwareBackend {
             },
             daq: serial(&self.daq, &self.daq_lat),
             tracker: serial(&self.tracker, &self.tracker_lat),
+            clocks: self.clocks_snapshot,
         })
     }
 

@@ -387,9 +387,8 @@ impl<'a> Master<'a> {
     /// then read back and compared (a drive that keeps another value, or
     /// refuses the object, stops the bring-up naming object and value).
     fn write_cycle_and_stop(&mut self, s: &DriveSetup) -> Result<(), HardwareError> {
-        let cycle = setup::cycle_config(s.period_us, s.mode).map_err(|e| {
-            HardwareError::Drive(format!("loop period {} µs: {e}", s.period_us))
-        })?;
+        let cycle = setup::cycle_config(s.period_us, s.mode)
+            .map_err(|e| HardwareError::Drive(format!("loop period {} µs: {e}", s.period_us)))?;
         let mut writes: Vec<(SdoRequest, String)> = cycle
             .as_slice()
             .iter()
@@ -413,7 +412,9 @@ impl<'a> Master<'a> {
             writes.extend(codes.writes().into_iter().zip(names).map(|(r, n)| (r, n.to_string())));
         }
         for (req, what) in writes {
-            let SdoRequest::Download { addr, data } = req else { continue };
+            let SdoRequest::Download { addr, data } = req else {
+                continue;
+            };
             self.sdo(req).map_err(|e| match e {
                 HardwareError::SdoAbort { node, addr, code } => HardwareError::Drive(format!(
                     "drive node {node} refused {what}: SDO {addr} = {} aborted: {code}",

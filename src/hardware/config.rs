@@ -233,7 +233,11 @@ impl Default for StopSection {
 impl StopSection {
     /// The option codes and ramps in the drive's units.
     pub fn codes(&self, scaling: &ScalingSection) -> firmware_protocol::setup::StopCodes {
-        let units = |mm_s2: f64| (mm_s2 * scaling.velocity_units_per_mm_s).round().clamp(1.0, u32::MAX as f64) as u32;
+        let units = |mm_s2: f64| {
+            (mm_s2 * scaling.velocity_units_per_mm_s)
+                .round()
+                .clamp(1.0, u32::MAX as f64) as u32
+        };
         firmware_protocol::setup::StopCodes {
             quick_stop: self.quick_stop_option,
             shutdown: self.shutdown_option,
@@ -385,6 +389,91 @@ pub struct HardwareSection {
     pub lockstep: bool,
     /// Bound of that wait (ms).
     pub lockstep_timeout_ms: u64,
+    /// Lockstep: how far (µs of aligned time) a link's newest sample may
+    /// lag the tick and still count as fresh (the emulator's transmission
+    /// jitter holds samples back to a later SYNC).
+    pub lockstep_slack_us: u64,
+    /// The device clocks' estimation and its warning bounds.
+    pub clocks: ClockSection,
+    /// What the rig emulator's devices do with their clocks (ignored by
+    /// the daemon).
+    pub emulator: EmulatorSection,
+}
+
+/// `[hardware.clocks]`: the per-link estimate of the device clock against
+/// the loop's (`rt::clocksync`), and when to warn about it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ClockSection {
+    /// Device time per bucket of the minimum-delay fit (ms).
+    pub bucket_ms: u64,
+    /// Buckets in the sliding window.
+    pub buckets: usize,
+    /// Warn when a link's clock drifts by more than this (|ppm|).
+    pub max_drift_ppm: f64,
+    /// Warn when a link's residual jitter exceeds this (µs).
+    pub max_jitter_us: f64,
+}
+
+impl Default for ClockSection {
+    fn default() -> Self {
+        ClockSection {
+            bucket_ms: 500,
+            buckets: 16,
+            max_drift_ppm: 500.0,
+            max_jitter_us: 5000.0,
+        }
+    }
+}
+
+impl ClockSection {
+    /// The estimator's settings.
+    pub fn sync_config(&self) -> crate::rt::clocksync::ClockSyncConfig {
+        crate::rt::clocksync::ClockSyncConfig {
+            bucket_us: self.bucket_ms.max(1) * 1000,
+            buckets: self.buckets.max(2),
+        }
+    }
+}
+
+/// One emulated device's clock: `stamp = t + offset_us + drift_ppm·1e-6·t`
+/// (saturating at 0; `t` the rig time), each frame sent `0..jitter_us`
+/// (uniform, seeded) after its stamp, in order.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct DeviceClockSection {
+    /// Offset of the device clock at rig time 0 (µs).
+    pub offset_us: i64,
+    /// Rate error (ppm; positive runs fast).
+    pub drift_ppm: f64,
+    /// Transmission jitter (µs).
+    pub jitter_us: u64,
+}
+
+impl DeviceClockSection {
+    /// Whether the clock is the rig's own and nothing is delayed.
+    pub fn is_ideal(&self) -> bool {
+        self.offset_us == 0 && self.drift_ppm == 0.0 && self.jitter_us == 0
+    }
+
+    /// The device stamp of rig time `t_us`.
+    pub fn stamp(&self, t_us: u64) -> u64 {
+        if self.offset_us == 0 && self.drift_ppm == 0.0 {
+            return t_us;
+        }
+        let d = t_us as f64 + self.offset_us as f64 + self.drift_ppm * 1e-6 * t_us as f64;
+        d.round().max(0.0) as u64
+    }
+}
+
+/// `[hardware.emulator]`: the emulated devices' clocks.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct EmulatorSection {
+    /// The DAQ board's clock.
+    pub daq_clock: DeviceClockSection,
+    /// The tracker bridge's clock.
+    pub tracker_clock: DeviceClockSection,
 }
 
 impl Default for HardwareSection {
@@ -398,6 +487,9 @@ impl Default for HardwareSection {
             calibration: CalibrationSection::default(),
             lockstep: false,
             lockstep_timeout_ms: 5000,
+            lockstep_slack_us: 0,
+            clocks: ClockSection::default(),
+            emulator: EmulatorSection::default(),
         }
     }
 }

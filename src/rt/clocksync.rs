@@ -82,6 +82,15 @@ impl Default for ClockMap {
     }
 }
 
+/// The maps of the serial devices whose samples meet in the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ClockMaps {
+    /// DAQ board (quadriceps, P-F, VIVO steps and state).
+    pub daq: ClockMap,
+    /// Tracker bridge.
+    pub tracker: ClockMap,
+}
+
 /// What the estimator says of one link, for status, metrics and the
 /// recording.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
@@ -203,9 +212,9 @@ impl ClockEstimator {
                 return (pts.first().map_or(0.0, |p| p.1), 0.0);
             }
             let (mx, my) = pts.iter().fold((0.0, 0.0), |(a, b), (x, y)| (a + x / nf, b + y / nf));
-            let (sxx, sxy) = pts
-                .iter()
-                .fold((0.0, 0.0), |(a, b), (x, y)| (a + (x - mx).powi(2), b + (x - mx) * (y - my)));
+            let (sxx, sxy) = pts.iter().fold((0.0, 0.0), |(a, b), (x, y)| {
+                (a + (x - mx).powi(2), b + (x - mx) * (y - my))
+            });
             let beta = if sxx > 0.0 { sxy / sxx } else { 0.0 };
             (my - beta * mx, beta)
         };
@@ -236,6 +245,14 @@ impl ClockEstimator {
         let rms = (resid.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / n).sqrt();
         self.uncertainty_us = rms + mean;
         self.map = ClockMap { d_ref, alpha, beta };
+    }
+
+    /// Device time the window spans (µs).
+    pub fn window_us(&self) -> u64 {
+        match (self.buckets.front(), self.buckets.back()) {
+            (Some(a), Some(b)) => self.last_d.max(b.min_d) - a.min_d,
+            _ => 0,
+        }
     }
 
     /// The current map (identity before the first sample).
@@ -322,7 +339,10 @@ mod tests {
         for (off, ppm) in [(5e6, 200.0), (5e6, -200.0), (50_000.0, -200.0), (1e7, 0.0)] {
             let (e, worst, true_offset) = run(off, ppm, 10, |i| 1000.0 * u(i));
             let est = e.estimate();
-            assert!((est.offset_us - true_offset).abs() < 50.0, "{off} {ppm}: {est:?} vs {true_offset}");
+            assert!(
+                (est.offset_us - true_offset).abs() < 50.0,
+                "{off} {ppm}: {est:?} vs {true_offset}"
+            );
             assert!((est.drift_ppm - ppm).abs() < 20.0, "{off} {ppm}: {est:?}");
             assert!(worst < 100.0, "{off} {ppm}: aligned time off by {worst} µs");
             // Uniform 0–1 ms: rms 577 µs.

@@ -265,6 +265,9 @@ pub struct RunSummary {
     pub error: Option<String>,
     /// Link statistics at the end (hardware backend).
     pub link: Option<crate::backend::LinkStats>,
+    /// The serial devices' clocks against the loop's (hardware backend).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clocks: Option<crate::backend::link::ClockStats>,
     /// The safety supervisor's final state.
     pub supervisor_state: &'static str,
     /// Every fault of the run: injected, detected, reacted to.
@@ -606,6 +609,7 @@ pub fn summarize(
         recording: Some(rec.path),
         error: report.error.as_ref().map(|e| e.to_string()),
         link: report.link,
+        clocks: report.link.map(|l| l.clocks),
         supervisor_state: report.supervisor_state.name(),
         faults: fault_summaries(report),
         resets: script_summaries(report),

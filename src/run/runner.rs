@@ -346,6 +346,8 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
 
         // 1. What the devices said.
         let state_now = seq.state();
+        // Device stamps → loop time (the DAQ's clock is not the loop's).
+        let clocks = backend.clock_maps();
         let result = backend.sync(t_us, &mut |ev| {
             match ev {
                 RigEvent::Quad(s) => {
@@ -367,7 +369,11 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
                 }
                 RigEvent::Step(s) => {
                     sup.on_step(t_us);
-                    let kind = match phase.on_step(&s) {
+                    let aligned = firmware_protocol::VivoStep {
+                        t_us: clocks.daq.to_loop_us(s.t_us),
+                        ..s
+                    };
+                    let kind = match phase.on_step(&aligned) {
                         Some(StepEvent::Started) => Some((EventKind::VivoStarted, s.cycle as f64)),
                         Some(StepEvent::Missing { count }) => {
                             sup.on_steps_missing(count);

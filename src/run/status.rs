@@ -178,6 +178,7 @@ pub fn status_json(s: &LoopStatus, info: &StaticStatus, recorder_written: u64, r
             "samples": s.tracking.samples,
         },
         "link": s.link,
+        "clocks": s.link.map(|l| l.clocks),
         "bringup": info.bringup.iter().enumerate().map(|(k, b)| json!({
             "step": k,
             "action": b.action.name(),

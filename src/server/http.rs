@@ -675,6 +675,29 @@ async fn metrics(State(s): State<ApiState>) -> Response {
         "Device link errors (damaged or lost frames; 0 without device links).",
         snap.link.map_or(0, |l| l.errors()) as f64,
     );
+    if let Some(c) = snap.link.map(|l| l.clocks) {
+        for (link, k) in [("daq", c.daq), ("tracker", c.tracker)] {
+            let e = k.estimate;
+            metric(
+                &format!("kneerig_clock_{link}_offset_us"),
+                "gauge",
+                "Device clock minus loop clock (µs).",
+                e.offset_us,
+            );
+            metric(
+                &format!("kneerig_clock_{link}_drift_ppm"),
+                "gauge",
+                "Device clock rate error against the loop's (ppm).",
+                e.drift_ppm,
+            );
+            metric(
+                &format!("kneerig_clock_{link}_jitter_us"),
+                "gauge",
+                "Residual jitter of the device's samples over the clock fit (µs).",
+                e.jitter_us,
+            );
+        }
+    }
     metric(
         "kneerig_recorder_queue_depth",
         "gauge",

@@ -26,6 +26,20 @@
 //! samples late, never shifts the physics (`hardware.drive.sync_catch_up`
 //! sends missed SYNCs after an overrun).
 //!
+//! **Cycle objects and stop reactions.** Like a strict drive, it accepts
+//! 0x1006 and 0x60C2 (index −3, whole milliseconds only) and refuses to
+//! enable a cyclic synchronous mode unless both were written and match the
+//! SYNC period (EMCY 0x6320, parameter error, and fault). The option codes
+//! 0x605A/B/C/E take effect: a slow-down (0x6084) or quick stop (0x6085)
+//! ramp of the carriage velocity before the state changes, or the power
+//! stage off at once (code 0); its defaults before they are written are
+//! 0x605A 2, 0x605B 0, 0x605C 1, 0x605E 0.
+//!
+//! **Device clocks** (`[hardware.emulator]`): the DAQ board's and tracker
+//! bridge's stamps may carry an offset and a drift against the rig time,
+//! and their frames a seeded transmission jitter (held back to a later
+//! SYNC, in order).
+//!
 //! **Fault injection** (for tests): a drive fault at a rig time (EMCY 0x2310
 //! and the statusword's fault bit), heartbeat loss from a rig time,
 //! CRC-corrupted DAQ frames from a rig time, and a drive that starts in
@@ -45,6 +59,7 @@ use firmware_protocol::serial::{
     CommandAck, CommandStatus, DeviceKind, FirmwareVersion, FrameDecoder, HandshakeStatus, HelloAck, MAX_RAW_FRAME,
     Message, PROTOCOL_MAJOR, PROTOCOL_MINOR, ProtocolVersion, encode_raw,
 };
+use firmware_protocol::setup::{INTERPOLATION_PERIOD_INDEX, INTERPOLATION_PERIOD_VALUE};
 use firmware_protocol::{ActuatorCommand, od, statusword};
 pub use guard::GuardTrip;
 use serde::Serialize;
@@ -126,6 +141,11 @@ pub struct SessionReport {
     /// The heartbeat consumer tripped: no master heartbeat for longer than
     /// its time; the drive raised EMCY 0x8130 and went to fault.
     pub guard_trip: Option<GuardTrip>,
+    /// What the drive refused, readable (e.g. a cyclic mode without 0x60C2).
+    pub refusals: Vec<String>,
+    /// Stop ramps the drive ran: (from state, to state, rig time at start
+    /// and end in s, carriage velocity at the start in mm/s).
+    pub ramps: Vec<(String, String, f64, f64, f64)>,
 }
 
 enum Ev {
@@ -360,6 +380,35 @@ struct Session<'a> {
     report: SessionReport,
     /// Last master heartbeat (wall clock), once the consumer is set.
     last_master_hb: Option<Instant>,
+    /// A stop ramp in progress (the option codes' slow-down or quick stop).
+    ramp: Option<Ramp>,
+    /// Frames held back by the transmission jitter: (release rig time,
+    /// message, corrupt), per link, in order.
+    held: [std::collections::VecDeque<(u64, Message, bool)>; 2],
+    /// The jitter's generator state.
+    jitter_rng: u64,
+}
+
+/// A stop ramp: the carriage velocity brought to 0 at `decel_mm_s2`, then
+/// the drive goes to `then` (power stage on only when that is *quick stop
+/// active* holding).
+#[derive(Debug, Clone, Copy)]
+struct Ramp {
+    then: State,
+    decel_mm_s2: f64,
+    v_mm_s: f64,
+    started_us: u64,
+    v0_mm_s: f64,
+    from: State,
+}
+
+/// The next number of a seeded splitmix64 sequence.
+fn splitmix(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
 }
 
 fn emu_version() -> FirmwareVersion {
@@ -400,6 +449,9 @@ impl<'a> Session<'a> {
             msgs: Vec::with_capacity(64),
             report: SessionReport::default(),
             last_master_hb: None,
+            ramp: None,
+            held: Default::default(),
+            jitter_rng: s.seed ^ 0x6A09_E667_F3BC_C909,
             emu,
         };
         session.boot();
@@ -426,6 +478,20 @@ impl<'a> Session<'a> {
         self.set_enabled(false);
         self.prev_cw = 0;
         self.od.insert((od::MODES_OF_OPERATION, 0), SdoData::i8(0));
+        self.ramp = None;
+        // The drive's own defaults of its stop reactions.
+        for (idx, v) in [
+            (od::QUICK_STOP_OPTION_CODE, 2),
+            (od::SHUTDOWN_OPTION_CODE, 0),
+            (od::DISABLE_OPERATION_OPTION_CODE, 1),
+            (od::FAULT_REACTION_OPTION_CODE, 0),
+        ] {
+            self.od.insert((idx, 0), SdoData::i16(v));
+        }
+        self.od
+            .insert((od::PROFILE_DECELERATION, 0), SdoData::u32(1_000_000_000));
+        self.od
+            .insert((od::QUICK_STOP_DECELERATION, 0), SdoData::u32(2_000_000_000));
         self.od.insert(
             (od::ERROR_REGISTER, 0),
             SdoData::u8(if self.latched_fault { 1 } else { 0 }),
@@ -454,8 +520,63 @@ impl<'a> Session<'a> {
         }
     }
 
+    /// An INTEGER16 option code from the object dictionary.
+    fn option(&self, index: u16) -> i16 {
+        self.od.get(&(index, 0)).map_or(0, |d| d.to_i32() as i16)
+    }
+
+    /// A deceleration object (velocity units/s) in mm/s².
+    fn decel_mm_s2(&self, index: u16) -> f64 {
+        let units = self.od.get(&(index, 0)).map_or(1, |d| d.to_u32()).max(1);
+        (self.scaling.velocity_mm_s(units.min(i32::MAX as u32) as i32) as f64).abs()
+    }
+
+    /// Whether the cycle objects were written and match the SYNC period.
+    fn cycle_objects_match(&self) -> bool {
+        let get = |i, s| self.od.get(&(i, s)).map(|d| d.to_i32() as i64);
+        get(od::COMMUNICATION_CYCLE_PERIOD, 0) == Some(self.period_us as i64)
+            && get(od::INTERPOLATION_TIME_PERIOD, 2) == Some(-3)
+            && get(od::INTERPOLATION_TIME_PERIOD, 1).map(|ms| ms * 1000) == Some(self.period_us as i64)
+    }
+
+    fn go_to(&mut self, next: State, cw: u16) {
+        tracing::info!(from = %self.cia, to = %next, controlword = format!("0x{cw:04X}"), "emulator: cia402");
+        self.cia = next;
+        self.report.controlwords.push(cw);
+        self.note_state();
+    }
+
+    fn start_ramp(&mut self, then: State, decel_index: u16) {
+        let v = self.rig.latest().drive.velocity_mm_s as f64;
+        self.ramp = Some(Ramp {
+            then,
+            decel_mm_s2: self.decel_mm_s2(decel_index),
+            v_mm_s: v,
+            started_us: self.syncs * self.period_us,
+            v0_mm_s: v,
+            from: self.cia,
+        });
+    }
+
     fn apply_cw(&mut self, cw: u16) {
-        if let Some(next) = cia402::transition(self.cia, self.prev_cw, cw) {
+        if self.ramp.is_some() {
+            // Stopping: only disable voltage (9, 12) cuts the ramp short;
+            // a fault reaction is not interrupted.
+            if cw & 0x82 == 0 && self.cia != State::FaultReactionActive {
+                self.ramp = None;
+                self.go_to(State::SwitchOnDisabled, cw);
+            }
+            self.prev_cw = cw;
+            self.set_enabled(self.ramp.is_some() || self.cia == State::OperationEnabled);
+            return;
+        }
+        let qs = self.option(od::QUICK_STOP_OPTION_CODE);
+        if let Some(next) = cia402::transition_with(self.cia, self.prev_cw, cw, qs) {
+            if next == State::OperationEnabled && self.mode().is_cyclic() && !self.cycle_objects_match() {
+                self.refuse_cyclic();
+                self.prev_cw = cw;
+                return;
+            }
             if self.cia == State::Fault {
                 self.latched_fault = false;
                 self.od.insert((od::ERROR_REGISTER, 0), SdoData::u8(0));
@@ -469,13 +590,101 @@ impl<'a> Session<'a> {
                     self.send(&[f]);
                 }
             }
-            tracing::info!(from = %self.cia, to = %next, controlword = format!("0x{cw:04X}"), "emulator: cia402");
-            self.cia = next;
-            self.report.controlwords.push(cw);
-            self.note_state();
+            let was_enabled = self.cia == State::OperationEnabled;
+            match (was_enabled, next) {
+                (true, State::SwitchedOn) if self.option(od::DISABLE_OPERATION_OPTION_CODE) == 1 => {
+                    self.start_ramp(next, od::PROFILE_DECELERATION);
+                    self.report.controlwords.push(cw);
+                }
+                (true, State::ReadyToSwitchOn) if self.option(od::SHUTDOWN_OPTION_CODE) == 1 => {
+                    self.start_ramp(next, od::PROFILE_DECELERATION);
+                    self.report.controlwords.push(cw);
+                }
+                (true, State::QuickStopActive) => {
+                    self.go_to(next, cw);
+                    let then = if cia402::quick_stop_holds(qs) {
+                        State::QuickStopActive
+                    } else {
+                        State::SwitchOnDisabled
+                    };
+                    match qs {
+                        0 => self.go_to(State::SwitchOnDisabled, cw),
+                        1 | 5 => self.start_ramp(then, od::PROFILE_DECELERATION),
+                        _ => self.start_ramp(then, od::QUICK_STOP_DECELERATION),
+                    }
+                }
+                _ => self.go_to(next, cw),
+            }
         }
         self.prev_cw = cw;
-        self.set_enabled(self.cia == State::OperationEnabled);
+        self.set_enabled(self.ramp.is_some() || self.cia == State::OperationEnabled);
+    }
+
+    /// A cyclic synchronous mode without matching cycle objects: refuse to
+    /// enable, as a strict drive does (EMCY 0x6320 parameter error, fault).
+    fn refuse_cyclic(&mut self) {
+        let why = format!(
+            "enable operation in {:?} refused: 0x1006 / 0x60C2 not written for the {} µs SYNC period \
+             (0x1006 = {:?}, 0x60C2:01 = {:?}, 0x60C2:02 = {:?})",
+            self.mode(),
+            self.period_us,
+            self.od.get(&(od::COMMUNICATION_CYCLE_PERIOD, 0)).map(|d| d.to_i32()),
+            self.od.get(&(od::INTERPOLATION_TIME_PERIOD, 1)).map(|d| d.to_i32()),
+            self.od.get(&(od::INTERPOLATION_TIME_PERIOD, 2)).map(|d| d.to_i32()),
+        );
+        tracing::warn!("emulator: {why}");
+        self.report.refusals.push(why);
+        self.cia = State::Fault;
+        self.note_state();
+        self.latched_fault = true;
+        self.od.insert((od::ERROR_REGISTER, 0), SdoData::u8(0x01));
+        self.od.insert((od::ERROR_CODE, 0), SdoData::u16(0x6320));
+        let e = Emcy {
+            node: self.node,
+            error_code: 0x6320,
+            error_register: 0x01,
+            manufacturer: [0; 5],
+        };
+        if let Ok(f) = e.encode() {
+            self.send(&[f]);
+        }
+        self.set_enabled(false);
+    }
+
+    /// One SYNC period of a stop ramp: the velocity command brought toward
+    /// 0; once there, the state the ramp leads to. Whether a ramp ran.
+    fn step_ramp(&mut self, t0: u64) -> bool {
+        let Some(mut r) = self.ramp else { return false };
+        let dv = r.decel_mm_s2 * self.period_us as f64 * 1e-6;
+        r.v_mm_s = if r.v_mm_s > 0.0 {
+            (r.v_mm_s - dv).max(0.0)
+        } else {
+            (r.v_mm_s + dv).min(0.0)
+        };
+        self.rig.set_torque_mode(false);
+        self.rig.command(&ActuatorCommand {
+            seq: self.syncs as u32,
+            t_us: t0,
+            velocity_mm_s: r.v_mm_s as f32,
+            torque_nm: 0.0,
+        });
+        if r.v_mm_s == 0.0 {
+            self.ramp = None;
+            self.report.ramps.push((
+                r.from.name().to_string(),
+                r.then.name().to_string(),
+                r.started_us as f64 * 1e-6,
+                t0 as f64 * 1e-6,
+                r.v0_mm_s,
+            ));
+            let cw = self.prev_cw;
+            self.go_to(r.then, cw);
+            let hold = r.then == State::QuickStopActive;
+            self.set_enabled(hold);
+        } else {
+            self.ramp = Some(r);
+        }
+        true
     }
 
     /// The mode of operation written to 0x6060 (cyclic synchronous
@@ -505,6 +714,7 @@ impl<'a> Session<'a> {
                     od::MODES_OF_OPERATION_DISPLAY => self.od.get(&(od::MODES_OF_OPERATION, 0)).copied(),
                     od::PRODUCER_HEARTBEAT_TIME => Some(SdoData::u16(self.heartbeat_ms)),
                     od::CONSUMER_HEARTBEAT_TIME if addr.sub == 0 => Some(SdoData::u8(1)),
+                    od::INTERPOLATION_TIME_PERIOD if addr.sub == 0 => Some(SdoData::u8(2)),
                     _ => self.od.get(&key).copied(),
                 };
                 match data {
@@ -539,6 +749,48 @@ impl<'a> Session<'a> {
                     SdoResponse::DownloadAck { addr }
                 }
                 od::CONSUMER_HEARTBEAT_TIME => abort(AbortCode::READ_ONLY),
+                od::COMMUNICATION_CYCLE_PERIOD | od::PROFILE_DECELERATION | od::QUICK_STOP_DECELERATION
+                    if addr.sub == 0 =>
+                {
+                    if data.to_u32() == 0 {
+                        abort(AbortCode::VALUE_RANGE)
+                    } else {
+                        self.od.insert(key, data);
+                        SdoResponse::DownloadAck { addr }
+                    }
+                }
+                od::INTERPOLATION_TIME_PERIOD => match addr.sub {
+                    INTERPOLATION_PERIOD_VALUE if data.to_u32() > 0 => {
+                        self.od.insert(key, data);
+                        SdoResponse::DownloadAck { addr }
+                    }
+                    // Whole milliseconds only, as the AKD.
+                    INTERPOLATION_PERIOD_INDEX if data.to_i32() == -3 => {
+                        self.od.insert(key, data);
+                        SdoResponse::DownloadAck { addr }
+                    }
+                    INTERPOLATION_PERIOD_VALUE | INTERPOLATION_PERIOD_INDEX => abort(AbortCode::VALUE_RANGE),
+                    _ => abort(AbortCode::NO_SUB_INDEX),
+                },
+                od::QUICK_STOP_OPTION_CODE
+                | od::SHUTDOWN_OPTION_CODE
+                | od::DISABLE_OPERATION_OPTION_CODE
+                | od::FAULT_REACTION_OPTION_CODE
+                    if addr.sub == 0 =>
+                {
+                    let v = data.to_i32();
+                    let ok = match addr.index {
+                        od::QUICK_STOP_OPTION_CODE => matches!(v, 0..=3 | 5..=7),
+                        od::FAULT_REACTION_OPTION_CODE => matches!(v, 0..=2),
+                        _ => matches!(v, 0 | 1),
+                    };
+                    if ok {
+                        self.od.insert(key, data);
+                        SdoResponse::DownloadAck { addr }
+                    } else {
+                        abort(AbortCode::VALUE_RANGE)
+                    }
+                }
                 od::PRODUCER_HEARTBEAT_TIME => {
                     self.heartbeat_ms = data.to_u32() as u16;
                     self.next_hb = Instant::now();
@@ -646,9 +898,24 @@ impl<'a> Session<'a> {
         let plan = self.emu.setup.faults;
         if !self.fault_done && at(plan.drive_fault_at_s) {
             self.fault_done = true;
-            self.cia = State::Fault;
-            self.note_state();
-            self.set_enabled(false);
+            // 0x605E: power off at once (0), or a ramp in fault reaction
+            // active first (1 slow-down, 2 quick stop); then fault.
+            let reaction = self.option(od::FAULT_REACTION_OPTION_CODE);
+            self.ramp = None;
+            if self.cia == State::OperationEnabled && reaction != 0 {
+                self.cia = State::FaultReactionActive;
+                self.note_state();
+                let decel = if reaction == 1 {
+                    od::PROFILE_DECELERATION
+                } else {
+                    od::QUICK_STOP_DECELERATION
+                };
+                self.start_ramp(State::Fault, decel);
+            } else {
+                self.cia = State::Fault;
+                self.note_state();
+                self.set_enabled(false);
+            }
             self.latched_fault = true;
             self.od.insert((od::ERROR_REGISTER, 0), SdoData::u8(0x03));
             self.od.insert((od::ERROR_CODE, 0), SdoData::u16(0x2310));
@@ -710,8 +977,13 @@ impl<'a> Session<'a> {
 
     fn on_sync(&mut self) {
         let t0 = self.syncs * self.period_us;
-        if let Some(r) = self.rpdo.take() {
+        let rpdo = self.rpdo.take();
+        if let Some(r) = rpdo {
             self.apply_cw(r.controlword());
+        }
+        if self.step_ramp(t0) {
+            // The ramp commands the carriage.
+        } else if let Some(r) = rpdo {
             // The mode of operation decides what the drive acts on: a
             // velocity target into its velocity loop, or a torque target
             // straight to the motor; a target the mode does not use is 0.
@@ -739,12 +1011,55 @@ impl<'a> Session<'a> {
         let corrupt_from = self.emu.setup.faults.corrupt_daq_at_s.map(|s| (s * 1e6) as u64);
         let mut fb = None;
         for m in &msgs {
-            let (i, msg) = match *m {
-                SimMessage::Quad(s) => (0, Message::QuadLoad(s)),
-                SimMessage::Pf(s) => (0, Message::PfLoad(s)),
-                SimMessage::Step(s) => (0, Message::VivoStep(s)),
-                SimMessage::Vivo(s) => (0, Message::VivoState(s)),
-                SimMessage::Tracker(f) => (1, Message::Tracker(f)),
+            let clocks = self.emu.setup.hardware.emulator;
+            let (dc, tc) = (clocks.daq_clock, clocks.tracker_clock);
+            // Each device stamps with its own clock.
+            let (i, t_true, msg) = match *m {
+                SimMessage::Quad(mut s) => (
+                    0,
+                    {
+                        let t = s.t_us;
+                        s.t_us = dc.stamp(t);
+                        t
+                    },
+                    Message::QuadLoad(s),
+                ),
+                SimMessage::Pf(mut s) => (
+                    0,
+                    {
+                        let t = s.t_us;
+                        s.t_us = dc.stamp(t);
+                        t
+                    },
+                    Message::PfLoad(s),
+                ),
+                SimMessage::Step(mut s) => (
+                    0,
+                    {
+                        let t = s.t_us;
+                        s.t_us = dc.stamp(t);
+                        t
+                    },
+                    Message::VivoStep(s),
+                ),
+                SimMessage::Vivo(mut s) => (
+                    0,
+                    {
+                        let t = s.t_us;
+                        s.t_us = dc.stamp(t);
+                        t
+                    },
+                    Message::VivoState(s),
+                ),
+                SimMessage::Tracker(mut f) => (
+                    1,
+                    {
+                        let t = f.t_us;
+                        f.t_us = tc.stamp(t);
+                        t
+                    },
+                    Message::Tracker(f),
+                ),
                 SimMessage::Drive(d) => {
                     fb = Some(d);
                     continue;
@@ -764,7 +1079,16 @@ impl<'a> Session<'a> {
                     self.report.daq_frames.1 += 1;
                 }
             }
-            self.write_serial(i, &msg, corrupt);
+            let jitter = [dc.jitter_us, tc.jitter_us][i];
+            if jitter == 0 && self.held[i].is_empty() {
+                self.write_serial(i, &msg, corrupt);
+            } else {
+                // Sent `0..jitter` µs after it was taken, never before the
+                // frame ahead of it (a serial link keeps the order).
+                let delay = (splitmix(&mut self.jitter_rng) % (jitter + 1)).min(jitter);
+                let after = self.held[i].back().map_or(0, |h| h.0);
+                self.held[i].push_back(((t_true + delay).max(after), msg, corrupt));
+            }
             if i == 0 {
                 self.report.daq_frames.0 += 1;
             } else {
@@ -772,6 +1096,13 @@ impl<'a> Session<'a> {
             }
         }
         self.msgs = msgs;
+        for i in 0..2 {
+            while self.held[i].front().is_some_and(|h| h.0 <= t) {
+                if let Some((_, msg, corrupt)) = self.held[i].pop_front() {
+                    self.write_serial(i, &msg, corrupt);
+                }
+            }
+        }
         let fb = fb.unwrap_or(self.rig.latest().drive);
         let t1 = DriveTpdo1 {
             statusword: self.statusword(),
