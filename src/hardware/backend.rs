@@ -299,8 +299,9 @@ impl HardwareBackend {
         let mut out = [LinkClock::default(); 2];
         for (i, o) in out.iter_mut().enumerate() {
             let e = self.clock_est[i].estimate();
-            // Drift needs a window to mean anything.
-            let spans = e.samples > 0 && self.clock_est[i].window_us() >= 2 * b.bucket_ms * 1000;
+            // Drift needs a window to mean anything: half the configured one.
+            let half = (b.buckets as u64 / 2).max(2) * b.bucket_ms * 1000;
+            let spans = e.samples > 0 && self.clock_est[i].window_us() >= half;
             let out_of_bounds = spans && (e.drift_ppm.abs() > b.max_drift_ppm || e.jitter_us > b.max_jitter_us);
             if out_of_bounds && !self.clock_warned[i] {
                 self.clock_warned[i] = true;
