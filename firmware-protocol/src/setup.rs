@@ -84,7 +84,7 @@ pub fn cycle_config(period_us: u32, mode: DriveMode) -> Result<heapless_list::Li
         SdoData::u32(period_us),
     ));
     if mode.is_cyclic() {
-        if period_us % 1000 != 0 {
+        if !period_us.is_multiple_of(1000) {
             return Err(CycleError::NotWholeMilliseconds { period_us });
         }
         let ms = period_us / 1000;

@@ -691,6 +691,21 @@ mod tests {
     }
 
     #[test]
+    fn a_period_the_cyclic_drive_cannot_follow_is_refused_naming_0x60c2() {
+        let e = load_str("[rig]\nbackend = \"hardware\"\n[loop]\nperiod_us = 1500\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("loop.period_us") && e.contains("1500") && e.contains("0x60C2"),
+            "{e}"
+        );
+        let ok = load_str(
+            "[rig]\nbackend = \"hardware\"\n[loop]\nperiod_us = 1500\n[hardware.drive]\nmode = \"profile_velocity\"\n",
+        );
+        assert!(ok.is_ok(), "{:?}", ok.err());
+    }
+
+    #[test]
     fn shipped_hardware_configs_load() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR"));
         for f in ["configs/rig.toml", "configs/emulated-rig.toml"] {
