@@ -188,6 +188,65 @@ pub struct DriveSection {
     pub scaling: ScalingSection,
     /// The torque modes' force loop and drive-train statics.
     pub torque: TorqueSection,
+    /// The drive's own stop reactions, written at bring-up and read back
+    /// (`[hardware.drive.stop]`; the reasoning is in `docs/hardware.md`).
+    pub stop: StopSection,
+}
+
+/// `[hardware.drive.stop]`: what the drive does by itself on each way out
+/// of *operation enabled* (CiA 402 option codes) and its ramps.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StopSection {
+    /// 0x605A quick stop option code (0–3, 5–7). Default 2: quick stop
+    /// ramp, then *switch on disabled* (power off, tendon not held).
+    pub quick_stop_option: i16,
+    /// 0x605B shutdown option code (0, 1). Default 1: slow-down ramp, then
+    /// *ready to switch on*.
+    pub shutdown_option: i16,
+    /// 0x605C disable operation option code (0, 1). Default 1: slow-down
+    /// ramp, then *switched on*.
+    pub disable_operation_option: i16,
+    /// 0x605E fault reaction option code (0–2). Default 0: power stage off
+    /// at once, motor free (a faulted drive's control is not trusted).
+    pub fault_reaction_option: i16,
+    /// 0x6084 profile deceleration, the slow-down ramp (mm/s², converted
+    /// with `drive.scaling.velocity_units_per_mm_s`).
+    pub slow_down_mm_s2: f64,
+    /// 0x6085 quick stop deceleration (mm/s², converted likewise).
+    pub quick_stop_mm_s2: f64,
+}
+
+impl Default for StopSection {
+    fn default() -> Self {
+        StopSection {
+            quick_stop_option: 2,
+            shutdown_option: 1,
+            disable_operation_option: 1,
+            fault_reaction_option: 0,
+            slow_down_mm_s2: 500.0,
+            quick_stop_mm_s2: 5000.0,
+        }
+    }
+}
+
+impl StopSection {
+    /// The option codes and ramps in the drive's units.
+    pub fn codes(&self, scaling: &ScalingSection) -> firmware_protocol::setup::StopCodes {
+        let units = |mm_s2: f64| {
+            (mm_s2 * scaling.velocity_units_per_mm_s)
+                .round()
+                .clamp(1.0, u32::MAX as f64) as u32
+        };
+        firmware_protocol::setup::StopCodes {
+            quick_stop: self.quick_stop_option,
+            shutdown: self.shutdown_option,
+            disable_operation: self.disable_operation_option,
+            fault_reaction: self.fault_reaction_option,
+            profile_deceleration: units(self.slow_down_mm_s2),
+            quick_stop_deceleration: units(self.quick_stop_mm_s2),
+        }
+    }
 }
 
 impl Default for DriveSection {
@@ -203,6 +262,7 @@ impl Default for DriveSection {
             sync_catch_up: false,
             scaling: ScalingSection::default(),
             torque: TorqueSection::default(),
+            stop: StopSection::default(),
         }
     }
 }
@@ -329,6 +389,91 @@ pub struct HardwareSection {
     pub lockstep: bool,
     /// Bound of that wait (ms).
     pub lockstep_timeout_ms: u64,
+    /// Lockstep: how far (µs of aligned time) a link's newest sample may
+    /// lag the tick and still count as fresh (the emulator's transmission
+    /// jitter holds samples back to a later SYNC).
+    pub lockstep_slack_us: u64,
+    /// The device clocks' estimation and its warning bounds.
+    pub clocks: ClockSection,
+    /// What the rig emulator's devices do with their clocks (ignored by
+    /// the daemon).
+    pub emulator: EmulatorSection,
+}
+
+/// `[hardware.clocks]`: the per-link estimate of the device clock against
+/// the loop's (`rt::clocksync`), and when to warn about it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ClockSection {
+    /// Device time per bucket of the minimum-delay fit (ms).
+    pub bucket_ms: u64,
+    /// Buckets in the sliding window.
+    pub buckets: usize,
+    /// Warn when a link's clock drifts by more than this (|ppm|).
+    pub max_drift_ppm: f64,
+    /// Warn when a link's residual jitter exceeds this (µs).
+    pub max_jitter_us: f64,
+}
+
+impl Default for ClockSection {
+    fn default() -> Self {
+        ClockSection {
+            bucket_ms: 500,
+            buckets: 16,
+            max_drift_ppm: 500.0,
+            max_jitter_us: 5000.0,
+        }
+    }
+}
+
+impl ClockSection {
+    /// The estimator's settings.
+    pub fn sync_config(&self) -> crate::rt::clocksync::ClockSyncConfig {
+        crate::rt::clocksync::ClockSyncConfig {
+            bucket_us: self.bucket_ms.max(1) * 1000,
+            buckets: self.buckets.max(2),
+        }
+    }
+}
+
+/// One emulated device's clock: `stamp = t + offset_us + drift_ppm·1e-6·t`
+/// (saturating at 0; `t` the rig time), each frame sent `0..jitter_us`
+/// (uniform, seeded) after its stamp, in order.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct DeviceClockSection {
+    /// Offset of the device clock at rig time 0 (µs).
+    pub offset_us: i64,
+    /// Rate error (ppm; positive runs fast).
+    pub drift_ppm: f64,
+    /// Transmission jitter (µs).
+    pub jitter_us: u64,
+}
+
+impl DeviceClockSection {
+    /// Whether the clock is the rig's own and nothing is delayed.
+    pub fn is_ideal(&self) -> bool {
+        self.offset_us == 0 && self.drift_ppm == 0.0 && self.jitter_us == 0
+    }
+
+    /// The device stamp of rig time `t_us`.
+    pub fn stamp(&self, t_us: u64) -> u64 {
+        if self.offset_us == 0 && self.drift_ppm == 0.0 {
+            return t_us;
+        }
+        let d = t_us as f64 + self.offset_us as f64 + self.drift_ppm * 1e-6 * t_us as f64;
+        d.round().max(0.0) as u64
+    }
+}
+
+/// `[hardware.emulator]`: the emulated devices' clocks.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct EmulatorSection {
+    /// The DAQ board's clock.
+    pub daq_clock: DeviceClockSection,
+    /// The tracker bridge's clock.
+    pub tracker_clock: DeviceClockSection,
 }
 
 impl Default for HardwareSection {
@@ -342,11 +487,31 @@ impl Default for HardwareSection {
             calibration: CalibrationSection::default(),
             lockstep: false,
             lockstep_timeout_ms: 5000,
+            lockstep_slack_us: 0,
+            clocks: ClockSection::default(),
+            emulator: EmulatorSection::default(),
         }
     }
 }
 
 impl HardwareSection {
+    /// Check that the drive can follow the loop period `period_us` in its
+    /// mode (0x1006, and 0x60C2 in whole milliseconds for the cyclic
+    /// modes): `Err((key, value, reason))` naming the object.
+    pub fn validate_period(&self, period_us: u32) -> Result<(), (String, String, String)> {
+        match firmware_protocol::setup::cycle_config(period_us, self.drive.mode) {
+            Ok(_) => Ok(()),
+            Err(e) => Err((
+                "loop.period_us".to_string(),
+                period_us.to_string(),
+                format!(
+                    "the drive cannot follow it with hardware.drive.mode = {:?}: {e}",
+                    self.drive.mode
+                ),
+            )),
+        }
+    }
+
     /// Check the ranges the types do not: `Err((key, value, reason))`.
     pub fn validate(&self) -> Result<(), (String, String, String)> {
         let bad =
@@ -446,6 +611,28 @@ impl HardwareSection {
                 "timeouts must be positive",
             );
         }
+        let st = &d.stop;
+        for (k, v) in [
+            ("drive.stop.slow_down_mm_s2", st.slow_down_mm_s2),
+            ("drive.stop.quick_stop_mm_s2", st.quick_stop_mm_s2),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(k, &v, "must be positive");
+            }
+        }
+        if let Err((index, value)) = st.codes(&d.scaling).check() {
+            let key = match index {
+                firmware_protocol::od::QUICK_STOP_OPTION_CODE => "drive.stop.quick_stop_option",
+                firmware_protocol::od::SHUTDOWN_OPTION_CODE => "drive.stop.shutdown_option",
+                firmware_protocol::od::DISABLE_OPERATION_OPTION_CODE => "drive.stop.disable_operation_option",
+                _ => "drive.stop.fault_reaction_option",
+            };
+            return bad(
+                key,
+                &value,
+                &format!("is no option code CiA 402 defines for 0x{index:04X} (see docs/hardware.md)"),
+            );
+        }
         let s = &d.scaling;
         for (k, v) in [
             ("drive.scaling.position_units_per_mm", s.position_units_per_mm),
@@ -501,6 +688,21 @@ mod tests {
         let p = dir.path().join("hw.toml");
         std::fs::write(&p, text).unwrap();
         LoadedConfig::load(&p)
+    }
+
+    #[test]
+    fn a_period_the_cyclic_drive_cannot_follow_is_refused_naming_0x60c2() {
+        let e = load_str("[rig]\nbackend = \"hardware\"\n[loop]\nperiod_us = 1500\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("loop.period_us") && e.contains("1500") && e.contains("0x60C2"),
+            "{e}"
+        );
+        let ok = load_str(
+            "[rig]\nbackend = \"hardware\"\n[loop]\nperiod_us = 1500\n[hardware.drive]\nmode = \"profile_velocity\"\n",
+        );
+        assert!(ok.is_ok(), "{:?}", ok.err());
     }
 
     #[test]
