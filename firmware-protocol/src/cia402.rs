@@ -297,7 +297,7 @@ pub const DEFAULT_QUICK_STOP_OPTION: i16 = 2;
 
 /// Whether a drive with quick stop option code `code` (0x605A) stays in
 /// *quick stop active* once stopped (5..8; transition 16 possible) rather
-/// than going on to *switch on disabled* (0..3, transition 12).
+/// than going on to *switch on disabled* (0..4, transition 12).
 pub const fn quick_stop_holds(code: i16) -> bool {
     matches!(code, 5..=8)
 }

@@ -48,6 +48,8 @@ pub enum CycleError {
     Zero,
 }
 
+impl core::error::Error for CycleError {}
+
 impl core::fmt::Display for CycleError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
@@ -125,8 +127,12 @@ pub struct StopCodes {
 }
 
 impl StopCodes {
-    /// Whether every code is one the standard defines for its object:
-    /// `Err((index, value))` names the first that is not.
+    /// Whether every code is one the daemon uses (`SPEC.md` §4.9): 0x605A
+    /// 0..3, 5..7; 0x605B and 0x605C 0, 1; 0x605E 0..2; both ramps
+    /// non-zero. CiA 402 also defines the voltage limit (0x605A 4, 8;
+    /// 0x605E 4), 0x605E 3 (current limit) and negative
+    /// manufacturer-specific codes: refused here too. `Err((index,
+    /// value))` names the first that is not.
     pub fn check(&self) -> Result<(), (u16, i32)> {
         if !matches!(self.quick_stop, 0..=3 | 5..=7) {
             return Err((od::QUICK_STOP_OPTION_CODE, self.quick_stop as i32));

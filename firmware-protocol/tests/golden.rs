@@ -763,6 +763,165 @@ fn drive_pdo_configuration_writes() {
 }
 
 #[test]
+fn drive_cycle_object_writes() {
+    // SPEC.md §4.9: expedited download initiate (CiA 301 §7.2.4), byte 0 =
+    // 001 0 nn 1 1 with n = 4 − data bytes (0x23 u32, 0x2B i16, 0x2F u8/i8),
+    // index LE, sub-index, data LE padded with 0. Written out by hand.
+    let w = setup::cycle_config(1000, DriveMode::CyclicSyncVelocity).unwrap();
+    let w = w.as_slice();
+    assert_eq!(w.len(), 3);
+    let want = [
+        "23 06 10 00 E8 03 00 00", // 0x1006:00 = 1000 µs (0x000003E8)
+        "2F C2 60 01 01 00 00 00", // 0x60C2:01 = 1 (ms)
+        "2F C2 60 02 FD 00 00 00", // 0x60C2:02 = −3 (0xFD)
+    ];
+    for (req, data) in w.iter().zip(want) {
+        check_req(1, 0x601, data, *req);
+    }
+    assert_eq!(
+        w,
+        [
+            SdoRequest::write(0x1006, 0, SdoData::u32(1000)),
+            SdoRequest::write(0x60C2, 1, SdoData::u8(1)),
+            SdoRequest::write(0x60C2, 2, SdoData::i8(-3)),
+        ]
+    );
+    // Node 5: only the COB-ID changes.
+    assert_eq!(w[0].encode(5).unwrap(), frame(0x605, "23 06 10 00 E8 03 00 00"));
+    // A 4 ms cyclic torque loop: 0x1006 = 4000 (0x00000FA0), 0x60C2:01 = 4.
+    let t = setup::cycle_config(4000, DriveMode::CyclicSyncTorque).unwrap();
+    assert_eq!(
+        t.as_slice()[0].encode(1).unwrap(),
+        frame(0x601, "23 06 10 00 A0 0F 00 00")
+    );
+    assert_eq!(
+        t.as_slice()[1].encode(1).unwrap(),
+        frame(0x601, "2F C2 60 01 04 00 00 00")
+    );
+    assert_eq!(
+        t.as_slice()[2].encode(1).unwrap(),
+        frame(0x601, "2F C2 60 02 FD 00 00 00")
+    );
+    // The profile modes: 0x1006 only, any period (1500 µs = 0x000005DC).
+    let p = setup::cycle_config(1500, DriveMode::ProfileVelocity).unwrap();
+    assert_eq!(p.len(), 1);
+    assert_eq!(
+        p.as_slice()[0].encode(1).unwrap(),
+        frame(0x601, "23 06 10 00 DC 05 00 00")
+    );
+    // Refused in the cyclic modes.
+    assert_eq!(
+        setup::cycle_config(1500, DriveMode::CyclicSyncVelocity),
+        Err(setup::CycleError::NotWholeMilliseconds { period_us: 1500 })
+    );
+    assert_eq!(
+        setup::cycle_config(256_000, DriveMode::CyclicSyncTorque),
+        Err(setup::CycleError::TooLong { period_us: 256_000 })
+    );
+    assert!(setup::cycle_config(255_000, DriveMode::CyclicSyncTorque).is_ok());
+    assert_eq!(
+        setup::cycle_config(0, DriveMode::ProfileTorque),
+        Err(setup::CycleError::Zero)
+    );
+    // The read-back of 0x60C2:02 and the drive's answer (1 byte, 0x4F).
+    check_req(1, 0x601, "40 C2 60 02 00 00 00 00", SdoRequest::read(0x60C2, 2));
+    let back = SdoResponse::Upload {
+        addr: ObjectAddr::new(0x60C2, 2),
+        data: SdoData::i8(-3),
+    };
+    check_resp(1, 0x581, "4F C2 60 02 FD 00 00 00", back);
+    let SdoResponse::Upload { data, .. } = back else {
+        unreachable!()
+    };
+    assert_eq!(data.to_i32(), -3);
+}
+
+#[test]
+fn drive_stop_code_writes() {
+    // The `[hardware.drive.stop]` defaults (0x605A 2, 0x605B 1, 0x605C 1,
+    // 0x605E 0, 500 and 5000 mm/s²) with the default scaling (419430.4
+    // velocity units per mm/s): 500 × 419430.4 = 209715200 = 0x0C800000,
+    // 5000 × 419430.4 = 2097152000 = 0x7D000000.
+    let codes = setup::StopCodes {
+        quick_stop: 2,
+        shutdown: 1,
+        disable_operation: 1,
+        fault_reaction: 0,
+        profile_deceleration: 209_715_200,
+        quick_stop_deceleration: 2_097_152_000,
+    };
+    assert_eq!(codes.check(), Ok(()));
+    let s = DriveScaling::default();
+    assert_eq!((500.0 * s.velocity_units_per_mm_s).round() as u32, 209_715_200);
+    assert_eq!((5000.0 * s.velocity_units_per_mm_s).round() as u32, 2_097_152_000);
+    let want = [
+        "2B 5A 60 00 02 00 00 00", // 0x605A:00 = 2
+        "2B 5B 60 00 01 00 00 00", // 0x605B:00 = 1
+        "2B 5C 60 00 01 00 00 00", // 0x605C:00 = 1
+        "2B 5E 60 00 00 00 00 00", // 0x605E:00 = 0
+        "23 84 60 00 00 00 80 0C", // 0x6084:00 = 0x0C800000
+        "23 85 60 00 00 00 00 7D", // 0x6085:00 = 0x7D000000
+    ];
+    let w = codes.writes();
+    for (req, data) in w.iter().zip(want) {
+        check_req(1, 0x601, data, *req);
+    }
+    // Option codes are INTEGER16: a negative one is two's complement.
+    let neg = setup::StopCodes {
+        quick_stop: -1,
+        ..codes
+    };
+    assert_eq!(
+        neg.writes()[0].encode(1).unwrap(),
+        frame(0x601, "2B 5A 60 00 FF FF 00 00")
+    );
+    assert_eq!(neg.check(), Err((0x605A, -1)));
+    // Codes the daemon does not use, and zero ramps, are named.
+    let bad = |c: setup::StopCodes| c.check().unwrap_err();
+    assert_eq!(bad(setup::StopCodes { quick_stop: 4, ..codes }), (0x605A, 4));
+    assert_eq!(bad(setup::StopCodes { quick_stop: 8, ..codes }), (0x605A, 8));
+    assert_eq!(bad(setup::StopCodes { shutdown: 2, ..codes }), (0x605B, 2));
+    assert_eq!(
+        bad(setup::StopCodes {
+            disable_operation: 2,
+            ..codes
+        }),
+        (0x605C, 2)
+    );
+    assert_eq!(
+        bad(setup::StopCodes {
+            fault_reaction: 3,
+            ..codes
+        }),
+        (0x605E, 3)
+    );
+    assert_eq!(
+        bad(setup::StopCodes {
+            profile_deceleration: 0,
+            ..codes
+        }),
+        (0x6084, 0)
+    );
+    assert_eq!(
+        bad(setup::StopCodes {
+            quick_stop_deceleration: 0,
+            ..codes
+        }),
+        (0x6085, 0)
+    );
+    for qs in [0, 1, 3, 5, 6, 7] {
+        assert_eq!(
+            setup::StopCodes {
+                quick_stop: qs,
+                ..codes
+            }
+            .check(),
+            Ok(())
+        );
+    }
+}
+
+#[test]
 fn drive_pdo_configuration_in_a_torque_mode() {
     let w = drive_pdo_config(1, DriveMode::CyclicSyncTorque).unwrap();
     let v = drive_pdo_config(1, DriveMode::CyclicSyncVelocity).unwrap();

@@ -14,7 +14,7 @@ use crate::wire::{OutOfBounds, Reader, Writer};
 pub const PROTOCOL_MAJOR: u8 = 1;
 /// Protocol minor version: carried in the handshake only. Bumped by
 /// compatible changes (new message types, new enum codes).
-pub const PROTOCOL_MINOR: u8 = 0;
+pub const PROTOCOL_MINOR: u8 = 1;
 
 /// A protocol version, `major.minor`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
