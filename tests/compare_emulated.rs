@@ -95,9 +95,26 @@ fn emulated_rig_against_simulated_rig_gives_four_finite_tables_and_small_kinemat
         let t = compare_common::table(&r, id);
         let rows = t["rows"].as_array().unwrap();
         assert!(!rows.is_empty(), "{id} is empty");
+        let columns: Vec<&str> = t["columns"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| c.as_str().unwrap())
+            .collect();
+        let col = |name: &str| columns.iter().position(|c| *c == name).unwrap();
+        let (nrmse, normaliser) = (col("nRMSE (%)"), col("normaliser"));
         for row in rows {
-            for (k, cell) in row.as_array().unwrap().iter().enumerate() {
+            let cells = row.as_array().unwrap();
+            for (k, cell) in cells.iter().enumerate() {
                 if cell.is_string() {
+                    continue;
+                }
+                // The P-F cell's M-L and S-I at the isolated quadriceps peaks
+                // are the cells' noise about 0 N; with seeded noise the
+                // experiment's means at 15° and 30° can be the same number,
+                // and then nRMSE (over their range) is undefined: null, with
+                // the normaliser shown as 0. Every other cell is a number.
+                if k == nrmse && cell.is_null() && cells[normaliser].as_f64() == Some(0.0) {
                     continue;
                 }
                 let v = cell.as_f64().unwrap_or(f64::NAN);
