@@ -58,6 +58,17 @@ fn scrape(s: &LoopStatus) -> Scrape {
 
 /// Run the comparison.
 pub fn bench_shadow(args: &BenchShadowArgs) -> Result<ShadowBench, DaemonError> {
+    // As the daemon does: every thread but the loop (the shadow's, the
+    // recorder's) keeps off the loop's CPU.
+    if let Some(cpu) = args.cpu
+        && let crate::rt::RtOutcome::Refused(why) = crate::rt::confine_others(cpu)
+    {
+        tracing::warn!(
+            cpu,
+            why,
+            "the shadow and recorder threads could not keep off the loop's CPU"
+        );
+    }
     let mut cfg = LoadedConfig::load(&args.config)?;
     let dir = std::env::temp_dir().join(format!("kneerig-bench-shadow-{}", std::process::id()));
     let overrides = RunOverrides {
