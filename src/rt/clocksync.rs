@@ -130,21 +130,32 @@ pub struct ClockEstimator {
     last_d: u64,
     samples: u64,
     uncertainty_us: f64,
+    /// Scratch of the fit (bucket minima, their residuals, the kept
+    /// ones), allocated once: the fit runs on the loop thread.
+    pts: Vec<(f64, f64)>,
+    res: Vec<f64>,
+    kept: Vec<(f64, f64)>,
 }
 
 impl ClockEstimator {
     /// An estimator with no samples (identity map).
     pub fn new(cfg: ClockSyncConfig) -> Self {
+        let buckets = cfg.buckets.max(2);
         ClockEstimator {
             cfg: ClockSyncConfig {
                 bucket_us: cfg.bucket_us.max(1),
-                buckets: cfg.buckets.max(2),
+                buckets,
             },
-            buckets: VecDeque::new(),
+            // One over the window: a new bucket is pushed before the oldest
+            // is dropped.
+            buckets: VecDeque::with_capacity(buckets + 1),
             map: ClockMap::IDENTITY,
             last_d: 0,
             samples: 0,
             uncertainty_us: 0.0,
+            pts: Vec::with_capacity(buckets + 1),
+            res: Vec::with_capacity(buckets + 1),
+            kept: Vec::with_capacity(buckets + 1),
         }
     }
 
@@ -199,13 +210,18 @@ impl ClockEstimator {
         // Completed buckets only, once there are two: a bucket still
         // filling may so far hold only delayed samples.
         let complete = self.buckets.len().saturating_sub(1);
-        let used: Vec<(u64, f64)> = if complete >= 2 {
-            self.buckets.iter().take(complete).map(|b| (b.min_d, b.min_r)).collect()
-        } else {
-            self.buckets.iter().map(|b| (b.min_d, b.min_r)).collect()
+        let used = if complete >= 2 { complete } else { self.buckets.len() };
+        let Some(d_ref) = self.buckets.front().map(|b| b.min_d) else {
+            return;
         };
-        let Some(&(d_ref, _)) = used.first() else { return };
-        let pts: Vec<(f64, f64)> = used.iter().map(|&(d, r)| ((d - d_ref) as f64, r)).collect();
+        let (pts, res, kept) = (&mut self.pts, &mut self.res, &mut self.kept);
+        pts.clear();
+        pts.extend(
+            self.buckets
+                .iter()
+                .take(used)
+                .map(|b| ((b.min_d - d_ref) as f64, b.min_r)),
+        );
         let line = |pts: &[(f64, f64)]| -> (f64, f64) {
             let nf = pts.len() as f64;
             if pts.len() < 2 {
@@ -218,33 +234,33 @@ impl ClockEstimator {
             let beta = if sxx > 0.0 { sxy / sxx } else { 0.0 };
             (my - beta * mx, beta)
         };
-        let (mut alpha, mut beta) = line(&pts);
+        let (mut alpha, mut beta) = line(pts);
         // One robust pass: drop buckets whose least-delayed sample still
         // lies well above the line (a bucket that was delayed throughout).
         if pts.len() >= 4 {
-            let mut res: Vec<f64> = pts.iter().map(|(x, y)| (y - (alpha + beta * x)).abs()).collect();
+            res.clear();
+            res.extend(pts.iter().map(|(x, y)| (y - (alpha + beta * x)).abs()));
             res.sort_by(f64::total_cmp);
             let limit = 3.0 * res[res.len() / 2] + 50.0;
-            let kept: Vec<(f64, f64)> = pts
-                .iter()
-                .copied()
-                .filter(|(x, y)| y - (alpha + beta * x) <= limit)
-                .collect();
+            kept.clear();
+            kept.extend(pts.iter().copied().filter(|(x, y)| y - (alpha + beta * x) <= limit));
             if kept.len() >= 2 && kept.len() < pts.len() {
-                (alpha, beta) = line(&kept);
+                (alpha, beta) = line(kept);
             }
         }
         // Lower envelope: shift the line down onto the lowest minimum, so
         // that no bucket's least-delayed sample lies below it.
-        let resid: Vec<f64> = pts.iter().map(|(x, y)| y - (alpha + beta * x)).collect();
-        let below = resid.iter().copied().fold(f64::INFINITY, f64::min);
-        let alpha = alpha + below.min(0.0);
-        let resid: Vec<f64> = resid.iter().map(|e| e - below.min(0.0)).collect();
-        let n = resid.len() as f64;
-        let mean = resid.iter().sum::<f64>() / n;
-        let rms = (resid.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / n).sqrt();
+        let resid = |&(x, y): &(f64, f64)| y - (alpha + beta * x);
+        let shift = pts.iter().map(resid).fold(f64::INFINITY, f64::min).min(0.0);
+        let n = pts.len() as f64;
+        let mean = pts.iter().map(|p| resid(p) - shift).sum::<f64>() / n;
+        let rms = (pts.iter().map(|p| (resid(p) - shift - mean).powi(2)).sum::<f64>() / n).sqrt();
         self.uncertainty_us = rms + mean;
-        self.map = ClockMap { d_ref, alpha, beta };
+        self.map = ClockMap {
+            d_ref,
+            alpha: alpha + shift,
+            beta,
+        };
     }
 
     /// Device time the window spans (µs).
