@@ -78,22 +78,36 @@ impl PhaseTracker {
     }
 
     /// Take a step; returns what it revealed.
+    ///
+    /// Order is judged by the step's index (its phase) alone: `t_us` is the
+    /// step's *aligned* time, and an alignment that was corrected between
+    /// two steps (a new clock fit, a device clock that stepped) may put a
+    /// step that follows its predecessor at or before it. Such a step is
+    /// taken 1 µs after its predecessor: the phase holds rather than runs
+    /// back, and no step is counted missing or out of order for it.
     pub fn on_step(&mut self, step: &VivoStep) -> Option<StepEvent> {
         let phase = step.phase()?;
         self.steps += 1;
         self.late_reported = false;
+        let mut step = *step;
         let event = match self.last {
             None => Some(StepEvent::Started),
             Some((prev, prev_phase)) => {
-                if step.t_us <= prev.t_us || phase <= prev_phase {
+                if phase <= prev_phase {
                     return Some(StepEvent::OutOfOrder);
                 }
+                let corrected = step.t_us <= prev.t_us;
+                step.t_us = step.t_us.max(prev.t_us + 1);
                 let n = step.steps_per_cycle.max(1) as f64;
                 let gap = ((phase - prev_phase) * n).round() as i64 - 1;
                 let dt = (step.t_us - prev.t_us) as f64;
                 if gap == 0 {
-                    // Smooth the observed interval; it sets the interpolation rate.
-                    self.interval_us += 0.2 * (dt - self.interval_us);
+                    // Smooth the observed interval; it sets the interpolation
+                    // rate (not from a corrected stamp: its interval is not
+                    // the VIVO's).
+                    if !corrected {
+                        self.interval_us += 0.2 * (dt - self.interval_us);
+                    }
                     None
                 } else {
                     self.missing += gap as u64;
@@ -103,7 +117,7 @@ impl PhaseTracker {
                 }
             }
         };
-        self.last = Some((*step, phase));
+        self.last = Some((step, phase));
         if self.total_cycles > 0 && step.cycle >= self.total_cycles {
             self.finished = true;
             return Some(StepEvent::Finished);
@@ -190,6 +204,23 @@ mod tests {
         assert_eq!(p.on_step(&step(400_000, 4)), Some(StepEvent::Missing { count: 3 }));
         assert_eq!(p.missing, 3);
         assert_eq!(p.on_step(&step(300_000, 3)), Some(StepEvent::OutOfOrder));
+    }
+
+    #[test]
+    fn an_aligned_time_corrected_backwards_is_neither_out_of_order_nor_missing() {
+        // A new clock fit moved the aligned times back by 2 ms between the
+        // steps 1 and 2 (at 100 ms intervals): the steps still follow in
+        // index order.
+        let mut p = PhaseTracker::new(1.0, 10, 0, 2.0);
+        p.on_step(&step(1_000_000, 0));
+        assert_eq!(p.on_step(&step(1_100_000, 1)), None);
+        assert_eq!(p.on_step(&step(1_099_000, 2)), None);
+        assert_eq!(p.on_step(&step(1_198_000, 3)), None);
+        assert_eq!((p.missing, p.steps), (0, 4));
+        // The phase did not run back.
+        assert!(p.phase_at(1_100_002).unwrap().0 >= 0.2);
+        // A step whose index goes back is still out of order.
+        assert_eq!(p.on_step(&step(1_300_000, 2)), Some(StepEvent::OutOfOrder));
     }
 
     #[test]
