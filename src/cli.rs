@@ -249,6 +249,10 @@ pub struct SimCommonArgs {
     /// Recording folder, overriding the config's `recording.data_dir`.
     #[arg(long, value_name = "DIR")]
     pub data_dir: Option<PathBuf>,
+    /// Noise seed of the simulated rig, overriding the config's `rig.seed`
+    /// (every run of the command takes it).
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Print one JSON object on stdout instead of the table.
     #[arg(long)]
     pub json: bool,

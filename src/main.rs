@@ -491,7 +491,10 @@ fn sim_command(cmd: SimCommand) -> anyhow::Result<ExitCode> {
         SimCommand::Isolated(a) => &a.common,
         SimCommand::Dkb(a) => &a.common,
     };
-    let rig = kneerig::study::StudyRig::from_option(common.config.as_deref())?;
+    let mut rig = kneerig::study::StudyRig::from_option(common.config.as_deref())?;
+    if let Some(seed) = common.seed {
+        rig.base.config.rig.seed = seed;
+    }
     let ctx = RunContext {
         data_dir: common.data_dir.clone(),
         progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),

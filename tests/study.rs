@@ -231,3 +231,32 @@ fn the_binary_prints_one_json_object() {
     assert!(v["runs"][0]["quad_rmse_n"].as_f64().unwrap() < 10.0);
     assert!(std::path::Path::new(v["table_csv"].as_str().unwrap()).exists());
 }
+
+/// `kneerig sim dkb --seed S` on the short DKB: the samples as JSON.
+fn short_dkb_samples(dir: &std::path::Path, seed: u64) -> Value {
+    let config = dir.join("study.toml");
+    std::fs::write(&config, config_text()).unwrap();
+    let out = common::kneerig()
+        .args(["sim", "dkb", "--patella", "neutral", "--max-flexion", "10"])
+        .args(["--cycles", "1", "--frequency-hz", "0.5", "--json", "--seed"])
+        .arg(seed.to_string())
+        .arg("--config")
+        .arg(&config)
+        .arg("--data-dir")
+        .arg(dir)
+        .output()
+        .expect("kneerig runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    v["samples"].clone()
+}
+
+#[test]
+fn the_seed_from_the_command_line_reaches_the_rig() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = short_dkb_samples(dir.path(), 11);
+    let b = short_dkb_samples(dir.path(), 11);
+    let c = short_dkb_samples(dir.path(), 12);
+    assert_eq!(a, b, "the same seed, the same samples");
+    assert_ne!(a, c, "another seed, other sensor noise");
+}

@@ -124,6 +124,47 @@ message! {
     }
 }
 
+impl From<[f32; 6]> for Wrench {
+    /// `[fx, fy, fz, mx, my, mz]` (N, N·m).
+    fn from([fx_n, fy_n, fz_n, mx_nm, my_nm, mz_nm]: [f32; 6]) -> Self {
+        Wrench {
+            fx_n,
+            fy_n,
+            fz_n,
+            mx_nm,
+            my_nm,
+            mz_nm,
+        }
+    }
+}
+
+impl From<Wrench> for [f32; 6] {
+    fn from(w: Wrench) -> Self {
+        [w.fx_n, w.fy_n, w.fz_n, w.mx_nm, w.my_nm, w.mz_nm]
+    }
+}
+
+impl From<[f32; 6]> for JointCoords {
+    /// `[flexion, varus, internal, ml, ap, si]` (degrees, mm), the chain's
+    /// order.
+    fn from([flexion_deg, varus_deg, internal_deg, ml_mm, ap_mm, si_mm]: [f32; 6]) -> Self {
+        JointCoords {
+            flexion_deg,
+            varus_deg,
+            internal_deg,
+            ml_mm,
+            ap_mm,
+            si_mm,
+        }
+    }
+}
+
+impl From<JointCoords> for [f32; 6] {
+    fn from(k: JointCoords) -> Self {
+        [k.flexion_deg, k.varus_deg, k.internal_deg, k.ml_mm, k.ap_mm, k.si_mm]
+    }
+}
+
 message! {
     /// The VIVO's state: its tibial 6-axis load cell and its stage kinematics.
     pub struct VivoState {

@@ -593,7 +593,7 @@ impl SimRig {
             }
         }
         while self.vivo_clock.due(t) {
-            let [fx, fy, fz, mx, my, mz] = self.tibial_cells.each_mut().map(|c| c.sample() as f32);
+            let load = self.tibial_cells.each_mut().map(|c| c.sample() as f32);
             let mut k = self.knee.outputs().tf_kinematics.map(|v| v as f32);
             if let Some(s) = self.faults.active(FaultKind::FlexionDrift, t) {
                 k[0] += (s.magnitude() * since(s)) as f32;
@@ -601,22 +601,8 @@ impl SimRig {
             let state = VivoState {
                 seq: self.vivo_clock.k as u32,
                 t_us: t,
-                tibial_load: Wrench {
-                    fx_n: fx,
-                    fy_n: fy,
-                    fz_n: fz,
-                    mx_nm: mx,
-                    my_nm: my,
-                    mz_nm: mz,
-                },
-                kinematics: JointCoords {
-                    flexion_deg: k[0],
-                    varus_deg: k[1],
-                    internal_deg: k[2],
-                    ml_mm: k[3],
-                    ap_mm: k[4],
-                    si_mm: k[5],
-                },
+                tibial_load: Wrench::from(load),
+                kinematics: JointCoords::from(k),
             };
             if self.faults.active(FaultKind::VivoStateStale, t).is_none() {
                 self.latest.vivo = state;

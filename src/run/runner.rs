@@ -370,8 +370,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
                 RigEvent::Vivo(s) => {
                     sup.on_vivo(t_us, &s);
                     latest.flexion_deg = s.kinematics.flexion_deg as f64;
-                    let w = &s.tibial_load;
-                    latest.tibial_load = [w.fx_n, w.fy_n, w.fz_n, w.mx_nm, w.my_nm, w.mz_nm].map(f64::from);
+                    latest.tibial_load = <[f32; 6]>::from(s.tibial_load).map(f64::from);
                 }
                 RigEvent::Step(s) => {
                     sup.on_step(t_us);

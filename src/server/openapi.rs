@@ -19,7 +19,7 @@ pub const ROUTES: &[(&str, &str, bool, &str)] = &[
         "get",
         "/api/v1/status",
         false,
-        "Daemon, run, loop, VIVO, links, hardware bring-up, recording and supervisor status",
+        "Daemon, run, loop, VIVO, links and their device clocks, hardware bring-up, recording, shadow model and supervisor status",
     ),
     (
         "get",

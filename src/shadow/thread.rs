@@ -349,27 +349,11 @@ fn record(records: &mut Option<RecordSink>, pred: &Prediction, frame: u32) {
         ap_n,
         si_n,
     })));
-    let [fx, fy, fz, mx, my, mz] = pred.tibial_load.map(|v| v as f32);
-    let k = pred.stage.map(|v| v as f32);
     s.push(Record::Shadow(ShadowRecord::Vivo(VivoState {
         seq: frame,
         t_us,
-        tibial_load: Wrench {
-            fx_n: fx,
-            fy_n: fy,
-            fz_n: fz,
-            mx_nm: mx,
-            my_nm: my,
-            mz_nm: mz,
-        },
-        kinematics: JointCoords {
-            flexion_deg: k[0],
-            varus_deg: k[1],
-            internal_deg: k[2],
-            ml_mm: k[3],
-            ap_mm: k[4],
-            si_mm: k[5],
-        },
+        tibial_load: Wrench::from(pred.tibial_load.map(|v| v as f32)),
+        kinematics: JointCoords::from(pred.stage.map(|v| v as f32)),
     })));
     let kin = |body, coords| ShadowKinematics {
         t_us,
