@@ -28,25 +28,8 @@ pub fn fw() -> impl Strategy<Value = FirmwareVersion> {
 
 /// Any serial message (canonical enum codes).
 pub fn message() -> impl Strategy<Value = Message> {
-    let wrench = (f(), f(), f(), f(), f(), f()).prop_map(|(fx_n, fy_n, fz_n, mx_nm, my_nm, mz_nm)| Wrench {
-        fx_n,
-        fy_n,
-        fz_n,
-        mx_nm,
-        my_nm,
-        mz_nm,
-    });
-    let joints =
-        (f(), f(), f(), f(), f(), f()).prop_map(|(flexion_deg, varus_deg, internal_deg, ml_mm, ap_mm, si_mm)| {
-            JointCoords {
-                flexion_deg,
-                varus_deg,
-                internal_deg,
-                ml_mm,
-                ap_mm,
-                si_mm,
-            }
-        });
+    let wrench = [f(), f(), f(), f(), f(), f()].prop_map(Wrench::from);
+    let joints = [f(), f(), f(), f(), f(), f()].prop_map(JointCoords::from);
     prop_oneof![
         (version(), any::<u8>(), fw()).prop_map(|(protocol, k, firmware)| Message::Hello(Hello {
             protocol,
