@@ -1,10 +1,12 @@
 //! Device clocks that disagree with the loop's, through the rig emulator on
 //! the lockstep clock: the DAQ board's clock 5 s ahead and 200 ppm fast,
-//! the tracker bridge's 3 s ahead and 200 ppm slow, both links with 1 ms of
+//! the tracker bridge's 3 s ahead and 200 ppm slow; then clocks behind
+//! (−5 s at −200 ppm, −50 ms, against an epoch: the counters are unsigned,
+//! as a board's free-running µs counter is); every link with 1 ms of
 //! transmission jitter. The phase lock, the late-step count and the
 //! tracking must be those of a run with the rig's own clocks, and the
-//! estimated offsets and drifts within the bounds `rt::clocksync` states
-//! of the emulator's true values. Nothing here asserts on wall-clock time.
+//! estimated offsets and drifts within stated bounds of the emulator's true
+//! values. Nothing here asserts on wall-clock time.
 
 #[path = "hardware_common/mod.rs"]
 mod hardware_common;
@@ -12,17 +14,39 @@ mod hardware_common;
 use hardware_common::*;
 use serde_json::Value;
 
-const CLOCKS: &str = "
-[hardware.emulator.daq_clock]
-offset_us = 5000000
-drift_ppm = 200.0
-jitter_us = 1000
+/// An emulated device clock: epoch (µs), offset (µs), drift (ppm).
+#[derive(Clone, Copy)]
+struct Clock {
+    epoch_us: u64,
+    offset_us: i64,
+    drift_ppm: f64,
+}
 
-[hardware.emulator.tracker_clock]
-offset_us = 3000000
-drift_ppm = -200.0
-jitter_us = 1000
-";
+impl Clock {
+    const fn new(epoch_us: u64, offset_us: i64, drift_ppm: f64) -> Self {
+        Clock {
+            epoch_us,
+            offset_us,
+            drift_ppm,
+        }
+    }
+
+    /// The `[hardware.emulator.NAME]` table, with 1 ms of jitter.
+    fn toml(&self, name: &str) -> String {
+        format!(
+            "[hardware.emulator.{name}]\nepoch_us = {}\noffset_us = {}\ndrift_ppm = {:.1}\njitter_us = 1000\n",
+            self.epoch_us, self.offset_us, self.drift_ppm
+        )
+    }
+
+    /// Device clock minus rig time at rig time `t_s`.
+    fn offset_at(&self, t_s: f64) -> f64 {
+        self.epoch_us as f64 + self.offset_us as f64 + self.drift_ppm * t_s
+    }
+}
+
+/// A board that has been up an hour.
+const HOUR_US: u64 = 3_600_000_000;
 
 fn run(extra_toml: &str) -> (Value, Vec<u8>, String) {
     let dir = tempfile::tempdir().unwrap();
@@ -57,26 +81,29 @@ fn first_event_at(bytes: &[u8], kind: &str) -> Option<f64> {
         .map(|t| t * 1e-6)
 }
 
-#[test]
-fn disagreeing_device_clocks_lock_and_track_as_aligned_ones() {
-    let (aligned, bytes_a, _) = run("");
-    let (skewed, bytes_s, log) = run(CLOCKS);
+/// Run with `daq` and `tracker` clocks and compare with `aligned` (the run
+/// with the rig's own clocks): the same steps, missing and late counts, the
+/// VIVO's start at the same loop time, the same tracking; the estimates
+/// within their bounds of the true clocks.
+fn like_aligned(aligned: &(Value, Vec<u8>, String), daq: Clock, tracker: Clock) {
+    let (aligned, bytes_a, _) = aligned;
+    let (skewed, bytes_s, log) = run(&format!("{}\n{}", daq.toml("daq_clock"), tracker.toml("tracker_clock")));
     for k in ["vivo_steps", "vivo_missing_steps", "vivo_late_steps"] {
         assert_eq!(aligned[k], skewed[k], "{k}: aligned {aligned}\nskewed {skewed}");
     }
     assert!(aligned["vivo_steps"].as_u64().unwrap() > 100, "{aligned}");
     assert_eq!(skewed["vivo_late_steps"], 0, "{skewed}");
     // The VIVO starts at the same loop time (within one DAQ period and the
-    // jitter), though its first step is stamped 5 s later on the device.
+    // jitter), though its first step is stamped seconds off on the device.
     let (ta, ts) = (
-        first_event_at(&bytes_a, "vivo_started").expect("vivo_started"),
+        first_event_at(bytes_a, "vivo_started").expect("vivo_started"),
         first_event_at(&bytes_s, "vivo_started").expect("vivo_started"),
     );
     assert!(
         (ta - ts).abs() <= 0.003,
         "vivo_started at {ta} s aligned, {ts} s skewed"
     );
-    let (rmse_a, na) = tracking(&bytes_a);
+    let (rmse_a, na) = tracking(bytes_a);
     let (rmse_s, ns) = tracking(&bytes_s);
     assert!(na.abs_diff(ns) <= 5, "{na} vs {ns} running ticks");
     // The jitter delays the force samples by up to 1 ms: the loop tracks
@@ -88,39 +115,115 @@ fn disagreeing_device_clocks_lock_and_track_as_aligned_ones() {
     // The estimates against the emulator's true clocks.
     let c = &skewed["clocks"];
     let rig_s = skewed["rig_time_s"].as_f64().unwrap();
-    let true_daq = 5e6 + 200.0 * rig_s;
-    let true_tracker = 3e6 - 200.0 * rig_s;
-    let daq = &c["daq"];
-    let trk = &c["tracker"];
+    let (true_daq, true_tracker) = (daq.offset_at(rig_s), tracker.offset_at(rig_s));
+    let d = &c["daq"];
+    let t = &c["tracker"];
+    let f = |v: &Value, k: &str| v[k].as_f64().unwrap();
     eprintln!(
-        "clocks: daq offset {} µs (true ≈ {true_daq:.0}), drift {} ppm, jitter {} µs, uncertainty {} µs; \
-         tracker offset {} µs (true ≈ {true_tracker:.0}), drift {} ppm, jitter {} µs; \
+        "clocks: daq offset error {:.0} µs, drift {:.1} ppm (true {}), jitter {:.0} µs, uncertainty {:.0} µs; \
+         tracker offset error {:.0} µs, drift {:.1} ppm (true {}), jitter {:.0} µs, uncertainty {:.0} µs; \
          tracking RMSE {rmse_s:.3} N vs {rmse_a:.3} N aligned",
-        daq["offset_us"],
-        daq["drift_ppm"],
-        daq["jitter_us"],
-        daq["uncertainty_us"],
-        trk["offset_us"],
-        trk["drift_ppm"],
-        trk["jitter_us"]
+        f(d, "offset_us") - true_daq,
+        f(d, "drift_ppm"),
+        daq.drift_ppm,
+        f(d, "jitter_us"),
+        f(d, "uncertainty_us"),
+        f(t, "offset_us") - true_tracker,
+        f(t, "drift_ppm"),
+        tracker.drift_ppm,
+        f(t, "jitter_us"),
+        f(t, "uncertainty_us"),
     );
-    // Offsets within 1.5 ms (the last bucket's sample, one DAQ period and
-    // the lockstep's arrival granularity of one tick). Drift: the tracker
-    // (one frame per 10 ms) comes within 20 ppm; the DAQ link, whose frames
-    // queue behind each other under the jitter, was measured 70 ppm off on
-    // a 15 s run, so its bound here is 100 ppm (see the final notes of #19).
-    assert!((daq["offset_us"].as_f64().unwrap() - true_daq).abs() < 1500.0, "{c}");
-    assert!(
-        (trk["offset_us"].as_f64().unwrap() - true_tracker).abs() < 1500.0,
-        "{c}"
-    );
-    assert!((daq["drift_ppm"].as_f64().unwrap() - 200.0).abs() < 100.0, "{c}");
-    assert!((trk["drift_ppm"].as_f64().unwrap() + 200.0).abs() < 20.0, "{c}");
-    assert!(daq["jitter_us"].as_f64().unwrap() > 100.0, "the jitter is seen: {c}");
-    assert_eq!(daq["out_of_bounds"], false, "{c}");
+    // Bounds: offsets within 300 µs (the newest stamp's distance from the
+    // fit, one drift error over the window), drifts within 20 ppm (the
+    // bound `rt::clocksync` states): the emulator holds a jittered frame to
+    // the SYNC nearest its send time, so each bucket's least delay is 0.
+    for (name, v, truth, clock) in [("daq", d, true_daq, daq), ("tracker", t, true_tracker, tracker)] {
+        assert!((f(v, "offset_us") - truth).abs() < 300.0, "{name}: {c}");
+        assert!((f(v, "drift_ppm") - clock.drift_ppm).abs() < 20.0, "{name}: {c}");
+        assert!(f(v, "jitter_us") > 100.0, "{name}: the jitter is seen: {c}");
+        assert_eq!(v["out_of_bounds"], false, "{name}: {c}");
+        assert_eq!(v["steps"], 0, "{name}: no clock step: {c}");
+    }
     assert!(!log.contains("beyond hardware.clocks bounds"), "{log}");
+    assert!(!log.contains("device clock stepped"), "{log}");
+}
+
+fn aligned_run() -> (Value, Vec<u8>, String) {
+    let a = run("");
     // The aligned run's clocks agree with the loop's.
-    let ca = &aligned["clocks"]["daq"];
-    assert!(ca["offset_us"].as_f64().unwrap().abs() < 1500.0, "{ca}");
+    let ca = &a.0["clocks"]["daq"];
+    assert!(ca["offset_us"].as_f64().unwrap().abs() < 300.0, "{ca}");
     assert!(ca["drift_ppm"].as_f64().unwrap().abs() < 20.0, "{ca}");
+    a
+}
+
+#[test]
+fn disagreeing_device_clocks_lock_and_track_as_aligned_ones() {
+    like_aligned(
+        &aligned_run(),
+        Clock::new(0, 5_000_000, 200.0),
+        Clock::new(0, 3_000_000, -200.0),
+    );
+}
+
+#[test]
+fn device_clocks_behind_the_loop_lock_and_track_as_aligned_ones() {
+    let aligned = aligned_run();
+    // The DAQ (whose stamps carry the VIVO steps) 5 s behind and slow, the
+    // tracker 50 ms behind; then the DAQ 50 ms behind (the case that made
+    // 995 of 997 steps late before alignment) and the tracker 5 s behind
+    // and fast.
+    like_aligned(
+        &aligned,
+        Clock::new(HOUR_US, -5_000_000, -200.0),
+        Clock::new(HOUR_US, -50_000, 0.0),
+    );
+    like_aligned(
+        &aligned,
+        Clock::new(HOUR_US, -50_000, 0.0),
+        Clock::new(HOUR_US, -5_000_000, 200.0),
+    );
+}
+
+#[test]
+fn paced_run_with_disagreeing_clocks_counts_every_step_and_steps_only_with_overruns() {
+    // On the wall clock (host load decides the overruns): counts and ratios
+    // only. The DAQ 5 s ahead and fast, the tracker 50 ms behind (against
+    // an epoch), both jittered.
+    let dir = tempfile::tempdir().unwrap();
+    let clocks = format!(
+        "{}\n{}",
+        Clock::new(0, 5_000_000, 200.0).toml("daq_clock"),
+        Clock::new(HOUR_US, -50_000, 0.0).toml("tracker_clock")
+    );
+    let s = setup_with(dir.path(), "hardware", move |t| format!("{t}\n{clocks}"));
+    let _emu = start_emulator(&s, &[]);
+    let run = run_daemon(&s, dir.path());
+    let sum = &run.summary;
+    assert_eq!(sum["state"], "done", "{sum}\n--- daemon log ---\n{}", run.log);
+    let n = |k: &str| sum[k].as_u64().unwrap_or_else(|| panic!("{k} in {sum}"));
+    let (steps, missing, late, overruns) = (
+        n("vivo_steps"),
+        n("vivo_missing_steps"),
+        n("vivo_late_steps"),
+        n("overruns"),
+    );
+    let c = &sum["clocks"];
+    let clock_steps = c["daq"]["steps"].as_u64().unwrap() + c["tracker"]["steps"].as_u64().unwrap();
+    eprintln!(
+        "paced, skewed clocks: {steps} steps, {missing} missing, {late} late, {overruns} overruns, {clock_steps} clock steps; clocks {c}"
+    );
+    // One cycle of 1000 steps and the end, none missing.
+    assert_eq!(steps, 1001, "{sum}");
+    assert_eq!(missing, 0, "{sum}");
+    // Late only where the host froze the loop (see hardware_e2e's paced run).
+    assert!(late <= overruns + 5, "{late} late episodes, {overruns} overruns: {c}");
+    // The emulator's device time falls back only by skipped ticks, and a
+    // step is at least `clocks.step_us` (5 ticks): per link, at most one
+    // step per five overruns.
+    assert!(
+        clock_steps <= 2 * overruns / 5,
+        "{clock_steps} clock steps, {overruns} overruns: {c}"
+    );
 }

@@ -127,6 +127,21 @@ fn paced_dkb_through_the_emulator_accounts_for_every_message() {
             .any(|s| s["state"] == "running" && s["link"]["daq"]["frames"].as_u64().unwrap_or(0) > 0),
         "no link statistics in the status"
     );
+    // Late steps come from the host's load only: a loop that skips ticks
+    // leaves the emulator's device clock behind (its time counts SYNCs),
+    // which the clock fit must take as a step rather than as a flood of late
+    // VIVO steps. A freeze longer than the late limit (two step intervals,
+    // 20 ms: at least 20 skipped ticks) makes its steps late until the fit
+    // has seen the step (50 ms, five steps): at most one late episode per
+    // skipped tick, and a few more.
+    let overruns = sum["overruns"].as_u64().unwrap();
+    let late = sum["vivo_late_steps"].as_u64().unwrap();
+    let steps = sum["vivo_steps"].as_u64().unwrap();
+    eprintln!(
+        "paced: {steps} steps, {late} late episodes, {overruns} overruns; clocks {}",
+        sum["clocks"]
+    );
+    assert!(late <= overruns + 5, "{late} late episodes, {overruns} overruns: {sum}");
     // Paced tracking depends on the host's load (a late sample is a late
     // sample); it is reported, and judged on the lockstep run above.
     let (rmse, _) = tracking(&bytes);

@@ -189,7 +189,16 @@ fn check(kind: FaultKind, inject: &str, max_detect_s: Option<f64>) -> Outcome {
                 after.iter().all(|c| c["enabled"] == false),
                 "the drive is disabled from the detecting tick on"
             );
-            if kind != FaultKind::LinkLoss {
+            if kind == FaultKind::LinkLoss {
+                // No feedback while the link is down: the drive's own
+                // guarding disabled it, which its return confirms.
+                let safe = f["safe_at_s"].as_f64().unwrap_or_else(|| panic!("safe_at_s: {f}"));
+                let by = f["safe_by"].as_str().unwrap_or_else(|| panic!("safe_by: {f}"));
+                assert!(by.contains("guarding") && by.contains("link's return"), "{by}");
+                assert!(safe > detected, "{f}");
+                eprintln!("  safe at {safe:.3} s: {by}");
+            } else {
+                assert_eq!(f["safe_by"], "the drive's statusword showed it disabled", "{f}");
                 let safe = f["safe_at_s"].as_f64().expect("drive confirmed disabled");
                 assert!(
                     safe - detected <= 0.005,
@@ -207,6 +216,7 @@ fn check(kind: FaultKind, inject: &str, max_detect_s: Option<f64>) -> Outcome {
             let f0 = after[0]["setpoint_n"].as_f64().unwrap();
             let ramp_s = (f0 - cfg.hold_n) / cfg.ramp_down_n_per_s;
             let safe = f["safe_at_s"].as_f64().expect("reached the hold");
+            assert_eq!(f["safe_by"], "the force reached the hold", "{f}");
             assert!(
                 safe - detected <= ramp_s + 0.25,
                 "force at the hold {:.3} s after detection; the ramp takes {ramp_s:.3} s",

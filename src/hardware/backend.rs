@@ -85,6 +85,8 @@ pub struct HardwareBackend {
     clock_est: [ClockEstimator; 2],
     clock_bounds: super::config::ClockSection,
     clock_warned: [bool; 2],
+    /// Clock steps already logged, per link.
+    clock_steps_logged: [u64; 2],
     /// The clocks as of the last `sync` (link_stats takes `&self`).
     clocks_snapshot: ClockStats,
 }
@@ -228,6 +230,7 @@ impl HardwareBackend {
             clock_est: [0, 1].map(|_| ClockEstimator::new(cfg.clocks.sync_config())),
             clock_bounds: cfg.clocks,
             clock_warned: [false; 2],
+            clock_steps_logged: [0; 2],
             clocks_snapshot: ClockStats::default(),
         })
     }
@@ -313,6 +316,15 @@ impl HardwareBackend {
                     max_drift_ppm = b.max_drift_ppm,
                     max_jitter_us = b.max_jitter_us,
                     "device clock beyond hardware.clocks bounds"
+                );
+            }
+            if e.steps > self.clock_steps_logged[i] {
+                self.clock_steps_logged[i] = e.steps;
+                tracing::warn!(
+                    link = ["daq", "tracker"][i],
+                    steps = e.steps,
+                    offset_us = e.offset_us,
+                    "device clock stepped against the loop's; its fit restarted"
                 );
             }
             *o = LinkClock {

@@ -413,6 +413,10 @@ pub struct ClockSection {
     pub max_drift_ppm: f64,
     /// Warn when a link's residual jitter exceeds this (µs).
     pub max_jitter_us: f64,
+    /// A clock step: samples more than this off the fit (µs) ...
+    pub step_us: u64,
+    /// ... over at least this much device time (ms; `rt::clocksync`).
+    pub step_confirm_ms: u64,
 }
 
 impl Default for ClockSection {
@@ -422,6 +426,8 @@ impl Default for ClockSection {
             buckets: 16,
             max_drift_ppm: 500.0,
             max_jitter_us: 5000.0,
+            step_us: 5000,
+            step_confirm_ms: 50,
         }
     }
 }
@@ -432,17 +438,25 @@ impl ClockSection {
         crate::rt::clocksync::ClockSyncConfig {
             bucket_us: self.bucket_ms.max(1) * 1000,
             buckets: self.buckets.max(2),
+            step_us: self.step_us.max(1),
+            step_confirm_us: self.step_confirm_ms * 1000,
         }
     }
 }
 
-/// One emulated device's clock: `stamp = t + offset_us + drift_ppm·1e-6·t`
-/// (saturating at 0; `t` the rig time), each frame sent `0..jitter_us`
-/// (uniform, seeded) after its stamp, in order.
+/// One emulated device's clock: `stamp = epoch_us + t + offset_us +
+/// drift_ppm·1e-6·t` (`t` the rig time), each frame sent `0..jitter_us`
+/// (uniform, seeded) after its stamp, in order. The device's counter is
+/// unsigned, as a board's free-running µs counter is: `epoch_us +
+/// offset_us` must not be negative (checked at load), so a clock behind the
+/// loop's needs an epoch (the time the board had been up at rig time 0).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
 pub struct DeviceClockSection {
-    /// Offset of the device clock at rig time 0 (µs).
+    /// The device counter at rig time 0 before the offset (µs; a board
+    /// that has been up for a while).
+    pub epoch_us: u64,
+    /// Offset of the device clock at rig time 0 (µs), against the epoch.
     pub offset_us: i64,
     /// Rate error (ppm; positive runs fast).
     pub drift_ppm: f64,
@@ -453,15 +467,15 @@ pub struct DeviceClockSection {
 impl DeviceClockSection {
     /// Whether the clock is the rig's own and nothing is delayed.
     pub fn is_ideal(&self) -> bool {
-        self.offset_us == 0 && self.drift_ppm == 0.0 && self.jitter_us == 0
+        self.epoch_us == 0 && self.offset_us == 0 && self.drift_ppm == 0.0 && self.jitter_us == 0
     }
 
     /// The device stamp of rig time `t_us`.
     pub fn stamp(&self, t_us: u64) -> u64 {
-        if self.offset_us == 0 && self.drift_ppm == 0.0 {
+        if self.epoch_us == 0 && self.offset_us == 0 && self.drift_ppm == 0.0 {
             return t_us;
         }
-        let d = t_us as f64 + self.offset_us as f64 + self.drift_ppm * 1e-6 * t_us as f64;
+        let d = self.epoch_us as f64 + t_us as f64 + self.offset_us as f64 + self.drift_ppm * 1e-6 * t_us as f64;
         d.round().max(0.0) as u64
     }
 }
@@ -643,6 +657,29 @@ impl HardwareSection {
                 return bad(k, &v, "must be positive");
             }
         }
+        for (name, c) in [
+            ("daq_clock", &self.emulator.daq_clock),
+            ("tracker_clock", &self.emulator.tracker_clock),
+        ] {
+            if (c.epoch_us as i128) + (c.offset_us as i128) < 0 {
+                return bad(
+                    &format!("emulator.{name}.offset_us"),
+                    &c.offset_us,
+                    &format!(
+                        "puts the device's unsigned µs counter below 0 at rig time 0 (epoch_us {}): \
+                         set epoch_us to at least {}",
+                        c.epoch_us, -c.offset_us
+                    ),
+                );
+            }
+            if !c.drift_ppm.is_finite() || c.drift_ppm.abs() >= 1e5 {
+                return bad(
+                    &format!("emulator.{name}.drift_ppm"),
+                    &c.drift_ppm,
+                    "must be finite and below 100000 ppm",
+                );
+            }
+        }
         for (name, l) in [("daq", &self.daq), ("tracker", &self.tracker)] {
             if l.enabled && l.port.as_os_str().is_empty() {
                 return bad(&format!("{name}.port"), &"\"\"", "must name a serial device");
@@ -703,6 +740,22 @@ mod tests {
             "[rig]\nbackend = \"hardware\"\n[loop]\nperiod_us = 1500\n[hardware.drive]\nmode = \"profile_velocity\"\n",
         );
         assert!(ok.is_ok(), "{:?}", ok.err());
+    }
+
+    #[test]
+    fn an_emulated_clock_behind_the_loop_needs_an_epoch() {
+        let e = load_str("[hardware.emulator.daq_clock]\noffset_us = -5000000\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("hardware.emulator.daq_clock.offset_us") && e.contains("-5000000") && e.contains("epoch_us"),
+            "{e}"
+        );
+        let c = load_str("[hardware.emulator.daq_clock]\nepoch_us = 60000000\noffset_us = -5000000\n").unwrap();
+        let clock = c.config.hardware.emulator.daq_clock;
+        // The counter is 55 s at rig time 0, and runs at the loop's rate.
+        assert_eq!(clock.stamp(0), 55_000_000);
+        assert_eq!(clock.stamp(1_000_000), 56_000_000);
     }
 
     #[test]

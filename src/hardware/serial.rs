@@ -10,7 +10,7 @@ use super::link_fault;
 use crate::backend::RigEvent;
 use crate::backend::link::SerialLinkStats;
 use crate::rt::clock::monotonic_ns;
-use crossbeam_channel::{Receiver, bounded};
+use crossbeam_channel::{Receiver, Sender, TrySendError, bounded};
 use firmware_protocol::serial::{
     CommandStatus, DecodeOutcome, DeviceKind, FirmwareVersion, FrameDecoder, HandshakeStatus, Hello, MAX_WIRE_FRAME,
     Message, PROTOCOL_MAJOR, PROTOCOL_MINOR, ProtocolVersion, SeqTracker, SetSampleRate, Tare, encode_frame,
@@ -232,9 +232,11 @@ impl Rx {
 /// An open serial link with its reader thread.
 pub struct SerialLink {
     kind: LinkKind,
-    port: Option<TTYPort>,
+    /// Commands for the writer thread (which owns the port's write side
+    /// and the frame counter): the loop queues, never writes.
+    cmd_tx: Option<Sender<Message>>,
+    writer: Option<JoinHandle<()>>,
     udp: Option<std::net::SocketAddr>,
-    tx_seq: u16,
     /// Messages for the loop.
     pub rx: Receiver<SerialItem>,
     /// Counters.
@@ -346,11 +348,12 @@ impl SerialLink {
             .try_clone_native()
             .map_err(|e| HardwareError::Serial(format!("{}: {e}", kind.name())))?;
         let (q_rx, stop, thread) = spawn_reader(rx, Box::new(rport), cfg.queue_capacity)?;
+        let (cmd_tx, writer) = spawn_writer(kind, port, tx_seq)?;
         Ok(SerialLink {
             kind,
-            port: Some(port),
+            cmd_tx: Some(cmd_tx),
+            writer: Some(writer),
             udp: None,
-            tx_seq,
             rx: q_rx,
             counters,
             stop,
@@ -377,9 +380,9 @@ impl SerialLink {
         let (q_rx, stop, thread) = spawn_reader(rx, Box::new(UdpRead(sock)), cfg.queue_capacity)?;
         Ok(SerialLink {
             kind,
-            port: None,
+            cmd_tx: None,
+            writer: None,
             udp: local,
-            tx_seq: 0,
             rx: q_rx,
             counters,
             stop,
@@ -408,6 +411,36 @@ impl Read for UdpRead {
 }
 
 type Reader = (Receiver<SerialItem>, Arc<AtomicBool>, JoinHandle<()>);
+
+/// Commands queued to a link's writer (a tare, the stop at the end): a few
+/// at most are ever in flight.
+const COMMAND_QUEUE: usize = 8;
+
+/// The writer thread of a serial link: it owns the port's write side and
+/// the frame counter, and writes each queued command as it comes (a
+/// blocked or slow port stalls this thread, never the loop). It ends when
+/// the sender is dropped.
+fn spawn_writer(
+    kind: LinkKind,
+    mut port: TTYPort,
+    mut seq: u16,
+) -> Result<(Sender<Message>, JoinHandle<()>), HardwareError> {
+    let (tx, rx) = bounded::<Message>(COMMAND_QUEUE);
+    let t = std::thread::Builder::new()
+        .name(match kind {
+            LinkKind::Daq => "daq-tx".into(),
+            LinkKind::Tracker => "tracker-tx".into(),
+        })
+        .spawn(move || {
+            for msg in rx {
+                if let Err(e) = send(&mut port, &mut seq, &msg) {
+                    tracing::error!(link = kind.name(), error = %e, command = ?msg, "serial command not written");
+                }
+            }
+        })
+        .map_err(|e| HardwareError::Serial(format!("{}: writer thread: {e}", kind.name())))?;
+    Ok((tx, t))
+}
 
 fn spawn_reader(mut rx: Rx, mut rport: Box<dyn Read + Send>, capacity: usize) -> Result<Reader, HardwareError> {
     let kind = rx.kind;
@@ -461,24 +494,33 @@ impl SerialLink {
         self.kind
     }
 
-    /// Send one command during the run; its acknowledgement arrives with
-    /// the stream (and is not waited for). A UDP link carries no commands.
+    /// Queue one command during the run for the link's writer thread (the
+    /// caller, the loop, never writes to the port); its acknowledgement
+    /// arrives with the stream (and is not waited for). A UDP link carries
+    /// no commands.
     pub fn send_command(&mut self, msg: &Message) -> Result<(), HardwareError> {
-        let port = self.port.as_mut().ok_or_else(|| {
+        let tx = self.cmd_tx.as_ref().ok_or_else(|| {
             HardwareError::Serial(format!(
                 "{}: a UDP link carries no commands ({msg:?})",
                 self.kind.name()
             ))
         })?;
-        send(port, &mut self.tx_seq, msg)
-            .map(|_| ())
-            .map_err(|e| HardwareError::Serial(format!("{}: {msg:?}: {e}", self.kind.name())))
+        tx.try_send(*msg).map_err(|e| {
+            let why = match e {
+                TrySendError::Full(_) => format!("{COMMAND_QUEUE} commands already queued"),
+                TrySendError::Disconnected(_) => "the writer thread ended".to_string(),
+            };
+            HardwareError::Serial(format!("{}: {msg:?} not queued: {why}", self.kind.name()))
+        })
     }
 
-    /// Stop streaming and the reader thread.
+    /// Stop streaming, then the writer and reader threads.
     pub fn close(&mut self) {
-        if let Some(p) = self.port.as_mut() {
-            let _ = send(p, &mut self.tx_seq, &Message::StopStreaming);
+        if let Some(tx) = self.cmd_tx.take() {
+            let _ = tx.send(Message::StopStreaming);
+        }
+        if let Some(t) = self.writer.take() {
+            let _ = t.join();
         }
         self.stop.store(true, Ordering::Relaxed);
         if let Some(t) = self.thread.take() {

@@ -23,6 +23,28 @@
 //! rms delay over the fit (≈ 0.58 ms for uniform 0–1 ms). `uncertainty_us`
 //! is the rms of the bucket minima about the line plus the mean of their
 //! distances above it, an estimate of how far an aligned time may be off.
+//!
+//! **Clock steps.** A device clock can step against the loop's (a board
+//! reset or resync; the paced rig emulator, whose device time counts the
+//! daemon's SYNCs, falls back by every tick the loop skips). A line through
+//! a window straddling a step is wrong on both sides (its drift bogus by
+//! thousands of ppm), so the estimator looks for one at every sample: a run
+//! of samples all more than `step_us` off the current line on the same side,
+//! spanning at least `step_confirm_us` of device time, whose arrivals are
+//! spread like their stamps (within 10 %: a burst of frames held back by a
+//! stalled link arrives at once, and is delay, not a step). A delay that
+//! stays constant for longer than `step_confirm_us` cannot be told from a
+//! step: it is followed as one, and its end is a step back (tested). A step
+//! restarts the window from the run's least-delayed sample and keeps the
+//! drift of the line before it until the new window spans `DRIFT_BUCKETS`
+//! complete buckets (so does the first window, with no drift: a line
+//! through two short buckets can be off by thousands of ppm); the map is
+//! continuous except at the step. A device clock that runs back past its
+//! bucket (a reset to 0) is a step too. Steps are counted
+//! ([`ClockEstimate::steps`]). Bounds, on synthetic stamps with steps of
+//! −150 ms and +50 ms and 0–1 ms delays: detected within `step_confirm_us`
+//! plus one sample, the drift within 20 ppm after the step, the aligned
+//! time within 100 µs once the step is detected.
 
 use serde::Serialize;
 use std::collections::VecDeque;
@@ -34,13 +56,23 @@ pub struct ClockSyncConfig {
     pub bucket_us: u64,
     /// Buckets kept (the window is `bucket_us × buckets`).
     pub buckets: usize,
+    /// A clock step is a run of samples more than this off the line (µs).
+    pub step_us: u64,
+    /// ... spanning at least this much device time (µs).
+    pub step_confirm_us: u64,
 }
+
+/// Complete buckets a window restarted by a clock step needs before its
+/// own drift replaces the one carried over the step.
+pub const DRIFT_BUCKETS: usize = 4;
 
 impl Default for ClockSyncConfig {
     fn default() -> Self {
         ClockSyncConfig {
             bucket_us: 500_000,
             buckets: 16,
+            step_us: 5_000,
+            step_confirm_us: 50_000,
         }
     }
 }
@@ -108,6 +140,8 @@ pub struct ClockEstimate {
     pub uncertainty_us: f64,
     /// Samples taken.
     pub samples: u64,
+    /// Clock steps detected (each restarted the window; see the module doc).
+    pub steps: u64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -121,6 +155,21 @@ struct Bucket {
     sum_delay2: f64,
 }
 
+/// A run of samples off the line on one side: a clock step once it is
+/// long enough (see the module doc).
+#[derive(Debug, Clone, Copy)]
+struct Run {
+    /// +1: samples later than the line (the device clock fell back), −1:
+    /// earlier (it jumped ahead).
+    side: i8,
+    first_d: u64,
+    first_a: i64,
+    n: u32,
+    /// The run's least-delayed sample: stamp and `r`.
+    min_d: u64,
+    min_r: f64,
+}
+
 /// The per-link estimator (see the module doc).
 #[derive(Debug, Clone)]
 pub struct ClockEstimator {
@@ -130,6 +179,14 @@ pub struct ClockEstimator {
     last_d: u64,
     samples: u64,
     uncertainty_us: f64,
+    steps: u64,
+    /// A first bucket was completed (step detection is on).
+    primed: bool,
+    run: Option<Run>,
+    /// The drift (map slope) used until the window spans `DRIFT_BUCKETS`
+    /// complete buckets: 0 at the start, the one from before a step after
+    /// it.
+    carried_beta: Option<f64>,
     /// Scratch of the fit (bucket minima, their residuals, the kept
     /// ones), allocated once: the fit runs on the loop thread.
     pts: Vec<(f64, f64)>,
@@ -145,6 +202,7 @@ impl ClockEstimator {
             cfg: ClockSyncConfig {
                 bucket_us: cfg.bucket_us.max(1),
                 buckets,
+                ..cfg
             },
             // One over the window: a new bucket is pushed before the oldest
             // is dropped.
@@ -153,6 +211,13 @@ impl ClockEstimator {
             last_d: 0,
             samples: 0,
             uncertainty_us: 0.0,
+            steps: 0,
+            primed: false,
+            run: None,
+            // No drift until the window is long enough to fit one: a line
+            // through two short buckets (the first one is cut short by the
+            // bucket grid) may be off by thousands of ppm.
+            carried_beta: Some(0.0),
             pts: Vec::with_capacity(buckets + 1),
             res: Vec::with_capacity(buckets + 1),
             kept: Vec::with_capacity(buckets + 1),
@@ -169,28 +234,39 @@ impl ClockEstimator {
             arrival_us as f64 - self.map.to_loop_us(device_us) as f64
         };
         self.samples += 1;
+        if self.buckets.back().is_some_and(|b| device_us < b.start_d) {
+            // The device clock went back past its bucket (a reset): a step;
+            // start over.
+            self.restart(device_us, r, device_us);
+            return;
+        }
+        // Steps are looked for once a first bucket is complete (before, the
+        // map follows each new minimum).
+        self.primed |= self.buckets.len() >= 2;
+        if self.primed {
+            if self.step_seen(device_us, arrival_us, r, delay) {
+                return;
+            }
+            if self.run.is_some() {
+                // Off the line, perhaps the start of a step: counted in the
+                // jitter, kept out of the bucket minima until it is known.
+                self.last_d = self.last_d.max(device_us);
+                if let Some(b) = self.buckets.back_mut() {
+                    b.n += 1;
+                    b.sum_delay2 += delay * delay;
+                }
+                return;
+            }
+        }
         self.last_d = self.last_d.max(device_us);
         let bucket_us = self.cfg.bucket_us;
         let new_bucket = match self.buckets.back() {
             None => true,
-            Some(b) => device_us >= b.start_d + bucket_us || device_us < b.start_d,
+            Some(b) => device_us >= b.start_d + bucket_us,
         };
         let mut refit = new_bucket;
         if new_bucket {
-            if self.buckets.back().is_some_and(|b| device_us < b.start_d) {
-                // The device clock went back (a reset): start over.
-                self.buckets.clear();
-            }
-            self.buckets.push_back(Bucket {
-                start_d: device_us - device_us % bucket_us,
-                min_d: device_us,
-                min_r: r,
-                n: 1,
-                sum_delay2: 0.0,
-            });
-            while self.buckets.len() > self.cfg.buckets {
-                self.buckets.pop_front();
-            }
+            self.push_bucket(device_us, r);
         } else if let Some(b) = self.buckets.back_mut() {
             b.n += 1;
             b.sum_delay2 += delay * delay;
@@ -204,6 +280,81 @@ impl ClockEstimator {
         if refit {
             self.fit();
         }
+    }
+
+    fn push_bucket(&mut self, device_us: u64, r: f64) {
+        let bucket_us = self.cfg.bucket_us;
+        self.buckets.push_back(Bucket {
+            start_d: device_us - device_us % bucket_us,
+            min_d: device_us,
+            min_r: r,
+            n: 1,
+            sum_delay2: 0.0,
+        });
+        while self.buckets.len() > self.cfg.buckets {
+            self.buckets.pop_front();
+        }
+    }
+
+    /// Follow the run of samples off the line; on a step, restart the
+    /// window from the run's least-delayed sample (true: the sample is
+    /// taken).
+    fn step_seen(&mut self, device_us: u64, arrival_us: i64, r: f64, off: f64) -> bool {
+        let thr = self.cfg.step_us as f64;
+        let side = if off > thr {
+            1
+        } else if off < -thr {
+            -1
+        } else {
+            0
+        };
+        if side == 0 {
+            self.run = None;
+            return false;
+        }
+        let run = match &mut self.run {
+            Some(run) if run.side == side && device_us >= run.first_d => {
+                run.n += 1;
+                if r < run.min_r {
+                    run.min_r = r;
+                    run.min_d = device_us;
+                }
+                *run
+            }
+            _ => {
+                let run = Run {
+                    side,
+                    first_d: device_us,
+                    first_a: arrival_us,
+                    n: 1,
+                    min_d: device_us,
+                    min_r: r,
+                };
+                self.run = Some(run);
+                run
+            }
+        };
+        let span_d = device_us - run.first_d;
+        let span_a = arrival_us - run.first_a;
+        // Arrivals spread like the stamps: a shift, not a burst of held
+        // frames.
+        if span_d >= self.cfg.step_confirm_us && run.n >= 4 && (span_a as f64) >= 0.9 * span_d as f64 {
+            self.restart(run.min_d, run.min_r, self.last_d.max(device_us));
+            return true;
+        }
+        false
+    }
+
+    /// A clock step: a new window from the sample `(d, r)`, the drift
+    /// before it carried; `newest` the newest stamp after it.
+    fn restart(&mut self, d: u64, r: f64, newest: u64) {
+        self.steps += 1;
+        self.run = None;
+        self.carried_beta = Some(self.map.beta);
+        self.buckets.clear();
+        self.last_d = newest;
+        self.push_bucket(d, r);
+        self.fit();
     }
 
     fn fit(&mut self) {
@@ -234,10 +385,21 @@ impl ClockEstimator {
             let beta = if sxx > 0.0 { sxy / sxx } else { 0.0 };
             (my - beta * mx, beta)
         };
-        let (mut alpha, mut beta) = line(pts);
+        // A window restarted by a step keeps the drift from before it until
+        // it is long enough to fit its own.
+        if used >= DRIFT_BUCKETS {
+            self.carried_beta = None;
+        }
+        let (mut alpha, mut beta) = match self.carried_beta {
+            Some(beta) => (
+                pts.iter().map(|(x, y)| y - beta * x).fold(f64::INFINITY, f64::min),
+                beta,
+            ),
+            None => line(pts),
+        };
         // One robust pass: drop buckets whose least-delayed sample still
         // lies well above the line (a bucket that was delayed throughout).
-        if pts.len() >= 4 {
+        if pts.len() >= 4 && self.carried_beta.is_none() {
             res.clear();
             res.extend(pts.iter().map(|(x, y)| (y - (alpha + beta * x)).abs()));
             res.sort_by(f64::total_cmp);
@@ -301,6 +463,7 @@ impl ClockEstimator {
             jitter_us: if n > 0 { (s2 / n as f64).sqrt() } else { 0.0 },
             uncertainty_us: self.uncertainty_us,
             samples: self.samples,
+            steps: self.steps,
         }
     }
 }
@@ -369,11 +532,11 @@ mod tests {
 
     #[test]
     fn delayed_frames_do_not_pull_the_fit() {
-        // One frame in 20 held back 30 ms (a stalled link), a burst of 200
-        // frames 50 ms late: the fit follows the undelayed ones.
+        // One frame in 20 held back 30 ms, and a stalled link: 300 frames
+        // held and then delivered at once.
         let (e, worst, true_offset) = run(2e6, 100.0, 10, |i| {
-            if (6000..6200).contains(&i) {
-                50_000.0
+            if (6000..6300).contains(&i) {
+                (6300 - i) as f64 * 1000.0
             } else if i % 20 == 7 {
                 30_000.0
             } else {
@@ -384,6 +547,106 @@ mod tests {
         assert!((est.offset_us - true_offset).abs() < 5.0, "{est:?} vs {true_offset}");
         assert!((est.drift_ppm - 100.0).abs() < 2.0, "{est:?}");
         assert!(worst < 10.0, "{worst}");
+        assert_eq!(est.steps, 0, "a burst is delay, not a clock step: {est:?}");
+    }
+
+    /// 1 kHz samples of a device clock `5 s + (1 + 200 ppm)·t` with
+    /// 0–1 ms delays, for 12 s; from sample 6000 on, `loop_jump_us` is
+    /// added to the loop's time (the loop skipped ticks: the device clock
+    /// falls back against it) and `device_jump_us` to the device's stamps
+    /// (the device clock jumped). Returns the estimator, the sample at
+    /// which the step was detected, the worst aligned-time error after
+    /// it, the worst drift error after it, and the largest change of the
+    /// map between two samples other than at the detection.
+    fn stepped(loop_jump_us: f64, device_jump_us: f64) -> (ClockEstimator, u64, f64, f64, f64) {
+        let mut e = ClockEstimator::new(ClockSyncConfig::default());
+        let (off, ppm) = (5e6, 200.0);
+        let (mut detected, mut worst, mut worst_ppm, mut worst_move) = (None, 0.0f64, 0.0f64, 0.0f64);
+        let mut prev_map = e.map();
+        for i in 0..12_000u64 {
+            let after = i >= 6000;
+            let t = 1_000_000.0 + i as f64 * 1000.0 + if after { loop_jump_us } else { 0.0 };
+            let d_clean = off + (1.0 + ppm * 1e-6) * (1_000_000.0 + i as f64 * 1000.0);
+            let d = (d_clean + if after { device_jump_us } else { 0.0 }).round() as u64;
+            e.observe(d, (t + 1000.0 * u(i)).round() as i64);
+            let est = e.estimate();
+            if est.steps > 0 && detected.is_none() {
+                detected = Some(i);
+            } else if i > 3000 {
+                // The map moves little between samples (evaluated at the
+                // same stamp), except at the step, once the first window
+                // fits its own drift (four complete buckets).
+                let moved = (e.map().to_loop_us(d) as f64 - prev_map.to_loop_us(d) as f64).abs();
+                worst_move = worst_move.max(moved);
+            }
+            if let Some(at) = detected
+                && i > at
+            {
+                worst = worst.max((e.map().to_loop_us(d) as f64 - t).abs());
+                worst_ppm = worst_ppm.max((est.drift_ppm - ppm).abs());
+            }
+            prev_map = e.map();
+        }
+        (e, detected.expect("the step is detected"), worst, worst_ppm, worst_move)
+    }
+
+    #[test]
+    fn a_clock_step_back_restarts_the_window() {
+        // −150 ms: the device clock falls back against the loop's (as the
+        // paced emulator's does when the loop skips 150 ticks).
+        let (e, at, worst, worst_ppm, worst_move) = stepped(150_000.0, 0.0);
+        let est = e.estimate();
+        eprintln!(
+            "−150 ms step: detected at +{} ms, aligned within {worst:.0} µs, drift within {worst_ppm:.1} ppm, map moves ≤ {worst_move:.0} µs; {est:?}",
+            at - 6000
+        );
+        assert_eq!(est.steps, 1, "{est:?}");
+        assert!(at - 6000 <= 51, "detected {} samples after the step", at - 6000);
+        assert!(worst < 100.0, "aligned time off by {worst} µs after the step");
+        assert!(worst_ppm < 20.0, "drift off by {worst_ppm} ppm after the step");
+        assert!(worst_move < 50.0, "the map moved {worst_move} µs between samples");
+        // The offset is the new one: 5 s + drift − 150 ms.
+        let true_off = 5e6 + 200e-6 * 12_999_000.0 - 150_000.0;
+        assert!((est.offset_us - true_off).abs() < 100.0, "{est:?} vs {true_off}");
+    }
+
+    #[test]
+    fn a_clock_step_ahead_restarts_the_window() {
+        // +50 ms: the device clock jumped ahead.
+        let (e, at, worst, worst_ppm, worst_move) = stepped(0.0, 50_000.0);
+        let est = e.estimate();
+        eprintln!(
+            "+50 ms step: detected at +{} ms, aligned within {worst:.0} µs, drift within {worst_ppm:.1} ppm, map moves ≤ {worst_move:.0} µs; {est:?}",
+            at - 6000
+        );
+        assert_eq!(est.steps, 1, "{est:?}");
+        assert!(at - 6000 <= 51, "detected {} samples after the step", at - 6000);
+        assert!(worst < 100.0, "aligned time off by {worst} µs after the step");
+        assert!(worst_ppm < 20.0, "drift off by {worst_ppm} ppm after the step");
+        assert!(worst_move < 50.0, "the map moved {worst_move} µs between samples");
+        let true_off = 5e6 + 200e-6 * 12_999_000.0 + 50_000.0;
+        assert!((est.offset_us - true_off).abs() < 100.0, "{est:?} vs {true_off}");
+    }
+
+    #[test]
+    fn a_long_constant_delay_is_followed_as_a_step_and_its_end_as_one_back() {
+        // 300 frames each 40 ms late (not a burst: spread like their
+        // stamps): two steps, and the map is right again after the second.
+        let mut e = ClockEstimator::new(ClockSyncConfig::default());
+        let mut worst_after = 0.0f64;
+        for i in 0..12_000u64 {
+            let t = 1_000_000.0 + i as f64 * 1000.0;
+            let late = if (6000..6300).contains(&i) { 40_000.0 } else { 0.0 };
+            let d = (2e6 + t).round() as u64;
+            e.observe(d, (t + late + 1000.0 * u(i)).round() as i64);
+            if i > 6400 {
+                worst_after = worst_after.max((e.map().to_loop_us(d) as f64 - t).abs());
+            }
+        }
+        let est = e.estimate();
+        assert_eq!(est.steps, 2, "{est:?}");
+        assert!(worst_after < 100.0, "{worst_after}");
+        assert!(est.drift_ppm.abs() < 20.0, "{est:?}");
     }
 
     #[test]
@@ -397,5 +660,6 @@ mod tests {
         }
         let est = e.estimate();
         assert!((est.offset_us + 3_000_000.0).abs() < 2.0, "{est:?}");
+        assert_eq!(est.steps, 1, "{est:?}");
     }
 }

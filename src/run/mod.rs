@@ -123,6 +123,8 @@ pub struct FaultSummary {
     /// When the rig was safe: force at the hold, or the drive confirmed
     /// disabled (s).
     pub safe_at_s: Option<f64>,
+    /// How the safe state was confirmed, or why it was not.
+    pub safe_by: Option<&'static str>,
     /// The supervisor's final state.
     pub state: &'static str,
 }
@@ -151,6 +153,7 @@ pub fn fault_summaries(report: &LoopReport) -> Vec<FaultSummary> {
             cause: f.map(|f| f.cause.name()),
             reaction: f.map(|f| f.reaction.name()),
             safe_at_s: f.and_then(|f| f.safe_at_us).map(s),
+            safe_by: f.and_then(|f| f.safe_by),
             state,
         });
     }
@@ -162,6 +165,7 @@ pub fn fault_summaries(report: &LoopReport) -> Vec<FaultSummary> {
             cause: Some(f.cause.name()),
             reaction: Some(f.reaction.name()),
             safe_at_s: f.safe_at_us.map(s),
+            safe_by: f.safe_by,
             state,
         });
     }

@@ -9,6 +9,17 @@ use serde::Serialize;
 /// Faults kept in the log of a run.
 pub const FAULT_LOG: usize = 16;
 
+/// `safe_by` of a fault whose safe state the drive's statusword confirmed.
+pub const SAFE_BY_STATUSWORD: &str = "the drive's statusword showed it disabled";
+/// `safe_by` after a lost drive link, once the link is back.
+pub const SAFE_BY_LINK_RETURN: &str =
+    "the drive's guarding deadline passed with its link lost; the link's return showed the drive disabled";
+/// `safe_by` after a lost drive link that did not come back in the run.
+pub const SAFE_BY_UNCONFIRMED_LINK: &str =
+    "not confirmed: the drive's link was lost; its own guarding (heartbeat consumer) disables it";
+/// `safe_by` of a ramp-down.
+pub const SAFE_BY_HOLD: &str = "the force reached the hold";
+
 /// The supervisor's state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -85,6 +96,8 @@ pub struct FaultLogEntry {
     /// When the rig was safe: force at the hold (ramp) or drive confirmed
     /// disabled (disable); `None` if never confirmed.
     pub safe_at_us: Option<u64>,
+    /// How the safe state was confirmed (or why it could not be).
+    pub safe_by: Option<&'static str>,
     /// The value that tripped it.
     pub value: f64,
 }

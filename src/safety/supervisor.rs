@@ -293,7 +293,7 @@ impl Supervisor {
             && d.statusword & statusword::OPERATION_ENABLED == 0
             && self.safe_at.is_none()
         {
-            self.mark_safe(t_us);
+            self.mark_safe(t_us, self.disabled_by());
         }
     }
 
@@ -318,12 +318,25 @@ impl Supervisor {
         self.event(FaultCause::BackendError, 0.0);
     }
 
-    fn mark_safe(&mut self, t_us: u64) {
+    /// The drive's feedback shows it disabled: how that confirms the safe
+    /// state depends on what was lost.
+    fn disabled_by(&self) -> &'static str {
+        match self.cause {
+            // The drive's feedback stopped (a lost link): the drive disabled
+            // itself when its guarding deadline passed, which its first
+            // feedback after the link's return shows.
+            Some(FaultCause::DriveStale) => SAFE_BY_LINK_RETURN,
+            _ => SAFE_BY_STATUSWORD,
+        }
+    }
+
+    fn mark_safe(&mut self, t_us: u64, by: &'static str) {
         self.safe_at = Some(t_us);
         if let Some(Some(e)) = self.log[..self.log_len].last_mut()
             && e.safe_at_us.is_none()
         {
             e.safe_at_us = Some(t_us);
+            e.safe_by = Some(by);
         }
     }
 
@@ -564,14 +577,14 @@ impl Supervisor {
                 .is_some_and(|d| d.statusword & statusword::OPERATION_ENABLED == 0)
             && !self.drive.stale(t_us)
         {
-            self.mark_safe(t_us);
+            self.mark_safe(t_us, self.disabled_by());
         }
 
         // The hold: safe once the force is near the hold force; faulted
         // once the setpoint has sat at the hold for the hold time.
         if self.state == SupervisorState::Holding {
             if self.safe_at.is_none() && self.quad_n <= self.cfg.hold_n + self.cfg.safe_margin_n {
-                self.mark_safe(t_us);
+                self.mark_safe(t_us, SAFE_BY_HOLD);
             }
             if input.setpoint_n <= self.cfg.hold_n + 1e-9 {
                 let since = *self.at_hold_since.get_or_insert(t_us);
@@ -643,6 +656,9 @@ impl Supervisor {
                 detected_at_us: t_us,
                 reaction,
                 safe_at_us: None,
+                // Until confirmed: a lost drive link leaves the drive to
+                // its own guarding.
+                safe_by: (cause == FaultCause::DriveStale).then_some(SAFE_BY_UNCONFIRMED_LINK),
                 value,
             });
             self.log_len += 1;

@@ -729,6 +729,12 @@ async fn metrics(State(s): State<ApiState>) -> Response {
                 "Residual jitter of the device's samples over the clock fit (µs).",
                 e.jitter_us,
             );
+            metric(
+                &format!("kneerig_clock_{link}_steps_total"),
+                "counter",
+                "Steps of the device clock against the loop's, each restarting its fit.",
+                e.steps as f64,
+            );
         }
     }
     metric(

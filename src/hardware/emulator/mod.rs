@@ -36,9 +36,17 @@
 //! 0x605A 2, 0x605B 0, 0x605C 1, 0x605E 0.
 //!
 //! **Device clocks** (`[hardware.emulator]`): the DAQ board's and tracker
-//! bridge's stamps may carry an offset and a drift against the rig time,
-//! and their frames a seeded transmission jitter (held back to a later
-//! SYNC, in order).
+//! bridge's stamps may carry an epoch, an offset and a drift against the
+//! rig time, and their frames a seeded transmission jitter (held back to
+//! the SYNC nearest the drawn send time, in order). In paced mode the
+//! device time still counts SYNCs (it is the simulated rig's time, which
+//! advances one period per SYNC): a loop that skips ticks leaves it behind,
+//! which to the daemon is a device clock that stepped back. That is kept
+//! on purpose: stamping from the emulator's wall clock instead would date
+//! samples of the rig time *n* × period at some other time (the physics
+//! did not run during the skipped ticks), and a real device clock can step
+//! too (a reset, a resync), which the daemon's clock fit must survive
+//! (`rt::clocksync`).
 //!
 //! **Fault injection** (for tests): a drive fault at a rig time (EMCY 0x2310
 //! and the statusword's fault bit), heartbeat loss from a rig time,
@@ -1096,8 +1104,15 @@ impl<'a> Session<'a> {
             }
         }
         self.msgs = msgs;
+        // A held frame goes out at the SYNC nearest its send time: the
+        // daemon sees frames once per tick, and rounding up instead would
+        // cost every delayed frame a whole tick (then a bucket's least
+        // delay is a tick unless a draw is exactly 0: the tracker's offset
+        // came out a tick low, the DAQ's bucket minima jumped between 0 and
+        // a tick and its drift 70 ppm off).
+        let release_before = t + self.period_us / 2;
         for i in 0..2 {
-            while self.held[i].front().is_some_and(|h| h.0 <= t) {
+            while self.held[i].front().is_some_and(|h| h.0 < release_before.max(t + 1)) {
                 if let Some((_, msg, corrupt)) = self.held[i].pop_front() {
                     self.write_serial(i, &msg, corrupt);
                 }
