@@ -113,7 +113,13 @@ fn dkb_closed_loop_through_the_emulator_tracks_like_the_simulated_backend() {
 #[test]
 fn paced_dkb_through_the_emulator_accounts_for_every_message() {
     let dir = tempfile::tempdir().unwrap();
-    let s = setup(dir.path(), "hardware");
+    // This run judges the accounting of messages, steps and clocks on a
+    // loaded host, not the supervisor's deadlines (the fault tests do): a
+    // starved emulator may answer nothing for longer than the emulated
+    // config's 400 ms.
+    let s = setup_with(dir.path(), "hardware", |t| {
+        t.replace("_deadline_ms = 400.0", "_deadline_ms = 5000.0")
+    });
     let _emu = start_emulator(&s, &[]);
     let run = run_daemon(&s, dir.path());
     let sum = &run.summary;
