@@ -12,16 +12,20 @@
 //!   components below 105 N (RIG.md: below about 111 N);
 //! * DKB 80° P-F resultant within 12 % of 550 N;
 //! * lowest-point A-P motion over 0–80° (flexing): medial +5 mm, lateral +1 mm;
-//! * optionally (`--wrap`) the quadriceps wrap onset at 60° (the neutral DKB
-//!   then runs to 100°);
+//! * optionally (`--wrap`, issue 21) the rig's neutral wrap: the wrap
+//!   contact force above 5 % of the quadriceps load by 65° of the DKB and
+//!   growing with flexion to 80° (walled at 5.5 %, with the onset's
+//!   distance from 60° as the gradient while it does not wrap);
 //! * constraints: each hinge at least 1 mm clear of the button and below
 //!   16 mm (3 mm behind the dome's sphere centre, the stability bound), the
 //!   S-I component flipping sign with the direction of motion, and the baja
-//!   and alta tendons running a DKB at the 1 ms tick (baja wrapping by 75°).
+//!   and alta tendons running a DKB at the 1 ms tick (without `--wrap` baja
+//!   must also wrap by 75°; with it nothing about baja or alta but that they
+//!   run is scored, so their predictions stay unfitted).
 //!
 //! ```text
 //! cargo run --release -p sim-backend --example calibrate -- eval [key=value ...]
-//! cargo run --release -p sim-backend --example calibrate -- search [--wrap] [key=value ...]
+//! cargo run --release -p sim-backend --example calibrate -- search [--wrap] [--no-heights | --heights-4ms] [--iterations=N] [key=value ...]
 //! ```
 //!
 //! Keys are the `FullKneeParams` field names; unset ones keep their
@@ -35,9 +39,9 @@ use std::sync::Arc;
 
 /// The searched parameters with their bounds (mm or degrees).
 const KEYS: [(&str, f64, f64); 7] = [
-    ("tuberosity_ap_mm", 30.0, 70.0),
+    ("tuberosity_ap_mm", 30.0, 80.0),
     ("tuberosity_si_mm", -85.0, -35.0),
-    ("quad_sagittal_deg", -10.0, 10.0),
+    ("quad_sagittal_deg", -25.0, 10.0),
     ("quad_attach_height_mm", 4.0, 17.0),
     ("pt_attach_height_mm", 2.0, 17.0),
     ("quad_attach_si_mm", 19.0, 32.0),
@@ -66,6 +70,11 @@ struct Metrics {
     other: f64,
     res80: f64,
     wrap_onset: f64,
+    /// Wrap force over the quadriceps load at 65°, flexing.
+    wrap65: f64,
+    /// Flexing degrees in 65–80° where the wrap force did not grow over
+    /// the previous 5°.
+    wrap_not_growing: usize,
     d_medial: f64,
     d_lateral: f64,
     tibia_ap: f64,
@@ -101,6 +110,13 @@ fn metrics(p: &FullKneeParams, geo: &Arc<KneeGeometry>, dt: f64, max_flexion_deg
         .iter()
         .find(|x| x.phase == Phase::Flexing && x.wrap_force_n > 1.0)
         .map_or(f64::INFINITY, |x| x.flexion_deg);
+    let w65 = at(&s, Phase::Flexing, 65.0)?;
+    let wrap65 = w65.wrap_force_n / w65.quad_force_n.max(1.0);
+    let mut wrap_not_growing = 0;
+    for d in [70.0, 75.0, 80.0] {
+        let (a, b) = (at(&s, Phase::Flexing, d - 5.0)?, at(&s, Phase::Flexing, d)?);
+        wrap_not_growing += usize::from(b.wrap_force_n <= a.wrap_force_n);
+    }
     let (mut si_flips, mut si_misordered) = (0, 0);
     for d in 20..=75 {
         let a = at(&s, Phase::Flexing, d as f64)?.pf_force_n[2];
@@ -114,6 +130,8 @@ fn metrics(p: &FullKneeParams, geo: &Arc<KneeGeometry>, dt: f64, max_flexion_deg
         other,
         res80: a80.pf_resultant_n,
         wrap_onset,
+        wrap65,
+        wrap_not_growing,
         d_medial: a80.lowest_points_mm[0][1] - a0.lowest_points_mm[0][1],
         d_lateral: a80.lowest_points_mm[1][1] - a0.lowest_points_mm[1][1],
         tibia_ap: a80.tf_kinematics[4] - a0.tf_kinematics[4],
@@ -124,12 +142,6 @@ fn metrics(p: &FullKneeParams, geo: &Arc<KneeGeometry>, dt: f64, max_flexion_deg
         .iter()
         .all(|x| x.is_finite());
     (finite && m.ap15 > 5.0 && m.res80 > 50.0 && m.res80 < 1500.0 && m.other < 600.0).then_some(m)
-}
-
-/// The neutral DKB's peak flexion: 100° when the wrap onset is scored, so
-/// that an onset past 80° still has a gradient.
-fn wrap_range(wrap: bool) -> f64 {
-    if wrap { 100.0 } else { 80.0 }
 }
 
 /// Squared error inside the tolerance, a steep wall outside it.
@@ -150,7 +162,12 @@ fn objective(m: &Metrics, wrap: bool) -> f64 {
         f += 5.0;
     }
     if wrap {
-        f += ((m.wrap_onset.min(100.0) - 60.0) / 15.0).powi(2);
+        // wall at 5.5 % of the quadriceps load by 65° (5 % with a margin
+        // for the 1 ms tick and the daemon's loop), the onset's distance
+        // beyond 60° as the gradient while the strap does not wrap by then
+        f += 50.0 * ((0.055 - m.wrap65).max(0.0) / 0.02).powi(2)
+            + ((m.wrap_onset.min(85.0) - 60.0).max(0.0) / 5.0).powi(2)
+            + 5.0 * m.wrap_not_growing as f64;
     }
     f
 }
@@ -167,14 +184,23 @@ fn placement_penalty(p: &FullKneeParams) -> f64 {
 }
 
 /// Baja and alta must run a DKB at the 1 ms tick; baja wraps by 75°.
-fn heights_penalty(p: &FullKneeParams, geo: &Arc<KneeGeometry>) -> f64 {
+/// With `wrap` (the neutral wrap scored) baja is not asked to wrap. `dt`:
+/// the tick of those runs (the constraint is the 1 ms tick; `--heights-4ms`
+/// scores them at 4 ms during a search, four times cheaper, and the best set
+/// at 1 ms).
+fn heights_penalty(p: &FullKneeParams, geo: &Arc<KneeGeometry>, wrap: bool) -> f64 {
+    heights_penalty_at(p, geo, wrap, 0.001)
+}
+
+fn heights_penalty_at(p: &FullKneeParams, geo: &Arc<KneeGeometry>, wrap: bool, dt: f64) -> f64 {
     let mut f = 0.0;
-    for (tendon, wrap_by) in [(40.0, 75.0), (80.0, f64::INFINITY)] {
+    let baja_by = if wrap { f64::INFINITY } else { 75.0 };
+    for (tendon, wrap_by) in [(40.0, baja_by), (80.0, f64::INFINITY)] {
         let q = FullKneeParams {
             patellar_tendon_mm: tendon,
             ..p.clone()
         };
-        match metrics(&q, geo, 0.001, 80.0) {
+        match metrics(&q, geo, dt, 80.0) {
             Some(h) if h.wrap_onset > wrap_by => f += ((h.wrap_onset.min(100.0) - wrap_by) / 5.0).powi(2),
             Some(_) => {}
             None => f += 100.0,
@@ -187,6 +213,11 @@ struct Search {
     base: FullKneeParams,
     geo: Arc<KneeGeometry>,
     wrap: bool,
+    /// Score the baja and alta runs in every evaluation (`--no-heights`:
+    /// only once, on the best set, six times faster).
+    heights: bool,
+    /// The tick of the baja and alta runs during the search.
+    heights_dt: f64,
     evaluations: usize,
 }
 
@@ -202,9 +233,12 @@ impl Search {
     fn cost(&mut self, x: &[f64; 7]) -> (f64, Option<Metrics>) {
         self.evaluations += 1;
         let p = self.params(x);
-        match metrics(&p, &self.geo, 0.004, wrap_range(self.wrap)) {
+        match metrics(&p, &self.geo, 0.004, 80.0) {
             Some(m) => {
-                let f = objective(&m, self.wrap) + placement_penalty(&p) + heights_penalty(&p, &self.geo);
+                let mut f = objective(&m, self.wrap) + placement_penalty(&p);
+                if self.heights {
+                    f += heights_penalty_at(&p, &self.geo, self.wrap, self.heights_dt);
+                }
                 (f, Some(m))
             }
             None => (1e9, None),
@@ -300,6 +334,11 @@ fn print(label: &str, p: &FullKneeParams, m: Option<Metrics>, wrap: bool) {
                 "  lowest points 0–80°: medial {:+.2} mm, lateral {:+.2} mm (tibia A-P {:+.2} mm); wrap onset {}°; S-I flips at {} angles",
                 m.d_medial, m.d_lateral, m.tibia_ap, m.wrap_onset, m.si_flips
             );
+            println!(
+                "  wrap at 65° {:.1} % of the quadriceps load, not growing at {} of 70/75/80°",
+                100.0 * m.wrap65,
+                m.wrap_not_growing
+            );
             println!("  objective {:.3}", objective(&m, wrap) + placement_penalty(p));
         }
         None => println!("  the neutral protocols did not run to a finite result"),
@@ -310,10 +349,25 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let mode = args.next().unwrap_or_else(|| "eval".into());
     let mut base = FullKneeParams::default();
-    let mut wrap = false;
+    let (mut wrap, mut heights, mut heights_dt, mut iterations) = (false, true, 0.001, 120);
     for a in args {
+        if let Some(n) = a.strip_prefix("--iterations=") {
+            iterations = n.parse().unwrap_or_else(|_| {
+                eprintln!("--iterations: `{n}` is not a count");
+                std::process::exit(2)
+            });
+            continue;
+        }
         if a == "--wrap" {
             wrap = true;
+            continue;
+        }
+        if a == "--heights-4ms" {
+            heights_dt = 0.004;
+            continue;
+        }
+        if a == "--no-heights" {
+            heights = false;
             continue;
         }
         let Some((k, v)) = a.split_once('=') else {
@@ -339,23 +393,41 @@ fn main() {
     let geo = Arc::new(KneeGeometry::parametric(&base).expect("parametric geometry"));
     match mode.as_str() {
         "eval" => {
-            let m = metrics(&base, &geo, 0.004, wrap_range(wrap));
+            let m = metrics(&base, &geo, 0.004, 80.0);
             print("candidate", &base, m, wrap);
-            println!("  baja/alta penalty {:.3}", heights_penalty(&base, &geo));
+            println!("  baja/alta penalty {:.3}", heights_penalty(&base, &geo, wrap));
+            for tendon in [40.0, 80.0] {
+                let q = FullKneeParams {
+                    patellar_tendon_mm: tendon,
+                    ..base.clone()
+                };
+                match metrics(&q, &geo, 0.001, 80.0) {
+                    Some(h) => println!("  {tendon} mm tendon: {h:?}"),
+                    None => println!("  {tendon} mm tendon: no finite, physical run at the 1 ms tick"),
+                }
+            }
         }
         "search" => {
             let mut s = Search {
                 base: base.clone(),
                 geo,
                 wrap,
+                heights,
+                heights_dt,
                 evaluations: 0,
             };
             let mut x0 = [0.0; 7];
             for (v, (k, _, _)) in x0.iter_mut().zip(KEYS) {
                 *v = *field(&mut base, k).expect("key");
             }
-            let (x, f, m) = s.nelder_mead(x0, 120);
-            print("best", &s.params(&x), m, wrap);
+            let (x, mut f, m) = s.nelder_mead(x0, iterations);
+            let best = s.params(&x);
+            if !heights || heights_dt != 0.001 {
+                f = objective(&m.expect("a finite best"), wrap)
+                    + placement_penalty(&best)
+                    + heights_penalty(&best, &s.geo, wrap);
+            }
+            print("best", &best, m, wrap);
             println!(
                 "  objective with the baja/alta runs {f:.3} ({} evaluations)",
                 s.evaluations
