@@ -1,12 +1,13 @@
 //! Lockstep runs are deterministic: the same config and seed record the same
-//! messages on every channel (topic, timestamps, sequence, payload).
+//! messages on every channel (topic, timestamps, sequence, payload), in
+//! either message encoding.
 
 mod common;
 
 use common::*;
 use std::path::Path;
 
-fn short_config(dir: &Path) -> std::path::PathBuf {
+fn short_config(dir: &Path, encoding: &str) -> std::path::PathBuf {
     let profile = dir.join("short.toml");
     std::fs::write(
         &profile,
@@ -19,8 +20,10 @@ fn short_config(dir: &Path) -> std::path::PathBuf {
     let tuning = root().join("configs/tuning/sim-30.toml");
     let text = base
         .replace("profiles/dkb-500.toml", profile.to_str().unwrap())
-        .replace("tuning/sim-30.toml", tuning.to_str().unwrap());
-    let cfg = dir.join("short-dkb.toml");
+        .replace("tuning/sim-30.toml", tuning.to_str().unwrap())
+        .replace("[recording]\n", &format!("[recording]\nencoding = \"{encoding}\"\n"));
+    assert!(text.contains("encoding = "), "sim-dkb.toml has a [recording] table");
+    let cfg = dir.join(format!("short-dkb-{encoding}.toml"));
     std::fs::write(&cfg, text).unwrap();
     cfg
 }
@@ -31,10 +34,26 @@ fn record(cfg: &Path, dir: &Path, seed: &str) -> Vec<Msg> {
 }
 
 #[test]
-fn same_seed_same_messages_other_seed_other_noise() {
+fn same_seed_same_messages_other_seed_other_noise_protobuf() {
+    same_seed_same_messages_other_seed_other_noise("protobuf");
+}
+
+#[test]
+fn same_seed_same_messages_other_seed_other_noise_json() {
+    same_seed_same_messages_other_seed_other_noise("json");
+}
+
+/// Three runs in `encoding`: two on seed 7, equal message for message,
+/// and one on seed 8, whose load samples differ.
+fn same_seed_same_messages_other_seed_other_noise(encoding: &str) {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = short_config(dir.path());
+    let cfg = short_config(dir.path(), encoding);
     let a = record(&cfg, &dir.path().join("a"), "7");
+    let want = if encoding == "json" { "json" } else { "protobuf" };
+    assert!(
+        a.iter().any(|m| m.topic == "/control" && m.encoding == want),
+        "/control is not recorded as {want}"
+    );
     let b = record(&cfg, &dir.path().join("b"), "7");
     assert!(a.len() > 30_000, "{} messages", a.len());
     assert_eq!(a.len(), b.len());

@@ -2,7 +2,9 @@
 //! lockstep run recorded both ways, checked field by field by the reference
 //! python reader (`tests/recording_protobuf.py`: `mcap` and
 //! `mcap-protobuf-support`), and read back by kneerig's own readers
-//! (`inspect`, `export --csv`) to the same tables.
+//! (`inspect`, `export --csv`) to the same tables (numbers equal at float
+//! precision: `/control`'s and `/sim/truth`'s doubles are floats in
+//! protobuf), `/tf`'s stamp as `{sec, nsec}` in both.
 
 mod common;
 
@@ -38,6 +40,23 @@ fn record(dir: &Path, encoding: &str) -> PathBuf {
     PathBuf::from(s["recording"].as_str().unwrap())
 }
 
+/// Equal JSON values, numbers equal at float precision: the fields the
+/// protobuf encoding records as `float` where the JSON writes the double.
+fn same_at_f32(a: &serde_json::Value, b: &serde_json::Value) -> bool {
+    use serde_json::Value as V;
+    match (a, b) {
+        (V::Number(p), V::Number(q)) => match (p.as_f64(), q.as_f64()) {
+            (Some(p), Some(q)) => p == q || p as f32 == q as f32,
+            _ => p == q,
+        },
+        (V::Array(p), V::Array(q)) => p.len() == q.len() && p.iter().zip(q).all(|(x, y)| same_at_f32(x, y)),
+        (V::Object(p), V::Object(q)) => {
+            p.len() == q.len() && p.iter().all(|(k, x)| q.get(k).is_some_and(|y| same_at_f32(x, y)))
+        }
+        _ => a == b,
+    }
+}
+
 fn python_has_readers() -> bool {
     Command::new("python3")
         .args(["-c", "import mcap, mcap_protobuf"])
@@ -59,10 +78,7 @@ fn protobuf_and_json_recordings_agree_field_by_field() {
     assert_eq!(x.len(), y.len());
     for (p, j) in x.iter().zip(&y) {
         assert_eq!((&p.0, p.1), (&j.0, j.1));
-        if p.0 != "/tf" {
-            // (/tf's timestamp is a google.protobuf.Timestamp in protobuf.)
-            assert_eq!(p.2, j.2, "{} at {} ns", p.0, p.1);
-        }
+        assert!(same_at_f32(&p.2, &j.2), "{} at {} ns: {} != {}", p.0, p.1, p.2, j.2);
     }
     let export = |file: &Path, out: &Path| {
         let o = kneerig()
@@ -84,13 +100,23 @@ fn protobuf_and_json_recordings_agree_field_by_field() {
         "vivo_state",
         "kinematics_lowest_points",
         "events",
+        "tf",
     ] {
         let f = format!("{t}.csv");
-        assert_eq!(
+        let (a, b) = (
             std::fs::read_to_string(ea.join(&f)).unwrap(),
             std::fs::read_to_string(eb.join(&f)).unwrap(),
-            "{f}"
         );
+        assert_eq!(a.lines().count(), b.lines().count(), "{f}");
+        for (k, (la, lb)) in a.lines().zip(b.lines()).enumerate() {
+            let (ca, cb): (Vec<_>, Vec<_>) = (la.split(',').collect(), lb.split(',').collect());
+            assert_eq!(ca.len(), cb.len(), "{f} line {k}");
+            for (u, v) in ca.iter().zip(&cb) {
+                let same =
+                    u == v || matches!((u.parse::<f64>(), v.parse::<f64>()), (Ok(p), Ok(q)) if p as f32 == q as f32);
+                assert!(same, "{f} line {k}: {la} != {lb}");
+            }
+        }
     }
 
     // The reference python reader, field by field.

@@ -6,10 +6,12 @@
 //! recordings (inspect/export, the study, compare, sweep, the tests) goes
 //! through here.
 //!
-//! One difference remains: `foxglove.FrameTransform`'s `timestamp` is a
-//! `google.protobuf.Timestamp`, written as its RFC 3339 string.
+//! `foxglove.FrameTransform`'s `timestamp` (a `google.protobuf.Timestamp`)
+//! reads as the JSON encoding's `{"sec", "nsec"}`, and a NaN or infinite
+//! float as `null`, as the JSON encoding writes it. Fields the protobuf
+//! encoding records at float precision read as those floats.
 
-use prost_reflect::{DescriptorPool, DynamicMessage, MessageDescriptor, SerializeOptions};
+use prost_reflect::{DescriptorPool, DynamicMessage, MessageDescriptor, ReflectMessage};
 use serde_json::Value;
 use std::collections::HashMap;
 
@@ -49,13 +51,6 @@ pub struct Decoder {
     /// Descriptor pools already built, by their schema data.
     pools: HashMap<Vec<u8>, DescriptorPool>,
     buf: Vec<u8>,
-}
-
-fn options() -> SerializeOptions {
-    SerializeOptions::new()
-        .use_proto_field_name(true)
-        .stringify_64_bit_integers(false)
-        .skip_default_fields(false)
 }
 
 impl Decoder {
@@ -194,9 +189,99 @@ fn protobuf_json(desc: &MessageDescriptor, data: &[u8], out: &mut Vec<u8>) -> Re
     };
     out.clear();
     let msg = DynamicMessage::decode(desc.clone(), data).map_err(|e| bad(e.to_string()))?;
-    let mut ser = serde_json::Serializer::new(&mut *out);
-    msg.serialize_with_options(&mut ser, &options())
-        .map_err(|e| bad(e.to_string()))
+    write_message(&msg, out).map_err(|e| bad(e.to_string()))
+}
+
+/// JSON names of fields of messages kneerig records in someone else's
+/// schema: the JSON encoding writes `google.protobuf.Timestamp` (in
+/// `foxglove.FrameTransform`) as `{"sec", "nsec"}`.
+fn json_name<'a>(message: &str, field: &'a str) -> &'a str {
+    match (message, field) {
+        ("google.protobuf.Timestamp", "seconds") => "sec",
+        ("google.protobuf.Timestamp", "nanos") => "nsec",
+        _ => field,
+    }
+}
+
+/// `msg` as the JSON the JSON encoding writes: every field of the schema
+/// under its proto name (an unset field with presence as `null`, any other
+/// at its default), enums by value name, 64-bit integers as numbers, and a
+/// non-finite float as `null` (as `serde_json` writes it).
+fn write_message(msg: &DynamicMessage, out: &mut Vec<u8>) -> serde_json::Result<()> {
+    let desc = msg.descriptor();
+    out.push(b'{');
+    for (k, f) in desc.fields().enumerate() {
+        if k > 0 {
+            out.push(b',');
+        }
+        serde_json::to_writer(&mut *out, json_name(desc.full_name(), f.name()))?;
+        out.push(b':');
+        if f.supports_presence() && !f.is_list() && !msg.has_field(&f) && f.kind().as_message().is_none() {
+            out.extend_from_slice(b"null");
+            continue;
+        }
+        write_value(&msg.get_field(&f), &f, out)?;
+    }
+    out.push(b'}');
+    Ok(())
+}
+
+fn write_value(
+    v: &prost_reflect::Value,
+    f: &prost_reflect::FieldDescriptor,
+    out: &mut Vec<u8>,
+) -> serde_json::Result<()> {
+    use prost_reflect::Value as V;
+    match v {
+        V::Bool(x) => serde_json::to_writer(&mut *out, x),
+        V::I32(x) => serde_json::to_writer(&mut *out, x),
+        V::I64(x) => serde_json::to_writer(&mut *out, x),
+        V::U32(x) => serde_json::to_writer(&mut *out, x),
+        V::U64(x) => serde_json::to_writer(&mut *out, x),
+        V::F32(x) => serde_json::to_writer(&mut *out, x),
+        V::F64(x) => serde_json::to_writer(&mut *out, x),
+        V::String(x) => serde_json::to_writer(&mut *out, x),
+        V::Bytes(x) => serde_json::to_writer(&mut *out, x.as_ref()),
+        V::EnumNumber(n) => match f.kind().as_enum().and_then(|e| e.get_value(*n)) {
+            Some(e) => serde_json::to_writer(&mut *out, e.name()),
+            None => serde_json::to_writer(&mut *out, n),
+        },
+        V::Message(m) => write_message(m, out),
+        V::List(items) => {
+            out.push(b'[');
+            for (k, x) in items.iter().enumerate() {
+                if k > 0 {
+                    out.push(b',');
+                }
+                write_value(x, f, out)?;
+            }
+            out.push(b']');
+            Ok(())
+        }
+        // No kneerig schema has a map field; written as an object of its
+        // entries all the same.
+        V::Map(m) => {
+            out.push(b'{');
+            for (k, (key, x)) in m.iter().enumerate() {
+                if k > 0 {
+                    out.push(b',');
+                }
+                let key = match key {
+                    prost_reflect::MapKey::String(s) => s.clone(),
+                    other => format!("{other:?}"),
+                };
+                serde_json::to_writer(&mut *out, &key)?;
+                out.push(b':');
+                let value_field = f.kind().as_message().map(|m| m.map_entry_value_field());
+                match value_field {
+                    Some(vf) => write_value(x, &vf, out)?,
+                    None => write_value(x, f, out)?,
+                }
+            }
+            out.push(b'}');
+            Ok(())
+        }
+    }
 }
 
 /// Every message of `bytes` (an MCAP file, finished or not) on topics that
@@ -216,4 +301,60 @@ pub fn json_messages(bytes: &[u8], keep: impl Fn(&str) -> bool) -> Result<Vec<(S
         out.push((m.channel.topic.clone(), m.log_time, v));
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::recording::proto::{self, DESCRIPTOR_SET};
+    use crate::recording::record::{ControlRecord, Record};
+
+    fn decoder() -> Decoder {
+        let mut d = Decoder::new();
+        d.add_schema(1, "kneerig.Control", "protobuf", DESCRIPTOR_SET).unwrap();
+        d.add_schema(2, "foxglove.FrameTransform", "protobuf", DESCRIPTOR_SET)
+            .unwrap();
+        d.add_channel(10, 1, "protobuf");
+        d.add_channel(20, 2, "protobuf");
+        d
+    }
+
+    #[test]
+    fn a_nan_reads_as_null_and_an_unset_optional_as_null() {
+        let r = Record::Control(ControlRecord {
+            measured_n: f64::NAN,
+            setpoint_n: 12.5,
+            ..ControlRecord::default()
+        });
+        let mut buf = Vec::new();
+        assert!(proto::encode_record(&r, &mut buf));
+        let v = decoder().value(10, &buf).unwrap();
+        assert_eq!(v["measured_n"], Value::Null, "{v}");
+        assert_eq!(v["phase"], Value::Null, "{v}");
+        assert_eq!(v["setpoint_n"], 12.5);
+        assert_eq!(v["state"], "preload");
+        // As the JSON encoding writes the same record.
+        let mut json = Vec::new();
+        r.write_json(&mut json).unwrap();
+        let j: Value = serde_json::from_slice(&json).unwrap();
+        assert_eq!(j["measured_n"], Value::Null);
+    }
+
+    #[test]
+    fn the_tf_stamp_reads_as_sec_and_nsec() {
+        let mut buf = Vec::new();
+        proto::frame_transform(
+            &mut buf,
+            2_000_300,
+            "tracker",
+            "tibia",
+            [0.001, 0.0, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+        );
+        let v = decoder().value(20, &buf).unwrap();
+        assert_eq!(v["timestamp"], serde_json::json!({"sec": 2, "nsec": 300_000}), "{v}");
+        assert_eq!(v["child_frame_id"], "tibia");
+        assert_eq!(v["translation"]["x"], 0.001);
+        assert_eq!(v["rotation"]["w"], 1.0);
+    }
 }

@@ -34,6 +34,14 @@ fn stamp(t_us: u64) -> Stamp {
     }
 }
 
+/// The tracker's translation (mm, float) in metres for Foxglove's double
+/// `Vector3`, converted in float: a float's value in a double, whose low
+/// mantissa bytes are zero and compress (a double product would carry 29
+/// bits of rounding noise into every message).
+fn metres(t_mm: [f32; 3]) -> [f64; 3] {
+    t_mm.map(|v| f64::from(v * 1e-3))
+}
+
 #[derive(Serialize)]
 struct Vec3 {
     x: f64,
@@ -152,21 +160,17 @@ impl Deriver {
     fn tracker(&mut self, f: &TrackerFrame, out: &mut impl FnMut(usize, u64, serde_json::Result<&[u8]>)) {
         if f.visible && self.protobuf(CH_TF) {
             let [w, x, y, z] = f.pose.q_wxyz.map(f64::from);
-            let t_m = f.pose.t_mm.map(|v| v as f64 * 1e-3);
+            let t_m = metres(f.pose.t_mm);
             proto::frame_transform(&mut self.buf, f.t_us, "tracker", f.body.name(), t_m, [x, y, z, w]);
             out(CH_TF, f.t_us, Ok(&self.buf));
         } else if f.visible {
             let [w, x, y, z] = f.pose.q_wxyz;
-            let [tx, ty, tz] = f.pose.t_mm;
+            let [x_m, y_m, z_m] = metres(f.pose.t_mm);
             let tf = FrameTransform {
                 timestamp: stamp(f.t_us),
                 parent_frame_id: "tracker",
                 child_frame_id: f.body.name(),
-                translation: Vec3 {
-                    x: tx as f64 * 1e-3,
-                    y: ty as f64 * 1e-3,
-                    z: tz as f64 * 1e-3,
-                },
+                translation: Vec3 { x: x_m, y: y_m, z: z_m },
                 rotation: Quat { x, y, z, w },
             };
             self.emit(CH_TF, f.t_us, &tf, out);

@@ -307,11 +307,10 @@ pub fn recover(path: &Path, out: &Path) -> Result<Recovery, ToolError> {
         path: out.to_path_buf(),
         source,
     })?;
-    let mut w = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        .profile("kneerig")
-        .create(std::io::BufWriter::new(file))
-        .map_err(mcap_err)?;
+    let mut w =
+        crate::recording::recorder::write_options(crate::recording::recorder::RecorderOptions::default().zstd_level)
+            .create(std::io::BufWriter::new(file))
+            .map_err(mcap_err)?;
     let mut messages = 0u64;
     let mut last = None;
     let mut failure = None;

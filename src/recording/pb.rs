@@ -3,6 +3,8 @@
 //! messages. Fields at their proto3 default are left out, as every protobuf
 //! library does; fields with presence (`optional`) are written when set.
 //! Nothing here allocates once the buffer has grown to the largest message.
+//! [`fields`] reads the wire format back, for readers that know their
+//! schema's field numbers.
 
 const VARINT: u32 = 0;
 const FIXED64: u32 = 1;
@@ -64,6 +66,14 @@ pub fn optional_double(buf: &mut Vec<u8>, field: u32, v: Option<f64>) {
     }
 }
 
+/// An `optional float` field: written whenever it is `Some`.
+pub fn optional_float(buf: &mut Vec<u8>, field: u32, v: Option<f32>) {
+    if let Some(v) = v {
+        key(buf, field, FIXED32);
+        buf.extend_from_slice(&v.to_le_bytes());
+    }
+}
+
 /// A packed `repeated float` field.
 pub fn floats(buf: &mut Vec<u8>, field: u32, v: &[f32]) {
     if !v.is_empty() {
@@ -121,6 +131,179 @@ pub fn message(buf: &mut Vec<u8>, field: u32, body: impl FnOnce(&mut Vec<u8>)) {
     }
 }
 
+/// A payload that is not protobuf wire format.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("malformed protobuf at byte {at}: {what}")]
+pub struct WireError {
+    /// Offset in the message.
+    pub at: usize,
+    /// What was expected there.
+    pub what: &'static str,
+}
+
+/// One field's value as it is on the wire.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Wire<'a> {
+    /// Varint (integers, enums, bools).
+    Varint(u64),
+    /// 8 bytes (`double`, `fixed64`).
+    Fixed64(u64),
+    /// 4 bytes (`float`, `fixed32`).
+    Fixed32(u32),
+    /// Length-delimited (strings, nested messages, packed repeated fields).
+    Len(&'a [u8]),
+}
+
+impl Wire<'_> {
+    /// The value as a number: a `double`, a `float` or an integer (so a
+    /// field read as `f64` survives a schema moving it between `float` and
+    /// `double`); NaN for a length-delimited value.
+    pub fn num(self) -> f64 {
+        match self {
+            Wire::Varint(v) => v as f64,
+            Wire::Fixed64(v) => f64::from_bits(v),
+            Wire::Fixed32(v) => f64::from(f32::from_bits(v)),
+            Wire::Len(_) => f64::NAN,
+        }
+    }
+
+    /// The value as an unsigned integer (0 for a non-varint).
+    pub fn uint(self) -> u64 {
+        match self {
+            Wire::Varint(v) => v,
+            _ => 0,
+        }
+    }
+
+    /// A nested message's bytes (empty for a scalar).
+    pub fn bytes(&self) -> &[u8] {
+        match self {
+            Wire::Len(b) => b,
+            _ => &[],
+        }
+    }
+}
+
+/// The fields of one message, in wire order: `(field number, value)`. The
+/// reader's counterpart of the writers above, for readers that know their
+/// schema (the study's series) and need no descriptor.
+#[derive(Debug, Clone)]
+pub struct Fields<'a> {
+    buf: &'a [u8],
+    at: usize,
+}
+
+/// Iterate over the fields of `buf`.
+pub fn fields(buf: &[u8]) -> Fields<'_> {
+    Fields { buf, at: 0 }
+}
+
+impl Fields<'_> {
+    fn varint(&mut self) -> Result<u64, WireError> {
+        let mut v = 0u64;
+        for shift in (0..64).step_by(7) {
+            let Some(&b) = self.buf.get(self.at) else {
+                return Err(WireError {
+                    at: self.at,
+                    what: "a varint cut short",
+                });
+            };
+            self.at += 1;
+            v |= u64::from(b & 0x7f) << shift;
+            if b < 0x80 {
+                return Ok(v);
+            }
+        }
+        Err(WireError {
+            at: self.at,
+            what: "a varint longer than ten bytes",
+        })
+    }
+
+    fn take(&mut self, n: usize) -> Result<&[u8], WireError> {
+        let end = self
+            .at
+            .checked_add(n)
+            .filter(|&e| e <= self.buf.len())
+            .ok_or(WireError {
+                at: self.at,
+                what: "a field cut short",
+            })?;
+        let s = &self.buf[self.at..end];
+        self.at = end;
+        Ok(s)
+    }
+}
+
+impl<'a> Iterator for Fields<'a> {
+    type Item = Result<(u32, Wire<'a>), WireError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.at >= self.buf.len() {
+            return None;
+        }
+        let buf: &'a [u8] = self.buf;
+        let r = (|| {
+            let key = self.varint()?;
+            let field = (key >> 3) as u32;
+            let v = match (key & 7) as u32 {
+                VARINT => Wire::Varint(self.varint()?),
+                FIXED64 => Wire::Fixed64(u64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes"))),
+                FIXED32 => Wire::Fixed32(u32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes"))),
+                LEN => {
+                    let n = self.varint()? as usize;
+                    let start = self.at;
+                    self.take(n)?;
+                    Wire::Len(&buf[start..start + n])
+                }
+                _ => {
+                    return Err(WireError {
+                        at: self.at,
+                        what: "a wire type other than varint, 64-bit, length-delimited or 32-bit",
+                    });
+                }
+            };
+            Ok((field, v))
+        })();
+        if r.is_err() {
+            // Stop after the first error.
+            self.at = self.buf.len();
+        }
+        Some(r)
+    }
+}
+
+/// The numbers of a repeated `double` or `float` field into `out` (from
+/// index `*n`, which it advances): packed (`bytes` from [`Wire::Len`], 8
+/// bytes each if `double`, else 4) or one element per occurrence. Elements
+/// beyond `out` are ignored.
+pub fn read_repeated(v: Wire<'_>, double: bool, out: &mut [f64], n: &mut usize) {
+    match v {
+        Wire::Len(b) if double => {
+            for c in b.chunks_exact(8) {
+                if let Some(o) = out.get_mut(*n) {
+                    *o = f64::from_le_bytes(c.try_into().expect("8 bytes"));
+                }
+                *n += 1;
+            }
+        }
+        Wire::Len(b) => {
+            for c in b.chunks_exact(4) {
+                if let Some(o) = out.get_mut(*n) {
+                    *o = f64::from(f32::from_le_bytes(c.try_into().expect("4 bytes")));
+                }
+                *n += 1;
+            }
+        }
+        other => {
+            if let Some(o) = out.get_mut(*n) {
+                *o = other.num();
+            }
+            *n += 1;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -148,5 +331,30 @@ mod tests {
         b.clear();
         message(&mut b, 1, |_| {});
         assert_eq!(b, [0x0a, 0x00]);
+    }
+
+    #[test]
+    fn fields_read_back_what_was_written() {
+        let mut b = Vec::new();
+        uint(&mut b, 1, 150);
+        float(&mut b, 2, 1.5);
+        double(&mut b, 3, -2.25);
+        doubles(&mut b, 4, &[1.0, 2.0]);
+        message(&mut b, 5, |b| floats(b, 1, &[3.0]));
+        let got: Vec<_> = fields(&b).collect::<Result<_, _>>().unwrap();
+        assert_eq!(got[0], (1, Wire::Varint(150)));
+        assert_eq!((got[1].0, got[1].1.num()), (2, 1.5));
+        assert_eq!((got[2].0, got[2].1.num()), (3, -2.25));
+        let (mut out, mut n) = ([0.0; 3], 0);
+        read_repeated(got[3].1, true, &mut out, &mut n);
+        assert_eq!((out, n), ([1.0, 2.0, 0.0], 2));
+        let inner: Vec<_> = fields(got[4].1.bytes()).collect::<Result<_, _>>().unwrap();
+        let (mut one, mut k) = ([0.0; 1], 0);
+        read_repeated(inner[0].1, false, &mut one, &mut k);
+        assert_eq!(one, [3.0]);
+        assert!(
+            fields(&b[..b.len() - 1]).any(|f| f.is_err()),
+            "a cut message is an error"
+        );
     }
 }

@@ -86,16 +86,16 @@ fn control(b: &mut Vec<u8>, c: &ControlRecord) {
     // `Control.State` lists the states in `RunState` order.
     pb::uint(b, 3, c.state as u64);
     pb::optional_double(b, 4, c.phase);
-    pb::double(b, 5, c.setpoint_n);
-    pb::double(b, 6, c.setpoint_rate_n_s);
-    pb::double(b, 7, c.measured_n);
-    pb::double(b, 8, c.error_n);
-    pb::double(b, 9, c.command_mm_s);
-    pb::double(b, 10, c.command_torque_nm);
-    pb::double(b, 11, c.p);
-    pb::double(b, 12, c.i);
-    pb::double(b, 13, c.d);
-    pb::double(b, 14, c.ff);
+    pb::float(b, 5, c.setpoint_n as f32);
+    pb::float(b, 6, c.setpoint_rate_n_s as f32);
+    pb::float(b, 7, c.measured_n as f32);
+    pb::float(b, 8, c.error_n as f32);
+    pb::float(b, 9, c.command_mm_s as f32);
+    pb::float(b, 10, c.command_torque_nm as f32);
+    pb::float(b, 11, c.p as f32);
+    pb::float(b, 12, c.i as f32);
+    pb::float(b, 13, c.d as f32);
+    pb::float(b, 14, c.ff as f32);
     pb::boolean(b, 15, c.saturated);
     pb::boolean(b, 16, c.enabled);
     pb::boolean(b, 17, c.slack_hold);
@@ -103,16 +103,16 @@ fn control(b: &mut Vec<u8>, c: &ControlRecord) {
 
 fn truth(b: &mut Vec<u8>, t: &Truth) {
     pb::uint(b, 1, t.t_us);
-    pb::double(b, 2, t.quad_tension_n);
-    pb::double(b, 3, t.chain_stretch_mm);
-    pb::doubles(b, 4, &t.pf_force_n);
-    pb::double(b, 5, t.patellar_tendon_n);
-    pb::double(b, 6, t.quad_path_mm);
-    pb::double(b, 7, t.wrap_force_n);
-    pb::doubles(b, 8, &t.tf_contact_n);
-    pb::double(b, 9, t.flexion_deg);
-    pb::double(b, 10, t.carriage_mm);
-    pb::optional_double(b, 11, t.tf_compression_n);
+    pb::float(b, 2, t.quad_tension_n as f32);
+    pb::float(b, 3, t.chain_stretch_mm as f32);
+    pb::floats(b, 4, &t.pf_force_n.map(|v| v as f32));
+    pb::float(b, 5, t.patellar_tendon_n as f32);
+    pb::float(b, 6, t.quad_path_mm as f32);
+    pb::float(b, 7, t.wrap_force_n as f32);
+    pb::floats(b, 8, &t.tf_contact_n.map(|v| v as f32));
+    pb::float(b, 9, t.flexion_deg as f32);
+    pb::float(b, 10, t.carriage_mm as f32);
+    pb::optional_float(b, 11, t.tf_compression_n.map(|v| v as f32));
 }
 
 /// `kneerig.PfLoadSample`.
@@ -220,7 +220,7 @@ pub fn lowest_points(b: &mut Vec<u8>, t_us: u64, frame: u32, medial: &[f64; 3], 
     b.clear();
     pb::uint(b, 1, t_us);
     pb::uint(b, 2, u64::from(frame));
-    pb::doubles(b, 3, medial);
-    pb::doubles(b, 4, lateral);
-    pb::double(b, 5, axial_deg);
+    pb::floats(b, 3, &medial.map(|v| v as f32));
+    pb::floats(b, 4, &lateral.map(|v| v as f32));
+    pb::float(b, 5, axial_deg as f32);
 }

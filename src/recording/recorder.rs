@@ -212,6 +212,28 @@ impl Default for RecorderOptions {
 /// much of the run.
 const FLUSH_EVERY: Duration = Duration::from_secs(1);
 
+/// How every kneerig recording is written (the recorder's files and those
+/// `recover` rebuilds): zstd chunks of 1 MiB at `zstd_level`, compressed on
+/// the writing thread, chunk and data-section CRCs, and **no message
+/// indexes**. A message index is 16 bytes per message, uncompressed: a
+/// third of a five-cycle DKB's file (27.7 of 81.6 MB). The chunk indexes
+/// in the summary still say where each chunk is and what time it spans;
+/// readers scan a chunk's records (the MCAP spec makes message indexes
+/// optional; `mcap`'s readers, python's and Foxglove read such files).
+pub fn write_options(zstd_level: u32) -> WriteOptions {
+    WriteOptions::new()
+        .compression(Some(Compression::Zstd))
+        .compression_level(zstd_level)
+        // Compress in the recorder thread itself: zstd's worker threads
+        // (one per physical CPU by default) cost more CPU in hand-offs and
+        // locks than they save at level 1 (`kneerig bench dkb`).
+        .compression_threads(0)
+        .chunk_size(Some(1 << 20))
+        .emit_message_indexes(false)
+        .profile("kneerig")
+        .library(concat!("kneerig ", env!("CARGO_PKG_VERSION")))
+}
+
 /// Create the file at `path` and start recording into it.
 pub fn start(path: &Path, meta: RunMetadata, opts: RecorderOptions) -> Result<(RecordSink, Recorder), RecorderError> {
     start_with_side(path, meta, opts, 0).map(|(sink, rec, _)| (sink, rec))
@@ -247,16 +269,7 @@ pub fn start_with_side(
         path: path.to_path_buf(),
         source,
     };
-    let mut w = WriteOptions::new()
-        .compression(Some(Compression::Zstd))
-        .compression_level(zstd_level)
-        // Compress in the recorder thread itself: zstd's worker threads
-        // (one per physical CPU by default) cost more CPU in hand-offs and
-        // locks than they save at level 1 (`kneerig bench dkb`).
-        .compression_threads(0)
-        .chunk_size(Some(1 << 20))
-        .profile("kneerig")
-        .library(concat!("kneerig ", env!("CARGO_PKG_VERSION")))
+    let mut w = write_options(zstd_level)
         .create(BufWriter::with_capacity(1 << 16, file))
         .map_err(mcap_err)?;
     let mut ids = Vec::with_capacity(CHANNELS.len());

@@ -104,7 +104,7 @@ pub struct DkbBench {
     /// Loop period (µs).
     pub period_us: u32,
     /// Building the parametric implant geometry and distance fields (s,
-    /// wall; once per run, before the loop starts, not in the figures).
+    /// wall; once per bench, shared by its runs, not in the figures).
     pub geometry_build_s: f64,
     /// The four measurements, in order.
     pub measured: Vec<Measured>,
@@ -133,10 +133,12 @@ fn closed_loop(
     data_dir: &std::path::Path,
     record: bool,
     what: &'static str,
+    knee_geometry: Option<Arc<KneeGeometry>>,
 ) -> Result<(Measured, run::RunSummary), StudyError> {
     let overrides = RunOverrides {
         clock: Some(crate::config::ClockMode::Lockstep),
         data_dir: Some(data_dir.to_path_buf()),
+        knee_geometry,
         ..RunOverrides::default()
     };
     let mut p = run::prepare(cfg, profile, &overrides)?;
@@ -238,7 +240,7 @@ pub fn bench_dkb(
     };
     let steps = (cycles as f64 / dkb.frequency_hz / dkb.dt_s).round() as u64 + 1;
     let (t, cpu0) = (Instant::now(), process_cpu_s());
-    deep_knee_bend(&params, Some(geo), &dkb).map_err(|e| StudyError::Rig {
+    deep_knee_bend(&params, Some(geo.clone()), &dkb).map_err(|e| StudyError::Rig {
         file: cfg.path.clone(),
         key: "sim.full_knee",
         value: e.to_string(),
@@ -261,10 +263,26 @@ pub fn bench_dkb(
         data_dir,
         false,
         "loop + rig, reduced knee, unrecorded",
+        None,
     )?;
-    // 3. and 4. The full knee, unrecorded and recorded.
-    let (full, _) = closed_loop(&cfg, &profile, data_dir, false, "loop + rig, full knee, unrecorded")?;
-    let (rec, s) = closed_loop(&cfg, &profile, data_dir, true, "loop + rig, full knee, recorded")?;
+    // 3. and 4. The full knee, unrecorded and recorded, on the geometry
+    // built once above (as the study commands share theirs).
+    let (full, _) = closed_loop(
+        &cfg,
+        &profile,
+        data_dir,
+        false,
+        "loop + rig, full knee, unrecorded",
+        Some(geo.clone()),
+    )?;
+    let (rec, s) = closed_loop(
+        &cfg,
+        &profile,
+        data_dir,
+        true,
+        "loop + rig, full knee, recorded",
+        Some(geo),
+    )?;
 
     let breakdown = Breakdown {
         knee_step_us: knee.cpu_us_per_tick,

@@ -5,9 +5,15 @@
 //! VIVO phase (`/control`), the VIVO's stage flexion (`/vivo/state`), the
 //! tracker-derived kinematics (`/kinematics/*`) and the model truths
 //! (`/sim/truth`: tendon tension, wrap force, T-F compression).
+//!
+//! Protobuf messages of the schemas this module knows are read straight
+//! from the wire by field number ([`pb::fields`]): no descriptor, no JSON
+//! in between. JSON messages, and protobuf ones of any other schema, go
+//! through [`Decoder`].
 
 use super::StudyError;
 use crate::recording::decode::Decoder;
+use crate::recording::pb::{self, Wire, WireError};
 use serde::Deserialize;
 use std::path::Path;
 
@@ -117,6 +123,137 @@ const TOPICS: [&str; 8] = [
     "/sim/truth",
 ];
 
+/// The schema each topic of [`TOPICS`] is read with on the fast path.
+const SCHEMAS: [&str; 8] = [
+    "kneerig.QuadLoadSample",
+    "kneerig.PfLoadSample",
+    "kneerig.Control",
+    "kneerig.VivoState",
+    "kneerig.JointKinematics",
+    "kneerig.JointKinematics",
+    "kneerig.LowestPoints",
+    "kneerig.SimTruth",
+];
+
+/// `kneerig.JointCoords` (field numbers 1–6 in [`Sample::tf_kin`] order).
+fn pb_coords(b: &[u8]) -> Result<[f64; 6], WireError> {
+    let mut c = [0.0; 6];
+    for f in pb::fields(b) {
+        let (k, v) = f?;
+        if (1..=6).contains(&k) {
+            c[k as usize - 1] = v.num();
+        }
+    }
+    Ok(c)
+}
+
+/// Read one protobuf message of `TOPICS[topic]` into `cur` (fields left
+/// out on the wire are at their default, 0); `true` for a `/sim/truth`
+/// message, which closes a sample.
+fn read_protobuf(topic: usize, data: &[u8], cur: &mut Sample) -> Result<bool, WireError> {
+    let each = |f: &mut dyn FnMut(u32, Wire<'_>) -> Result<(), WireError>| -> Result<(), WireError> {
+        for field in pb::fields(data) {
+            let (k, v) = field?;
+            f(k, v)?;
+        }
+        Ok(())
+    };
+    match topic {
+        0 => {
+            cur.quad_n = 0.0;
+            each(&mut |k, v| {
+                if k == 3 {
+                    cur.quad_n = v.num();
+                }
+                Ok(())
+            })?;
+        }
+        1 => {
+            cur.pf_n = [0.0; 3];
+            each(&mut |k, v| {
+                if (3..=5).contains(&k) {
+                    cur.pf_n[k as usize - 3] = v.num();
+                }
+                Ok(())
+            })?;
+        }
+        2 => {
+            let (mut state, mut phase, mut setpoint) = (0, None, 0.0);
+            each(&mut |k, v| {
+                match k {
+                    3 => state = v.uint(),
+                    4 => phase = Some(v.num()),
+                    5 => setpoint = v.num(),
+                    _ => {}
+                }
+                Ok(())
+            })?;
+            // `Control.State`: running = 1.
+            cur.running = state == 1;
+            cur.phase = phase;
+            cur.setpoint_n = setpoint;
+        }
+        3 => {
+            cur.flexion_deg = 0.0;
+            each(&mut |k, v| {
+                if k == 4 {
+                    cur.flexion_deg = pb_coords(v.bytes())?[0];
+                }
+                Ok(())
+            })?;
+        }
+        4 | 5 => {
+            let mut c = [0.0; 6];
+            each(&mut |k, v| {
+                if k == 5 {
+                    c = pb_coords(v.bytes())?;
+                }
+                Ok(())
+            })?;
+            if topic == 4 {
+                cur.tf_kin = c;
+            } else {
+                cur.pf_kin = c;
+            }
+        }
+        6 => {
+            let (mut m, mut l) = ([0.0; 3], [0.0; 3]);
+            let (mut nm, mut nl) = (0, 0);
+            each(&mut |k, v| {
+                // Packed: three doubles are 24 bytes, three floats 12.
+                let double = v.bytes().len() == 24;
+                match k {
+                    3 => pb::read_repeated(v, double, &mut m, &mut nm),
+                    4 => pb::read_repeated(v, double, &mut l, &mut nl),
+                    _ => {}
+                }
+                Ok(())
+            })?;
+            cur.lowest_mm = [m, l];
+        }
+        7 => {
+            let (mut t, mut tendon, mut wrap, mut tf) = (0, 0.0, 0.0, f64::NAN);
+            each(&mut |k, v| {
+                match k {
+                    1 => t = v.uint(),
+                    5 => tendon = v.num(),
+                    7 => wrap = v.num(),
+                    11 => tf = v.num(),
+                    _ => {}
+                }
+                Ok(())
+            })?;
+            cur.t_us = t;
+            cur.patellar_tendon_n = tendon;
+            cur.wrap_force_n = wrap;
+            cur.tf_compression_n = tf;
+            return Ok(true);
+        }
+        _ => {}
+    }
+    Ok(false)
+}
+
 /// Read `path` back into its series (either message encoding).
 pub fn read_series(path: &Path) -> Result<Vec<Sample>, StudyError> {
     let err = |reason: String| StudyError::Recording {
@@ -133,7 +270,17 @@ pub fn read_series(path: &Path) -> Result<Vec<Sample>, StudyError> {
     let mut decoder = Decoder::new();
     for m in stream {
         let m = m.map_err(|e| err(e.to_string()))?;
-        if !TOPICS.contains(&m.channel.topic.as_str()) {
+        let Some(topic) = TOPICS.iter().position(|t| *t == m.channel.topic) else {
+            continue;
+        };
+        let known = m.channel.message_encoding == "protobuf"
+            && m.channel.schema.as_ref().is_some_and(|s| s.name == SCHEMAS[topic]);
+        if known {
+            let closes = read_protobuf(topic, &m.data, &mut cur)
+                .map_err(|e| err(format!("message on {}: {e}", m.channel.topic)))?;
+            if closes {
+                out.push(cur);
+            }
             continue;
         }
         let data = decoder

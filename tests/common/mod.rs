@@ -49,6 +49,8 @@ pub struct Msg {
     pub sequence: u32,
     /// Payload.
     pub data: Vec<u8>,
+    /// The channel's message encoding (`protobuf`, `json`).
+    pub encoding: String,
 }
 
 /// Read the whole file.
@@ -68,6 +70,7 @@ pub fn messages(bytes: &[u8], keep: impl Fn(&str) -> bool) -> Vec<Msg> {
                 publish_time: m.publish_time,
                 sequence: m.sequence,
                 data: m.data.into_owned(),
+                encoding: m.channel.message_encoding.clone(),
             });
         }
     }
