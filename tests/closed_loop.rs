@@ -20,8 +20,10 @@ fn deep_knee_bend_tracks_500n_within_5n() {
     // Five cycles of 66.7 s at 1 kHz were phase-locked.
     assert!(n >= 333_000, "only {n} running ticks");
     assert_eq!(summary["tracking_samples"].as_u64().unwrap() as usize, n);
-    assert!((summary["quad_rmse_n"].as_f64().unwrap() - rmse).abs() < 1e-9);
-    assert!((summary["quad_max_abs_error_n"].as_f64().unwrap() - max).abs() < 1e-9);
+    // The recording holds the forces at float precision (6e-5 N at 1000 N),
+    // the summary is computed in double.
+    assert!((summary["quad_rmse_n"].as_f64().unwrap() - rmse).abs() < 1e-4);
+    assert!((summary["quad_max_abs_error_n"].as_f64().unwrap() - max).abs() < 1e-4);
 
     // The VIVO ran its five cycles through 80°, and the knee moved under it.
     let steps = json_of(&bytes, "/vivo/step");
