@@ -89,7 +89,13 @@ fn protobuf_and_json_recordings_agree_field_by_field() {
     assert_eq!(sa.len(), sb.len());
     assert!(sa.len() > 500, "{} samples", sa.len());
     let f32s = |s: &kneerig::study::series::Sample| {
-        let mut v = vec![s.setpoint_n, s.quad_n, s.flexion_deg, s.patellar_tendon_n, s.wrap_force_n];
+        let mut v = vec![
+            s.setpoint_n,
+            s.quad_n,
+            s.flexion_deg,
+            s.patellar_tendon_n,
+            s.wrap_force_n,
+        ];
         v.extend(s.pf_n);
         v.extend(s.tf_kin);
         v.extend(s.pf_kin);
@@ -98,11 +104,20 @@ fn protobuf_and_json_recordings_agree_field_by_field() {
         v.into_iter().map(|x| x as f32).collect::<Vec<_>>()
     };
     for (a, b) in sa.iter().zip(&sb) {
-        assert_eq!((a.t_us, a.running, a.phase.is_some()), (b.t_us, b.running, b.phase.is_some()));
+        assert_eq!(
+            (a.t_us, a.running, a.phase.is_some()),
+            (b.t_us, b.running, b.phase.is_some())
+        );
         // (serde_json's default float parsing may land one ulp off the
         // double the JSON wrote; the wire path reads the double's bits.)
         let dphase = a.phase.unwrap_or(0.0) - b.phase.unwrap_or(0.0);
-        assert!(dphase.abs() < 1e-12, "phase at {} µs: {:?} != {:?}", a.t_us, a.phase, b.phase);
+        assert!(
+            dphase.abs() < 1e-12,
+            "phase at {} µs: {:?} != {:?}",
+            a.t_us,
+            a.phase,
+            b.phase
+        );
         let (x, y) = (f32s(a), f32s(b));
         assert!(
             x.iter().zip(&y).all(|(p, q)| p == q || p.is_nan() && q.is_nan()),
