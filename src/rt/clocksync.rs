@@ -590,14 +590,15 @@ mod tests {
         (e, detected.expect("the step is detected"), worst, worst_ppm, worst_move)
     }
 
-    #[test]
-    fn a_clock_step_back_restarts_the_window() {
-        // −150 ms: the device clock falls back against the loop's (as the
-        // paced emulator's does when the loop skips 150 ticks).
-        let (e, at, worst, worst_ppm, worst_move) = stepped(150_000.0, 0.0);
+    /// A step of the device clock (`back` µs back or `ahead` µs ahead, at
+    /// 6 s) is detected within 51 samples, once, and the fit is right again
+    /// after it: aligned time within 100 µs, drift within 20 ppm, the map
+    /// moving at most 50 µs between samples, the offset the new one.
+    fn assert_step_is_followed(label: &str, back: f64, ahead: f64) {
+        let (e, at, worst, worst_ppm, worst_move) = stepped(back, ahead);
         let est = e.estimate();
         eprintln!(
-            "−150 ms step: detected at +{} ms, aligned within {worst:.0} µs, drift within {worst_ppm:.1} ppm, map moves ≤ {worst_move:.0} µs; {est:?}",
+            "{label} step: detected at +{} ms, aligned within {worst:.0} µs, drift within {worst_ppm:.1} ppm, map moves ≤ {worst_move:.0} µs; {est:?}",
             at - 6000
         );
         assert_eq!(est.steps, 1, "{est:?}");
@@ -605,27 +606,22 @@ mod tests {
         assert!(worst < 100.0, "aligned time off by {worst} µs after the step");
         assert!(worst_ppm < 20.0, "drift off by {worst_ppm} ppm after the step");
         assert!(worst_move < 50.0, "the map moved {worst_move} µs between samples");
-        // The offset is the new one: 5 s + drift − 150 ms.
-        let true_off = 5e6 + 200e-6 * 12_999_000.0 - 150_000.0;
+        // The offset is the new one: 5 s + drift − back + ahead.
+        let true_off = 5e6 + 200e-6 * 12_999_000.0 - back + ahead;
         assert!((est.offset_us - true_off).abs() < 100.0, "{est:?} vs {true_off}");
+    }
+
+    #[test]
+    fn a_clock_step_back_restarts_the_window() {
+        // −150 ms: the device clock falls back against the loop's (as the
+        // paced emulator's does when the loop skips 150 ticks).
+        assert_step_is_followed("−150 ms", 150_000.0, 0.0);
     }
 
     #[test]
     fn a_clock_step_ahead_restarts_the_window() {
         // +50 ms: the device clock jumped ahead.
-        let (e, at, worst, worst_ppm, worst_move) = stepped(0.0, 50_000.0);
-        let est = e.estimate();
-        eprintln!(
-            "+50 ms step: detected at +{} ms, aligned within {worst:.0} µs, drift within {worst_ppm:.1} ppm, map moves ≤ {worst_move:.0} µs; {est:?}",
-            at - 6000
-        );
-        assert_eq!(est.steps, 1, "{est:?}");
-        assert!(at - 6000 <= 51, "detected {} samples after the step", at - 6000);
-        assert!(worst < 100.0, "aligned time off by {worst} µs after the step");
-        assert!(worst_ppm < 20.0, "drift off by {worst_ppm} ppm after the step");
-        assert!(worst_move < 50.0, "the map moved {worst_move} µs between samples");
-        let true_off = 5e6 + 200e-6 * 12_999_000.0 + 50_000.0;
-        assert!((est.offset_us - true_off).abs() < 100.0, "{est:?} vs {true_off}");
+        assert_step_is_followed("+50 ms", 0.0, 50_000.0);
     }
 
     #[test]
