@@ -147,6 +147,33 @@ fn like_aligned(aligned: &(Value, Vec<u8>, String), daq: Clock, tracker: Clock) 
     }
     assert!(!log.contains("beyond hardware.clocks bounds"), "{log}");
     assert!(!log.contains("device clock stepped"), "{log}");
+    // The recording carries the estimates through the run on `/clock/sync`,
+    // once a second of rig time, each within the same bounds of the true
+    // offsets once the fit has its drift (4 complete 0.5 s buckets).
+    let syncs = json_of(&bytes_s, "/clock/sync");
+    assert!(
+        (syncs.len() as f64 - rig_s).abs() <= 2.0,
+        "{} /clock/sync records in {rig_s} s of rig time",
+        syncs.len()
+    );
+    let mut checked = 0;
+    for r in &syncs {
+        let t_s = r["t_us"].as_f64().unwrap() * 1e-6;
+        if t_s < 4.0 {
+            continue;
+        }
+        for (name, clock) in [("daq", daq), ("tracker", tracker)] {
+            let off = r[name]["offset_us"].as_f64().unwrap();
+            assert!(
+                (off - clock.offset_at(t_s)).abs() < 300.0,
+                "{name} at {t_s} s: {off} µs, true {}: {r}",
+                clock.offset_at(t_s)
+            );
+            assert_eq!(r[name]["steps"], 0, "{r}");
+        }
+        checked += 1;
+    }
+    assert!(checked >= 5, "{checked} /clock/sync records after 4 s");
 }
 
 fn aligned_run() -> (Value, Vec<u8>, String) {

@@ -177,7 +177,7 @@ pub fn encode_record(r: &Record, buf: &mut Vec<u8>) -> bool {
                 lowest_points(b, l.t_us, l.frame, &l.medial_mm, &l.lateral_mm, l.axial_rotation_deg)
             }
         },
-        Record::Event(_) | Record::Timing(_) | Record::Supervisor(_) => return false,
+        Record::Event(_) | Record::Timing(_) | Record::Supervisor(_) | Record::ClockSync(_) => return false,
     }
     true
 }

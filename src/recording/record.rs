@@ -209,6 +209,23 @@ pub enum Record {
     Supervisor(SupervisorRecord),
     /// A prediction of the shadow knee model (`/shadow/*`).
     Shadow(ShadowRecord),
+    /// The device clocks' estimates (`/clock/sync`, once a second of rig
+    /// time, on a backend with device links).
+    ClockSync(ClockSyncRecord),
+}
+
+/// `kneerig.ClockSync`: each serial device's clock against the loop's, as
+/// the status shows it (`rt::clocksync`): a reader lines up a device's
+/// stamps with loop time by `loop = device − offset_us` near `t_us`
+/// (drift and uncertainty say how far that holds).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ClockSyncRecord {
+    /// Loop time of the estimate (µs).
+    pub t_us: u64,
+    /// DAQ board (quadriceps, P-F, VIVO steps and state).
+    pub daq: crate::backend::link::LinkClock,
+    /// Tracker bridge.
+    pub tracker: crate::backend::link::LinkClock,
 }
 
 /// `kneerig.JointKinematics` of the shadow model.
@@ -296,6 +313,8 @@ pub const CHANNELS: &[(&str, &str)] = &[
     ("/shadow/kinematics/tibiofemoral", "kneerig.JointKinematics"),
     ("/shadow/kinematics/patellofemoral", "kneerig.JointKinematics"),
     ("/shadow/kinematics/lowest_points", "kneerig.LowestPoints"),
+    // The device clocks' estimates (hardware backend; docs/hardware.md).
+    ("/clock/sync", "kneerig.ClockSync"),
 ];
 
 /// Index of `/tf` in [`CHANNELS`].
@@ -313,6 +332,8 @@ pub const CH_SUPERVISOR: usize = 18;
 /// Index of `/shadow/pf/load`; the shadow's other channels follow in
 /// [`ShadowRecord`]'s order.
 pub const CH_SHADOW: usize = 19;
+/// Index of `/clock/sync`.
+pub const CH_CLOCK_SYNC: usize = 24;
 
 impl Record {
     /// Index into [`CHANNELS`] and the record's rig time (µs).
@@ -339,6 +360,7 @@ impl Record {
                 ShadowRecord::PfKinematics(k) => (CH_SHADOW + 3, k.t_us),
                 ShadowRecord::Lowest(l) => (CH_SHADOW + 4, l.t_us),
             },
+            Record::ClockSync(c) => (CH_CLOCK_SYNC, c.t_us),
         }
     }
 
@@ -366,6 +388,7 @@ impl Record {
                 ShadowRecord::TfKinematics(k) | ShadowRecord::PfKinematics(k) => serde_json::to_writer(buf, k),
                 ShadowRecord::Lowest(l) => serde_json::to_writer(buf, l),
             },
+            Record::ClockSync(c) => serde_json::to_writer(buf, c),
         }
     }
 }
@@ -510,6 +533,19 @@ pub fn json_schema(name: &str) -> serde_json::Value {
             ),
             ("value", json!({"type": ["number", "null"]})),
         ]),
+        "kneerig.ClockSync" => {
+            let link = obj(&[
+                ("locked", json!({"type": "boolean"})),
+                ("offset_us", num.clone()),
+                ("drift_ppm", num.clone()),
+                ("jitter_us", num.clone()),
+                ("uncertainty_us", num.clone()),
+                ("samples", int.clone()),
+                ("steps", int.clone()),
+                ("out_of_bounds", json!({"type": "boolean"})),
+            ]);
+            obj(&[("t_us", int.clone()), ("daq", link.clone()), ("tracker", link)])
+        }
         "kneerig.LoopTiming" => obj(&[
             ("t_us", int.clone()),
             ("period_us", int.clone()),

@@ -11,7 +11,7 @@ use crate::control::pid::{Pid, PidParams};
 use crate::control::sequencer::{RunState, Sequencer};
 use crate::control::stats::TrackingStats;
 use crate::control::torque::LoopOutput;
-use crate::recording::record::{ControlRecord, EventKind, EventRecord, Record, TimingRecord};
+use crate::recording::record::{ClockSyncRecord, ControlRecord, EventKind, EventRecord, Record, TimingRecord};
 use crate::recording::recorder::RecordSink;
 use crate::rt::clock::ClockMode;
 use crate::rt::clock::{TickClock, monotonic_ns};
@@ -312,6 +312,8 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
     // for it to confirm a disable at the end of a run.
     let mut drive_enabled = false;
     let mut ending_ticks = 0u32;
+    // `/clock/sync`: the device clocks' estimates once a second of rig time.
+    let mut next_clock_sync_us = 0u64;
     let mut cmd_seq = 0u32;
     let mut ticks = 0u64;
     let mut t_us: u64;
@@ -629,6 +631,16 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
                     max_busy_us: win_busy as f64 / 1000.0,
                 }));
                 (win_max, win_sum, win_n, win_busy) = (0, 0, 0, 0);
+            }
+        }
+        if t_us >= next_clock_sync_us {
+            next_clock_sync_us = t_us + 1_000_000;
+            if let Some(l) = backend.link_stats() {
+                sink.push(Record::ClockSync(ClockSyncRecord {
+                    t_us,
+                    daq: l.clocks.daq,
+                    tracker: l.clocks.tracker,
+                }));
             }
         }
         // A run ends once the drive confirms it is disabled (or after a
