@@ -11,12 +11,25 @@ mod emulator_inproc;
 use emulator_inproc::emulator_with;
 use firmware_protocol::cia402::State;
 use firmware_protocol::{ActuatorCommand, DriveFeedback, od};
-use kneerig::backend::{RigBackend, RigEvent};
+use kneerig::backend::{BackendError, RigBackend, RigEvent};
 use kneerig::hardware::backend::HardwareBackend;
 use kneerig::hardware::canopen::{BringUpAction, DriveSetup, Master, MasterTimeouts};
 use kneerig::hardware::emulator::FaultPlan;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
+
+/// One tick `k`: command `v` mm/s, give the emulator a moment, sync.
+fn tick(b: &mut HardwareBackend, k: u64, v: f32, sink: &mut dyn FnMut(RigEvent)) -> Result<(), BackendError> {
+    b.command(&ActuatorCommand {
+        seq: k as u32,
+        t_us: k * 1000,
+        velocity_mm_s: v,
+        torque_nm: 0.0,
+    })
+    .unwrap();
+    std::thread::sleep(Duration::from_micros(300));
+    b.sync((k + 1) * 1000, sink)
+}
 
 /// Enable and drive at `v` mm/s until enabled for 100 ticks; returns the
 /// next tick number.
@@ -24,16 +37,8 @@ fn enable_and_move(b: &mut HardwareBackend, v: f32) -> u64 {
     b.set_enabled(true).unwrap();
     let mut enabled = 0;
     for k in 0..20_000u64 {
-        b.command(&ActuatorCommand {
-            seq: k as u32,
-            t_us: k * 1000,
-            velocity_mm_s: v,
-            torque_nm: 0.0,
-        })
-        .unwrap();
-        std::thread::sleep(Duration::from_micros(300));
         let mut st = None;
-        b.sync((k + 1) * 1000, &mut |e| {
+        tick(b, k, v, &mut |e| {
             if let RigEvent::Drive(d) = e {
                 st = State::from_statusword(d.statusword);
             }
@@ -55,14 +60,7 @@ fn disable_and_watch(b: &mut HardwareBackend, from: u64) -> Vec<DriveFeedback> {
     b.set_enabled(false).unwrap();
     let mut trace = Vec::new();
     for k in from..from + 2000 {
-        b.command(&ActuatorCommand {
-            seq: k as u32,
-            t_us: k * 1000,
-            ..Default::default()
-        })
-        .unwrap();
-        std::thread::sleep(Duration::from_micros(300));
-        let _ = b.sync((k + 1) * 1000, &mut |e| {
+        let _ = tick(b, k, 0.0, &mut |e| {
             if let RigEvent::Drive(d) = e {
                 trace.push(d);
             }
@@ -213,15 +211,7 @@ fn a_lost_heartbeat_quick_stops_on_the_quick_stop_ramp_then_powers_off() {
     b.set_enabled(true).unwrap();
     let mut failed = false;
     for k in 0..20_000u64 {
-        b.command(&ActuatorCommand {
-            seq: k as u32,
-            t_us: k * 1000,
-            velocity_mm_s: 5.0,
-            torque_nm: 0.0,
-        })
-        .unwrap();
-        std::thread::sleep(Duration::from_micros(300));
-        if b.sync((k + 1) * 1000, &mut |_| {}).is_err() {
+        if tick(&mut b, k, 5.0, &mut |_| {}).is_err() {
             failed = true;
         }
         if failed && k > 2000 {
@@ -261,15 +251,7 @@ fn a_drive_fault_follows_the_fault_reaction_code() {
         let mut b = HardwareBackend::connect(&hw, 1000).expect("bring-up");
         b.set_enabled(true).unwrap();
         for k in 0..1000u64 {
-            b.command(&ActuatorCommand {
-                seq: k as u32,
-                t_us: k * 1000,
-                velocity_mm_s: 5.0,
-                torque_nm: 0.0,
-            })
-            .unwrap();
-            std::thread::sleep(Duration::from_micros(300));
-            let _ = b.sync((k + 1) * 1000, &mut |_| {});
+            let _ = tick(&mut b, k, 5.0, &mut |_| {});
         }
         b.shutdown().unwrap();
         stop.store(true, Ordering::Relaxed);

@@ -57,7 +57,7 @@ mod guard;
 
 use super::can::CanReader;
 use super::can::cannelloni::{CannelloniTcp, TcpWriter};
-use super::config::HardwareSection;
+use super::config::{DeviceClockSection, HardwareSection};
 use crate::hardware::can::CanWriter;
 use firmware_protocol::can::{self, CanFrame, CobKind, Emcy, NmtCommand, NmtState, classify};
 use firmware_protocol::cia402::{self, State};
@@ -1021,53 +1021,19 @@ impl<'a> Session<'a> {
         for m in &msgs {
             let clocks = self.emu.setup.hardware.emulator;
             let (dc, tc) = (clocks.daq_clock, clocks.tracker_clock);
-            // Each device stamps with its own clock.
+            // Each device stamps with its own clock: the stamp replaces the
+            // rig time, which is kept for the jitter's send time.
+            let restamp = |t_us: &mut u64, clock: &DeviceClockSection| {
+                let t = *t_us;
+                *t_us = clock.stamp(t);
+                t
+            };
             let (i, t_true, msg) = match *m {
-                SimMessage::Quad(mut s) => (
-                    0,
-                    {
-                        let t = s.t_us;
-                        s.t_us = dc.stamp(t);
-                        t
-                    },
-                    Message::QuadLoad(s),
-                ),
-                SimMessage::Pf(mut s) => (
-                    0,
-                    {
-                        let t = s.t_us;
-                        s.t_us = dc.stamp(t);
-                        t
-                    },
-                    Message::PfLoad(s),
-                ),
-                SimMessage::Step(mut s) => (
-                    0,
-                    {
-                        let t = s.t_us;
-                        s.t_us = dc.stamp(t);
-                        t
-                    },
-                    Message::VivoStep(s),
-                ),
-                SimMessage::Vivo(mut s) => (
-                    0,
-                    {
-                        let t = s.t_us;
-                        s.t_us = dc.stamp(t);
-                        t
-                    },
-                    Message::VivoState(s),
-                ),
-                SimMessage::Tracker(mut f) => (
-                    1,
-                    {
-                        let t = f.t_us;
-                        f.t_us = tc.stamp(t);
-                        t
-                    },
-                    Message::Tracker(f),
-                ),
+                SimMessage::Quad(mut s) => (0, restamp(&mut s.t_us, &dc), Message::QuadLoad(s)),
+                SimMessage::Pf(mut s) => (0, restamp(&mut s.t_us, &dc), Message::PfLoad(s)),
+                SimMessage::Step(mut s) => (0, restamp(&mut s.t_us, &dc), Message::VivoStep(s)),
+                SimMessage::Vivo(mut s) => (0, restamp(&mut s.t_us, &dc), Message::VivoState(s)),
+                SimMessage::Tracker(mut f) => (1, restamp(&mut f.t_us, &tc), Message::Tracker(f)),
                 SimMessage::Drive(d) => {
                     fb = Some(d);
                     continue;
