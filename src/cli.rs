@@ -124,6 +124,15 @@ pub struct RunArgs {
     /// is enabled).
     #[arg(long, value_name = "SECONDS", value_parser = rig_time)]
     pub tare_at: Vec<f64>,
+    /// Lockstep runs: ask a stop at this rig time (s), as `POST
+    /// /api/v1/runs/current/stop` or SIGINT would (the force unloads under
+    /// control first; a second one disables at once).
+    #[arg(long, value_name = "SECONDS", value_parser = rig_time)]
+    pub stop_at: Vec<f64>,
+    /// Lockstep runs: e-stop at this rig time (s), as `POST /api/v1/estop`
+    /// would.
+    #[arg(long, value_name = "SECONDS", value_parser = rig_time)]
+    pub estop_at: Vec<f64>,
     /// SCHED_FIFO priority of the loop thread (1–99, 0 = normal), overriding
     /// `loop.priority`.
     #[arg(long)]

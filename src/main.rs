@@ -37,6 +37,8 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 inject: args.inject,
                 reset_at_s: args.reset_at,
                 tare_at_s: args.tare_at,
+                stop_at_s: args.stop_at,
+                estop_at_s: args.estop_at,
                 priority: args.priority,
                 cpu: args.cpu,
                 knee_geometry: None,

@@ -101,9 +101,60 @@ fn manual_mode_status_and_setpoint() {
         0,
         "drive still enabled at the end"
     );
-    let last_ctl = json_of(&bytes, "/control").pop().unwrap();
+    let ctl = json_of(&bytes, "/control");
+    let last_ctl = ctl.last().unwrap();
     assert_eq!(last_ctl["enabled"], false);
     assert_eq!(last_ctl["state"], "stopped");
+    // SIGTERM unloaded the force under control before disabling: from
+    // 200 N down (never up) at no more than `control.ramp_n_per_s` (250 N/s,
+    // 0.25 N per 1 ms tick) to `control.unload_to_n` (20 N), the measured
+    // force following it down.
+    let from = ctl.iter().position(|c| c["state"] == "stopping").expect("stopping");
+    let off = ctl.iter().rposition(|c| c["enabled"] == true).unwrap();
+    assert!(off > from + 100, "disabled {} ticks after the stop", off - from);
+    let sp = |c: &Value| c["setpoint_n"].as_f64().unwrap();
+    assert!(sp(&ctl[from]) > 190.0, "{}", ctl[from]);
+    for w in ctl[from..=off].windows(2) {
+        assert!(
+            sp(&w[1]) <= sp(&w[0]) + 1e-9 && sp(&w[0]) - sp(&w[1]) <= 0.25 + 1e-6,
+            "{} → {}",
+            w[0],
+            w[1]
+        );
+    }
+    assert!(sp(&ctl[off]) <= 20.5, "setpoint at the disable: {}", ctl[off]);
+    let measured = ctl[off]["measured_n"].as_f64().unwrap();
+    assert!(measured < 60.0, "measured {measured} N at the disable");
+}
+
+#[test]
+fn a_second_signal_disables_at_once_during_the_unload() {
+    let d = Daemon::start("configs/sim-manual.toml");
+    let (code, body) = d.put_setpoint(r#"{"quad_force_n": 800}"#);
+    assert_eq!(code, 200, "{body}");
+    d.wait_for("800 N", 60, |s| {
+        (s["quad"]["measured_n"].as_f64().unwrap() - 800.0).abs() < 10.0
+    });
+    let data = d.data.clone();
+    // SIGINT, then SIGTERM 0.3 s later: the unload from 800 N at 250 N/s
+    // takes 3.1 s, so the second signal lands in it.
+    let (status, log, _dir) = d.signal_and_wait(&["-INT", "-TERM"], Duration::from_millis(300));
+    assert!(status.success(), "exit {status}; log:\n{}", log.join("\n"));
+    assert!(log.iter().any(|l| l.contains("second signal")), "{}", log.join("\n"));
+    let file = std::fs::read_dir(&data).unwrap().next().unwrap().unwrap().path();
+    let bytes = read_file(&file);
+    let stops: Vec<f64> = json_of(&bytes, "/events")
+        .iter()
+        .filter(|e| e["kind"] == "stop_requested")
+        .map(|e| e["value"].as_f64().unwrap())
+        .collect();
+    assert_eq!(stops, [1.0, 2.0], "the first and the second signal");
+    let ctl = json_of(&bytes, "/control");
+    let off = ctl.iter().rposition(|c| c["enabled"] == true).unwrap();
+    assert_eq!(ctl[off]["state"], "stopping");
+    let sp = ctl[off]["setpoint_n"].as_f64().unwrap();
+    assert!(sp > 300.0, "disabled at once, still loaded: setpoint {sp} N");
+    assert_eq!(ctl.last().unwrap()["state"], "stopped");
 }
 
 #[test]

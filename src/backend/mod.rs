@@ -114,6 +114,14 @@ pub trait RigBackend: Send {
     /// Enable or disable the actuator's power stage.
     fn set_enabled(&mut self, enabled: bool) -> Result<(), BackendError>;
 
+    /// Disable the fast way, for the e-stop and the supervisor's *disable*
+    /// reactions: a drive's quick stop (its quick-stop ramp, then power off
+    /// as its 0x605A option code says). By default the same as
+    /// `set_enabled(false)`; `set_enabled(true)` ends it.
+    fn quick_stop(&mut self) -> Result<(), BackendError> {
+        self.set_enabled(false)
+    }
+
     /// Model-only truths, for a simulated backend.
     fn truth(&self) -> Option<Truth> {
         None

@@ -4,8 +4,11 @@
 //! while waiting for the VIVO's first step; *running* follows the profile at
 //! the VIVO's phase; when the VIVO announces the end of its program,
 //! *unloading* ramps down; then *done* (actuator disabled). Manual mode
-//! follows the API's setpoint through the same ramp. A stop request
-//! disables the actuator at once (*stopped*).
+//! follows the API's setpoint through the same ramp. A stop request (API
+//! or signal) unloads under control as a normal end does: *stopping* ramps
+//! the force down at the same rate to `control.unload_to_n`, actuator on
+//! and supervised, then *stopped* disables it. A second stop request, a
+//! backend error or the e-stop disables at once.
 
 use super::phase::PhaseTracker;
 use super::quad::QuadProfile;
@@ -57,6 +60,9 @@ pub enum RunState {
     Holding,
     /// Stopped by a supervisor fault; actuator disabled.
     Faulted,
+    /// A stop was asked: the force ramps down to `control.unload_to_n`
+    /// under control, then the run ends *stopped*.
+    Stopping,
 }
 
 impl RunState {
@@ -73,6 +79,7 @@ impl RunState {
             RunState::Estopped => "estopped",
             RunState::Holding => "holding",
             RunState::Faulted => "faulted",
+            RunState::Stopping => "stopping",
         }
     }
 
@@ -80,7 +87,12 @@ impl RunState {
     pub fn actuator_enabled(self) -> bool {
         matches!(
             self,
-            RunState::Preload | RunState::Running | RunState::Unloading | RunState::Manual | RunState::Holding
+            RunState::Preload
+                | RunState::Running
+                | RunState::Unloading
+                | RunState::Manual
+                | RunState::Holding
+                | RunState::Stopping
         )
     }
 
@@ -92,8 +104,9 @@ impl RunState {
         )
     }
 
-    /// Every state, in schema order.
-    pub const ALL: [RunState; 10] = [
+    /// Every state, in schema order (the protobuf `Control.State` values;
+    /// new states go at the end).
+    pub const ALL: [RunState; 11] = [
         RunState::Preload,
         RunState::Running,
         RunState::Unloading,
@@ -104,6 +117,7 @@ impl RunState {
         RunState::Estopped,
         RunState::Holding,
         RunState::Faulted,
+        RunState::Stopping,
     ];
 }
 
@@ -170,6 +184,29 @@ impl Sequencer {
         }
     }
 
+    /// A stop request (API or signal): unload under control first. With
+    /// the actuator on, *stopping* ramps the setpoint down (never up) at
+    /// the sequencer's ramp rate to `unload_to_n`, then *stopped*; a
+    /// request while already stopping, or with the actuator off, stops at
+    /// once. Returns whether the actuator goes off at this tick.
+    pub fn request_stop(&mut self) -> bool {
+        if self.state.actuator_enabled() && self.state != RunState::Stopping {
+            // A supervisor hold may ramp faster than the sequencer's own
+            // ramp; the stop keeps the faster of the two.
+            if self.state == RunState::Holding {
+                self.hold_rate_n_per_s = self.hold_rate_n_per_s.max(self.ramp_n_per_s);
+            } else {
+                self.hold_rate_n_per_s = self.ramp_n_per_s;
+            }
+            self.hold_n = self.unload_to_n.min(self.setpoint);
+            self.state = RunState::Stopping;
+            false
+        } else {
+            self.stop(false);
+            true
+        }
+    }
+
     /// Stop now: the actuator goes off at this tick. A backend error also
     /// overrides a supervisor fault (the run ends in *error*).
     pub fn stop(&mut self, error: bool) {
@@ -180,9 +217,13 @@ impl Sequencer {
 
     /// A supervisor fault with a controlled reaction: ramp the setpoint down
     /// at `rate_n_per_s` to `hold_n` (never up) and hold it there, actuator
-    /// on; ignored unless the actuator is on.
+    /// on; ignored unless the actuator is on. While *stopping* the unload
+    /// goes on (to a force no higher than the hold), at the faster rate.
     pub fn hold(&mut self, rate_n_per_s: f64, hold_n: f64) {
-        if self.state.actuator_enabled() && self.state != RunState::Holding {
+        if self.state == RunState::Stopping {
+            self.hold_rate_n_per_s = self.hold_rate_n_per_s.max(rate_n_per_s);
+            self.hold_n = self.hold_n.min(hold_n);
+        } else if self.state.actuator_enabled() && self.state != RunState::Holding {
             self.hold_rate_n_per_s = rate_n_per_s;
             self.hold_n = hold_n.min(self.setpoint);
             self.state = RunState::Holding;
@@ -238,11 +279,15 @@ impl Sequencer {
                     self.state = RunState::Done;
                 }
             }
-            RunState::Holding => {
+            RunState::Holding | RunState::Stopping => {
                 let rate = self.ramp_n_per_s;
                 self.ramp_n_per_s = self.hold_rate_n_per_s;
-                sp.rate_n_per_s = self.ramp_toward(self.hold_n, dt_s).0;
+                let (r, reached) = self.ramp_toward(self.hold_n, dt_s);
+                sp.rate_n_per_s = r;
                 self.ramp_n_per_s = rate;
+                if reached && self.state == RunState::Stopping {
+                    self.state = RunState::Stopped;
+                }
             }
             RunState::Running
             | RunState::Done
@@ -330,5 +375,79 @@ mod tests {
         s.stop(false);
         assert_eq!(s.state(), RunState::Stopped);
         assert!(!s.state().actuator_enabled());
+    }
+
+    /// Ticks `s` (1 ms) until `f` holds or `n` ticks passed; the setpoints.
+    fn run_until(s: &mut Sequencer, n: usize, f: impl Fn(&Sequencer) -> bool) -> Vec<f64> {
+        let ph = PhaseTracker::new(1.0, 10, 0, 2.0);
+        let mut out = Vec::new();
+        for k in 0..n {
+            out.push(s.tick(&ph, k as u64 * 1000, 1e-3).0.force_n);
+            if f(s) {
+                break;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_stop_request_unloads_at_the_ramp_rate_before_the_actuator_goes_off() {
+        // Manual at 300 N, ramp 100 N/s, unload to 20 N.
+        let mut s = Sequencer::new(ControlMode::Manual, None, 100.0, 20.0);
+        s.set_manual_target(300.0);
+        run_until(&mut s, 10_000, |s| s.setpoint >= 300.0);
+        assert!(!s.request_stop(), "the actuator stays on to unload");
+        assert_eq!(s.state(), RunState::Stopping);
+        assert!(s.state().actuator_enabled());
+        let sp = run_until(&mut s, 10_000, |s| s.state() != RunState::Stopping);
+        assert_eq!(s.state(), RunState::Stopped);
+        assert!(!s.state().actuator_enabled());
+        // 280 N at 100 N/s: 2.8 s, never up, 0.1 N per tick.
+        // (The last step may be a rounding remainder: one tick more.)
+        assert!((2800..=2801).contains(&sp.len()), "{} ticks of unload", sp.len());
+        assert!(sp.windows(2).all(|w| w[1] <= w[0] && w[0] - w[1] <= 0.1 + 1e-9));
+        assert!((sp.last().unwrap() - 20.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_second_stop_request_or_a_stop_below_the_unload_force_disables_at_once() {
+        let mut s = Sequencer::new(ControlMode::Manual, None, 100.0, 20.0);
+        s.set_manual_target(300.0);
+        run_until(&mut s, 10_000, |s| s.setpoint >= 300.0);
+        assert!(!s.request_stop());
+        run_until(&mut s, 100, |_| false);
+        assert!(s.request_stop(), "second request");
+        assert_eq!(s.state(), RunState::Stopped);
+        // Below unload_to_n there is nothing to unload: stopped at the next tick.
+        let mut s = Sequencer::new(ControlMode::Manual, None, 100.0, 20.0);
+        s.set_manual_target(5.0);
+        run_until(&mut s, 1000, |s| s.setpoint >= 5.0);
+        assert!(!s.request_stop());
+        assert_eq!(run_until(&mut s, 10, |s| s.state() == RunState::Stopped).len(), 1);
+    }
+
+    #[test]
+    fn a_supervisor_hold_during_a_stop_keeps_stopping_at_the_faster_rate() {
+        let mut s = Sequencer::new(ControlMode::Manual, None, 100.0, 20.0);
+        s.set_manual_target(300.0);
+        run_until(&mut s, 10_000, |s| s.setpoint >= 300.0);
+        s.request_stop();
+        s.hold(500.0, 50.0);
+        assert_eq!(s.state(), RunState::Stopping);
+        let sp = run_until(&mut s, 10_000, |s| s.state() != RunState::Stopping);
+        assert_eq!(s.state(), RunState::Stopped);
+        // 280 N at 500 N/s.
+        assert_eq!(sp.len(), 560);
+        // And a stop during a hold unloads to unload_to_n, not the hold.
+        let mut s = Sequencer::new(ControlMode::Manual, None, 100.0, 20.0);
+        s.set_manual_target(300.0);
+        run_until(&mut s, 10_000, |s| s.setpoint >= 300.0);
+        s.hold(500.0, 100.0);
+        run_until(&mut s, 1000, |_| false);
+        assert!((s.setpoint - 100.0).abs() < 1e-9);
+        assert!(!s.request_stop());
+        let sp = run_until(&mut s, 10_000, |s| s.state() != RunState::Stopping);
+        assert_eq!(sp.len(), 160, "80 N at 500 N/s");
+        assert_eq!(s.state(), RunState::Stopped);
     }
 }

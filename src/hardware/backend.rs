@@ -28,7 +28,8 @@ use crate::rt::clocksync::{ClockEstimator, ClockMaps};
 use firmware_protocol::can::{self, NmtCommand, NmtState, error_register};
 use firmware_protocol::cia402::{Command, State};
 use firmware_protocol::pdo::{DriveScaling, DriveTpdo1};
-use firmware_protocol::{ActuatorCommand, DeviceFault, DriveMode, FaultSource};
+use firmware_protocol::sdo::SdoData;
+use firmware_protocol::{ActuatorCommand, DeviceFault, DriveMode, FaultSource, od};
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
@@ -68,6 +69,11 @@ pub struct HardwareBackend {
     want_enabled: bool,
     last_cw: u16,
     quick_stop: bool,
+    /// The drive's heartbeat consumer of the master was set at bring-up
+    /// (`hardware.guard`): a clean shutdown switches it off again.
+    guarded: bool,
+    /// SDO response timeout (`hardware.drive.sdo_timeout_ms`).
+    sdo_timeout: Duration,
     pending_error: Option<BackendError>,
     failed: bool,
     fault_reported: bool,
@@ -204,6 +210,8 @@ impl HardwareBackend {
             want_enabled: false,
             last_cw: Command::SwitchOn.controlword(),
             quick_stop: false,
+            guarded: g.enabled,
+            sdo_timeout: Duration::from_millis(d.sdo_timeout_ms),
             pending_error: None,
             failed: false,
             fault_reported: false,
@@ -399,7 +407,16 @@ impl RigBackend for HardwareBackend {
     }
 
     fn set_enabled(&mut self, enabled: bool) -> Result<(), BackendError> {
+        if enabled {
+            self.quick_stop = false;
+        }
         self.want_enabled = enabled;
+        Ok(())
+    }
+
+    fn quick_stop(&mut self) -> Result<(), BackendError> {
+        self.want_enabled = false;
+        self.quick_stop = true;
         Ok(())
     }
 
@@ -582,12 +599,7 @@ impl HardwareBackend {
 
     fn command_inner(&mut self, cmd: &ActuatorCommand) -> Result<(), BackendError> {
         let state = self.bus_state.cia402();
-        let cw = if self.quick_stop {
-            self.quick_stop = false;
-            Command::QuickStop.controlword()
-        } else {
-            run_controlword(state, self.want_enabled, self.last_cw)
-        };
+        let cw = self.next_controlword(state);
         self.last_cw = cw;
         let moving = self.want_enabled && state == Some(State::OperationEnabled);
         let mut c = *cmd;
@@ -650,13 +662,29 @@ impl HardwareBackend {
         })
     }
 
+    /// The controlword for the drive in `state`: the run's (enable or
+    /// shut down), or, after a quick stop, quick stop (0x0002) until the
+    /// drive has finished its quick-stop ramp and left *quick stop active*
+    /// by itself (0x605A), then disable voltage (0x0000), so that the ramp
+    /// is never cut short and the drive stays in *switch on disabled*.
+    fn next_controlword(&self, state: Option<State>) -> u16 {
+        if self.quick_stop {
+            match state {
+                Some(State::OperationEnabled | State::QuickStopActive) => Command::QuickStop.controlword(),
+                _ => Command::DisableVoltage.controlword(),
+            }
+        } else {
+            run_controlword(state, self.want_enabled, self.last_cw)
+        }
+    }
+
     fn shutdown_inner(&mut self) -> Result<(), BackendError> {
         // Disable the drive and wait (bounded) for the statusword to say so.
         self.want_enabled = false;
         let node = self.bus_state.node;
         let t0 = Instant::now();
         while t0.elapsed() < Duration::from_millis(500) {
-            let cw = run_controlword(self.bus_state.cia402(), false, self.last_cw);
+            let cw = self.next_controlword(self.bus_state.cia402());
             self.last_cw = cw;
             let cmd = ActuatorCommand::default();
             if let Ok(f) = self.scaling.rpdo1_frame(self.mode, node, &cmd, cw) {
@@ -690,6 +718,25 @@ impl HardwareBackend {
             statusword = format!("0x{:04X}", self.bus_state.tpdo1.map_or(0, |p| p.statusword)),
             "drive disabled; NMT pre-operational"
         );
+        // A clean end: the drive is disabled and the master's heartbeat is
+        // about to stop, which the drive's consumer would take for a dead
+        // daemon (EMCY 0x8130, fault, a fault reset at the next bring-up).
+        // Switch the consumer off first (0x1016:01 = 0); a drive that does
+        // not answer keeps guarding, which is the safe side.
+        if self.guarded && self.bus.failure().is_none() {
+            let mut m = Master::new(
+                &self.bus,
+                node,
+                MasterTimeouts {
+                    sdo: self.sdo_timeout,
+                    step: self.sdo_timeout,
+                },
+            );
+            match m.sdo_write(od::CONSUMER_HEARTBEAT_TIME, 1, SdoData::u32(0)) {
+                Ok(()) => tracing::info!("drive heartbeat consumer switched off (0x1016:01 = 0)"),
+                Err(e) => tracing::warn!(error = %e, "could not switch off the drive's heartbeat consumer"),
+            }
+        }
         if let Ok(f) = can::nmt(NmtCommand::PreOperational, node) {
             self.bus.send(f);
         }

@@ -357,4 +357,19 @@ mod tests {
         assert_eq!(v["translation"]["x"], 0.001);
         assert_eq!(v["rotation"]["w"], 1.0);
     }
+
+    #[test]
+    fn every_run_state_reads_back_by_its_name() {
+        // `Control.State` must list the states in `RunState::ALL` order.
+        for st in crate::control::sequencer::RunState::ALL {
+            let r = Record::Control(ControlRecord {
+                state: st,
+                ..ControlRecord::default()
+            });
+            let mut buf = Vec::new();
+            assert!(proto::encode_record(&r, &mut buf));
+            let v = decoder().value(10, &buf).unwrap();
+            assert_eq!(v["state"], st.name(), "{st:?}: {v}");
+        }
+    }
 }

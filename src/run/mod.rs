@@ -26,7 +26,7 @@ use runner::{LoopCommand, LoopIo, LoopReport, LoopSetup, ScriptedCommand};
 use serde::Serialize;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, OnceLock};
 
 /// Why the daemon could not run.
@@ -91,6 +91,10 @@ pub struct RunOverrides {
     pub reset_at_s: Vec<f64>,
     /// Lockstep runs: quadriceps tares at these rig times (s).
     pub tare_at_s: Vec<f64>,
+    /// Lockstep runs: stop requests at these rig times (s).
+    pub stop_at_s: Vec<f64>,
+    /// Lockstep runs: e-stops at these rig times (s).
+    pub estop_at_s: Vec<f64>,
     /// SCHED_FIFO priority of the loop thread, overriding `loop.priority`.
     pub priority: Option<i32>,
     /// CPU of the loop thread, overriding `loop.cpu`.
@@ -173,12 +177,12 @@ pub fn fault_summaries(report: &LoopReport) -> Vec<FaultSummary> {
 }
 
 /// A scripted command of a lockstep run and how it went (`--reset-at`,
-/// `--tare-at`).
+/// `--tare-at`, `--stop-at`, `--estop-at`).
 #[derive(Debug, Clone, Serialize)]
 pub struct ScriptSummary {
     /// Rig time of the tick that acted on it (s).
     pub at_s: f64,
-    /// `reset` or `tare`.
+    /// `reset`, `tare`, `stop` or `estop`.
     pub command: &'static str,
     /// `accepted`, `refused` or `nothing_to_reset`.
     pub outcome: &'static str,
@@ -203,6 +207,8 @@ pub fn script_summaries(report: &LoopReport) -> Vec<ScriptSummary> {
                 command: match r.command {
                     LoopCommand::ResetFaults => "reset",
                     LoopCommand::TareQuad => "tare",
+                    LoopCommand::Stop => "stop",
+                    LoopCommand::EStop => "estop",
                     _ => "other",
                 },
                 outcome,
@@ -225,6 +231,14 @@ fn script(o: &RunOverrides) -> Vec<ScriptedCommand> {
         .chain(o.tare_at_s.iter().map(|&s| ScriptedCommand {
             at_us: us(s),
             command: LoopCommand::TareQuad,
+        }))
+        .chain(o.stop_at_s.iter().map(|&s| ScriptedCommand {
+            at_us: us(s),
+            command: LoopCommand::Stop,
+        }))
+        .chain(o.estop_at_s.iter().map(|&s| ScriptedCommand {
+            at_us: us(s),
+            command: LoopCommand::EStop,
         }))
         .collect();
     v.sort_by_key(|c| c.at_us);
@@ -654,20 +668,51 @@ pub fn summarize(
     })
 }
 
-/// Install SIGINT/SIGTERM handlers that raise the returned flag.
+/// Raised by a second SIGINT/SIGTERM after the first raised a
+/// [`signal_flag`]: the loop then disables at once instead of finishing its
+/// controlled unload. Process-wide, as signals are.
+static SECOND_SIGNAL: AtomicBool = AtomicBool::new(false);
+
+/// Whether a second SIGINT/SIGTERM arrived ([`SECOND_SIGNAL`]).
+pub fn second_signal() -> bool {
+    SECOND_SIGNAL.load(Ordering::Relaxed)
+}
+
+/// Install SIGINT/SIGTERM handlers: the first signal raises the returned
+/// flag (a stop: the loop unloads the force under control, then disables),
+/// a second one raises [`second_signal`] (disable at once). The signals are
+/// taken on a thread of their own, so nothing here runs in a handler.
 pub fn signal_flag() -> Result<Arc<AtomicBool>, DaemonError> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
     let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, stop.clone()).map_err(io_err("installing signal handlers"))?;
-    }
+    let mut signals =
+        signal_hook::iterator::Signals::new([SIGINT, SIGTERM]).map_err(io_err("installing signal handlers"))?;
+    let flag = stop.clone();
+    std::thread::Builder::new()
+        .name("signals".into())
+        .spawn(move || {
+            for sig in signals.forever() {
+                let name = if sig == SIGINT { "SIGINT" } else { "SIGTERM" };
+                if flag.swap(true, Ordering::SeqCst) {
+                    SECOND_SIGNAL.store(true, Ordering::SeqCst);
+                    tracing::warn!(signal = name, "second signal: disabling the actuator at once");
+                } else {
+                    tracing::info!(
+                        signal = name,
+                        "stop: unloading the force under control, then disabling (a second signal disables at once)"
+                    );
+                }
+            }
+        })
+        .map_err(io_err("starting the signal thread"))?;
     Ok(stop)
 }
 
 /// Apply the command line's real-time overrides to `cfg` and choose the
 /// clock: `overrides.clock`, else the config's `[loop] clock`. The
 /// overrides go into the config itself, so status, `GET /config` and the
-/// recording's metadata show what ran. Scripted resets and tares need the
-/// lockstep clock.
+/// recording's metadata show what ran. Scripted resets, tares, stops and
+/// e-stops need the lockstep clock.
 pub fn apply_overrides(cfg: &mut LoadedConfig, overrides: &RunOverrides) -> Result<ClockMode, DaemonError> {
     if let Some(p) = overrides.priority {
         if !(0..=99).contains(&p) {
@@ -681,10 +726,17 @@ pub fn apply_overrides(cfg: &mut LoadedConfig, overrides: &RunOverrides) -> Resu
         cfg.config.loop_.cpu = Some(cpu);
     }
     let clock = overrides.clock.unwrap_or(cfg.config.loop_.clock);
-    if clock == ClockMode::Paced && !(overrides.reset_at_s.is_empty() && overrides.tare_at_s.is_empty()) {
+    let scripted = [
+        &overrides.reset_at_s,
+        &overrides.tare_at_s,
+        &overrides.stop_at_s,
+        &overrides.estop_at_s,
+    ];
+    if clock == ClockMode::Paced && scripted.iter().any(|v| !v.is_empty()) {
         return Err(DaemonError::Unsupported(
-            "--reset-at and --tare-at script a lockstep run (--clock lockstep); on the paced daemon use \
-             POST /api/v1/faults/reset and POST /api/v1/quad/tare"
+            "--reset-at, --tare-at, --stop-at and --estop-at script a lockstep run (--clock lockstep); on \
+             the paced daemon use POST /api/v1/faults/reset, POST /api/v1/quad/tare, POST \
+             /api/v1/runs/current/stop and POST /api/v1/estop"
                 .to_string(),
         ));
     }

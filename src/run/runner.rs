@@ -43,7 +43,8 @@ pub const SLACK_FLOOR_N: f64 = 2.0;
 pub enum LoopCommand {
     /// New manual setpoint (N), already range-checked.
     SetSetpoint(f64),
-    /// Stop the run: actuator off now.
+    /// Stop the run: unload under control, then actuator off (a second
+    /// stop: off now).
     Stop,
     /// E-stop: actuator off now, the run ends e-stopped.
     EStop,
@@ -304,6 +305,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
     let mut enabled = false;
     let mut error = None;
     let mut stop_seen = false;
+    let mut second_stop_seen = false;
     // An API stop (or e-stop) seen: ends even a run that would stay up
     // (done or faulted on a paced daemon).
     let mut stop_asked = false;
@@ -440,7 +442,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
                 }
                 LoopCommand::Stop => {
                     stop_asked = true;
-                    seq.stop(false);
+                    seq.request_stop();
                     event(sink, t_us, EventKind::StopRequested, seq.state(), 0.0);
                     ScriptOutcome::Accepted
                 }
@@ -500,8 +502,13 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
         }
         if !stop_seen && io.stop.load(Ordering::Relaxed) {
             stop_seen = true;
-            seq.stop(false);
+            seq.request_stop();
             event(sink, t_us, EventKind::StopRequested, seq.state(), 1.0);
+        }
+        if stop_seen && !second_stop_seen && crate::run::second_signal() {
+            second_stop_seen = true;
+            seq.request_stop();
+            event(sink, t_us, EventKind::StopRequested, seq.state(), 2.0);
         }
 
         // 3. The supervisor: may the rig keep running?
@@ -535,8 +542,17 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
         }
         let want = state.actuator_enabled();
         if want != enabled {
-            // Disabling goes first, before anything else can fail.
-            if let Err(e) = backend.set_enabled(want) {
+            // Disabling goes first, before anything else can fail. The
+            // e-stop and a supervisor's disable reaction stop the carriage
+            // the fast way (the drive's quick stop); every other way out
+            // has unloaded the force under control first.
+            let fast = matches!(state, RunState::Estopped | RunState::Faulted);
+            let r = if !want && fast {
+                backend.quick_stop()
+            } else {
+                backend.set_enabled(want)
+            };
+            if let Err(e) = r {
                 error.get_or_insert(e);
                 seq.stop(true);
             }

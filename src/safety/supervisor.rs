@@ -609,13 +609,16 @@ impl Supervisor {
         if !self.state.latched() && !self.was_reset {
             let to = match input.run_state {
                 RunState::Preload => SupervisorState::Armed,
-                RunState::Running | RunState::Unloading | RunState::Manual => SupervisorState::Running,
+                RunState::Running | RunState::Unloading | RunState::Manual | RunState::Stopping => {
+                    SupervisorState::Running
+                }
                 RunState::Holding | RunState::Faulted | RunState::Error => SupervisorState::Faulted,
                 RunState::Estopped => SupervisorState::Estopped,
                 RunState::Done | RunState::Stopped => SupervisorState::Idle,
             };
             if to != self.state {
                 let cause = match (self.state, to, input.run_state) {
+                    (_, _, RunState::Stopping) => "stopping",
                     (_, SupervisorState::Armed, _) => "run_started",
                     (SupervisorState::Armed, SupervisorState::Running, _) => "vivo_started",
                     (SupervisorState::Idle, SupervisorState::Running, _) => "run_started",

@@ -44,7 +44,7 @@ pub const ROUTES: &[(&str, &str, bool, &str)] = &[
         "post",
         "/api/v1/runs/current/stop",
         true,
-        "Stop the active run (actuator disabled at once)",
+        "Stop the active run: the force unloaded under control, then the actuator disabled (a second stop: at once)",
     ),
     (
         "post",

@@ -123,11 +123,26 @@ impl Daemon {
     }
 
     /// SIGTERM, then the exit status and the log.
-    pub fn terminate(mut self) -> (std::process::ExitStatus, Vec<String>, tempfile::TempDir) {
-        let kill = std::process::Command::new("kill")
-            .args(["-TERM", &self.child.id().to_string()])
-            .status();
-        assert!(kill.unwrap().success());
+    pub fn terminate(self) -> (std::process::ExitStatus, Vec<String>, tempfile::TempDir) {
+        self.signal_and_wait(&["-TERM"], Duration::ZERO)
+    }
+
+    /// Send `signals` (`kill` options, e.g. `-INT`), `gap` apart, and wait
+    /// for the process to exit.
+    pub fn signal_and_wait(
+        mut self,
+        signals: &[&str],
+        gap: Duration,
+    ) -> (std::process::ExitStatus, Vec<String>, tempfile::TempDir) {
+        for (i, sig) in signals.iter().enumerate() {
+            if i > 0 {
+                std::thread::sleep(gap);
+            }
+            let kill = std::process::Command::new("kill")
+                .args([*sig, &self.child.id().to_string()])
+                .status();
+            assert!(kill.unwrap().success());
+        }
         let deadline = Instant::now() + Duration::from_secs(60);
         let status = loop {
             if let Some(s) = self.child.try_wait().unwrap() {

@@ -256,7 +256,7 @@ function setState(state) {
   if (!state) return;
   const el = $("state");
   el.textContent = state;
-  const bad = ["estopped", "faulted", "error"], warn = ["holding", "stopped", "unloading", "preload"];
+  const bad = ["estopped", "faulted", "error"], warn = ["holding", "stopping", "stopped", "unloading", "preload"];
   el.className = "badge " + (bad.includes(state) ? "bad" : warn.includes(state) ? "warn" : state === "idle" ? "" : "ok");
 }
 
