@@ -174,6 +174,32 @@ fn like_aligned(aligned: &(Value, Vec<u8>, String), daq: Clock, tracker: Clock) 
         checked += 1;
     }
     assert!(checked >= 5, "{checked} /clock/sync records after 4 s");
+    // Each device message records both times: its payload keeps the
+    // device's stamp, its MCAP log time is the aligned loop time: the stamp
+    // less the device clock's true offset, within the same bound (after
+    // 4 s, the fit having its drift).
+    let keep =
+        |t: &str| matches!(t, "/quad/load" | "/pf/load" | "/vivo/step" | "/vivo/state") || t.starts_with("/tracker/");
+    let msgs = kneerig::recording::decode::json_messages(&bytes_s, keep).expect("valid MCAP");
+    let mut n = 0usize;
+    for (topic, log_ns, v) in &msgs {
+        let log_us = *log_ns as f64 / 1000.0;
+        let clock = if topic.starts_with("/tracker/") { tracker } else { daq };
+        let stamp = v["t_us"].as_f64().unwrap();
+        // The rig time the stamp was taken at (the offset's drift over the
+        // offset itself is below a microsecond here).
+        let t_true = stamp - clock.offset_at(log_us * 1e-6);
+        if t_true < 4e6 {
+            continue;
+        }
+        let err = t_true - log_us;
+        assert!(
+            err.abs() < 300.0,
+            "{topic}: stamp {stamp} µs, log time {log_us} µs, error {err} µs"
+        );
+        n += 1;
+    }
+    assert!(n > 10_000, "{n} device messages checked");
 }
 
 fn aligned_run() -> (Value, Vec<u8>, String) {

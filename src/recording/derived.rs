@@ -125,7 +125,7 @@ impl Deriver {
     /// straight into one reused buffer: nothing is allocated per message.
     pub fn derive(&mut self, record: &Record, out: &mut impl FnMut(usize, u64, serde_json::Result<&[u8]>)) {
         match record {
-            Record::Rig(RigEvent::Tracker(f)) => self.tracker(f, out),
+            Record::Rig(RigEvent::Tracker(f), t) => self.tracker(f, *t, out),
             Record::Event(e) => {
                 let level = if e.kind.is_warning() { 3 } else { 2 };
                 let message = format!("{:?} (state {}, value {})", e.kind, e.state.name(), e.value);
@@ -157,12 +157,12 @@ impl Deriver {
         }
     }
 
-    fn tracker(&mut self, f: &TrackerFrame, out: &mut impl FnMut(usize, u64, serde_json::Result<&[u8]>)) {
+    fn tracker(&mut self, f: &TrackerFrame, t: u64, out: &mut impl FnMut(usize, u64, serde_json::Result<&[u8]>)) {
         if f.visible && self.protobuf(CH_TF) {
             let [w, x, y, z] = f.pose.q_wxyz.map(f64::from);
             let t_m = metres(f.pose.t_mm);
             proto::frame_transform(&mut self.buf, f.t_us, "tracker", f.body.name(), t_m, [x, y, z, w]);
-            out(CH_TF, f.t_us, Ok(&self.buf));
+            out(CH_TF, t, Ok(&self.buf));
         } else if f.visible {
             let [w, x, y, z] = f.pose.q_wxyz;
             let [x_m, y_m, z_m] = metres(f.pose.t_mm);
@@ -173,7 +173,7 @@ impl Deriver {
                 translation: Vec3 { x: x_m, y: y_m, z: z_m },
                 rotation: Quat { x, y, z, w },
             };
-            self.emit(CH_TF, f.t_us, &tf, out);
+            self.emit(CH_TF, t, &tf, out);
         }
         self.latest[f.body.index()] = Some(*f);
         // Kinematics once every body of this frame is in and visible.
@@ -199,16 +199,16 @@ impl Deriver {
         if self.protobuf(CH_TF_KIN) {
             for (ch, k) in [(CH_TF_KIN, &tf_kin), (CH_PF_KIN, &pf_kin)] {
                 proto::joint_kinematics(&mut self.buf, k.t_us, k.frame, k.body, k.relative_to, &k.coords);
-                out(ch, f.t_us, Ok(&self.buf));
+                out(ch, t, Ok(&self.buf));
             }
         } else {
-            self.emit(CH_TF_KIN, f.t_us, &tf_kin, out);
-            self.emit(CH_PF_KIN, f.t_us, &pf_kin, out);
+            self.emit(CH_TF_KIN, t, &tf_kin, out);
+            self.emit(CH_PF_KIN, t, &pf_kin, out);
         }
         if self.protobuf(CH_LOWEST) {
             let axial = axial_rotation_deg(&[m, l]);
             proto::lowest_points(&mut self.buf, f.t_us, f.frame, &m, &l, axial);
-            out(CH_LOWEST, f.t_us, Ok(&self.buf));
+            out(CH_LOWEST, t, Ok(&self.buf));
             return;
         }
         let lowest = Lowest {
@@ -218,7 +218,7 @@ impl Deriver {
             lateral_mm: l,
             axial_rotation_deg: axial_rotation_deg(&[m, l]),
         };
-        self.emit(CH_LOWEST, f.t_us, &lowest, out);
+        self.emit(CH_LOWEST, t, &lowest, out);
     }
 }
 
@@ -249,7 +249,7 @@ mod tests {
                 },
                 rms_mm: 0.1,
             };
-            d.derive(&Record::Rig(RigEvent::Tracker(f)), &mut |ch, t, v| {
+            d.derive(&Record::Rig(RigEvent::Tracker(f), f.t_us), &mut |ch, t, v| {
                 got.push((ch, t, serde_json::from_slice::<serde_json::Value>(v.unwrap()).unwrap()))
             });
         }
@@ -271,7 +271,7 @@ mod tests {
                 visible: body != RigidBody::Patella,
                 ..Default::default()
             };
-            d.derive(&Record::Rig(RigEvent::Tracker(f)), &mut |ch, _, _| {
+            d.derive(&Record::Rig(RigEvent::Tracker(f), f.t_us), &mut |ch, _, _| {
                 assert_eq!(ch, CH_TF);
                 n += 1;
             });

@@ -138,7 +138,7 @@ pub fn encode_record(r: &Record, buf: &mut Vec<u8>) -> bool {
     buf.clear();
     let b = buf;
     match r {
-        Record::Rig(e) => match e {
+        Record::Rig(e, _) => match e {
             RigEvent::Quad(s) => {
                 pb::uint(b, 1, u64::from(s.seq));
                 pb::uint(b, 2, s.t_us);

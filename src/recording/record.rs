@@ -195,8 +195,13 @@ pub struct TimingRecord {
 /// One record for the recorder.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Record {
-    /// A device message.
-    Rig(RigEvent),
+    /// A device message and its aligned time: the loop time (µs) the
+    /// device's own stamp (`t_us` in the payload, the device's clock)
+    /// corresponds to, through the loop's estimate of that device's clock
+    /// (`rt::clocksync`; the identity on a simulated rig). The recorder
+    /// writes the aligned time as the message's MCAP log time, so every
+    /// channel's log times are on one clock; the payload keeps the stamp.
+    Rig(RigEvent, u64),
     /// A control tick.
     Control(ControlRecord),
     /// A loop event.
@@ -336,17 +341,18 @@ pub const CH_SHADOW: usize = 19;
 pub const CH_CLOCK_SYNC: usize = 24;
 
 impl Record {
-    /// Index into [`CHANNELS`] and the record's rig time (µs).
+    /// Index into [`CHANNELS`] and the record's rig time (µs, loop clock:
+    /// a device message's aligned time).
     pub fn channel(&self) -> (usize, u64) {
         match self {
-            Record::Rig(e) => match e {
-                RigEvent::Quad(s) => (0, s.t_us),
-                RigEvent::Pf(s) => (1, s.t_us),
-                RigEvent::Step(s) => (2, s.t_us),
-                RigEvent::Vivo(s) => (3, s.t_us),
-                RigEvent::Tracker(f) => (4 + f.body.index(), f.t_us),
-                RigEvent::Drive(s) => (7, s.t_us),
-                RigEvent::Fault(f) => (8, f.t_us),
+            Record::Rig(e, aligned_us) => match e {
+                RigEvent::Quad(_) => (0, *aligned_us),
+                RigEvent::Pf(_) => (1, *aligned_us),
+                RigEvent::Step(_) => (2, *aligned_us),
+                RigEvent::Vivo(_) => (3, *aligned_us),
+                RigEvent::Tracker(f) => (4 + f.body.index(), *aligned_us),
+                RigEvent::Drive(_) => (7, *aligned_us),
+                RigEvent::Fault(_) => (8, *aligned_us),
             },
             Record::Control(c) => (9, c.t_us),
             Record::Event(e) => (10, e.t_us),
@@ -368,7 +374,7 @@ impl Record {
     pub fn write_json(&self, buf: &mut Vec<u8>) -> serde_json::Result<()> {
         buf.clear();
         match self {
-            Record::Rig(e) => match e {
+            Record::Rig(e, _) => match e {
                 RigEvent::Quad(s) => serde_json::to_writer(buf, s),
                 RigEvent::Pf(s) => serde_json::to_writer(buf, s),
                 RigEvent::Step(s) => serde_json::to_writer(buf, s),
@@ -643,15 +649,21 @@ mod tests {
     #[test]
     fn payloads_carry_the_schema_fields() {
         let recs = [
-            Record::Rig(RigEvent::Quad(QuadLoadSample {
-                seq: 1,
-                t_us: 5,
-                force_n: 2.5,
-            })),
-            Record::Rig(RigEvent::Tracker(TrackerFrame {
-                body: RigidBody::Patella,
-                ..Default::default()
-            })),
+            Record::Rig(
+                RigEvent::Quad(QuadLoadSample {
+                    seq: 1,
+                    t_us: 5,
+                    force_n: 2.5,
+                }),
+                5,
+            ),
+            Record::Rig(
+                RigEvent::Tracker(TrackerFrame {
+                    body: RigidBody::Patella,
+                    ..Default::default()
+                }),
+                0,
+            ),
             Record::Control(ControlRecord::default()),
         ];
         let mut buf = Vec::new();

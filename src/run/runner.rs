@@ -359,6 +359,18 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
         let clocks = backend.clock_maps();
         let result = backend.sync(t_us, &mut |ev| {
             shadow.observe(&ev);
+            // The message's aligned time, recorded as its log time beside
+            // the device's own stamp. The drive's feedback is stamped in
+            // loop time by the backend; faults are recorded as stamped.
+            let aligned = match &ev {
+                RigEvent::Quad(s) => clocks.daq.to_loop_us(s.t_us),
+                RigEvent::Pf(s) => clocks.daq.to_loop_us(s.t_us),
+                RigEvent::Step(s) => clocks.daq.to_loop_us(s.t_us),
+                RigEvent::Vivo(s) => clocks.daq.to_loop_us(s.t_us),
+                RigEvent::Tracker(f) => clocks.tracker.to_loop_us(f.t_us),
+                RigEvent::Drive(d) => d.t_us,
+                RigEvent::Fault(f) => f.t_us,
+            };
             match ev {
                 RigEvent::Quad(s) => {
                     sup.on_quad(t_us, &s);
@@ -378,11 +390,8 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
                 }
                 RigEvent::Step(s) => {
                     sup.on_step(t_us);
-                    let aligned = firmware_protocol::VivoStep {
-                        t_us: clocks.daq.to_loop_us(s.t_us),
-                        ..s
-                    };
-                    let kind = match phase.on_step(&aligned) {
+                    let step = firmware_protocol::VivoStep { t_us: aligned, ..s };
+                    let kind = match phase.on_step(&step) {
                         Some(StepEvent::Started) => Some((EventKind::VivoStarted, s.cycle as f64)),
                         Some(StepEvent::Missing { count }) => {
                             sup.on_steps_missing(count);
@@ -392,7 +401,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
                         Some(StepEvent::Finished) => Some((EventKind::VivoFinished, s.cycle as f64)),
                         Some(StepEvent::Late) | None => None,
                     };
-                    sink.push(Record::Rig(ev));
+                    sink.push(Record::Rig(ev, aligned));
                     if let Some((k, v)) = kind {
                         event(sink, t_us, k, state_now, v);
                     }
@@ -409,7 +418,7 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
                 }
                 RigEvent::Tracker(f) => sup.on_tracker(t_us, &f),
             }
-            sink.push(Record::Rig(ev));
+            sink.push(Record::Rig(ev, aligned));
         });
         if let Err(e) = result {
             sup.on_backend_error();

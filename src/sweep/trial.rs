@@ -162,10 +162,10 @@ impl Collector {
                 cur.phase = c.phase;
                 cur.setpoint_n = c.setpoint_n;
             }
-            Record::Rig(RigEvent::Quad(q)) => cur.quad_n = f64::from(q.force_n),
-            Record::Rig(RigEvent::Pf(p)) => cur.pf_n = [p.ml_n, p.ap_n, p.si_n].map(f64::from),
-            Record::Rig(RigEvent::Vivo(v)) => cur.flexion_deg = f64::from(v.kinematics.flexion_deg),
-            Record::Rig(RigEvent::Tracker(f)) => {
+            Record::Rig(RigEvent::Quad(q), _) => cur.quad_n = f64::from(q.force_n),
+            Record::Rig(RigEvent::Pf(p), _) => cur.pf_n = [p.ml_n, p.ap_n, p.si_n].map(f64::from),
+            Record::Rig(RigEvent::Vivo(v), _) => cur.flexion_deg = f64::from(v.kinematics.flexion_deg),
+            Record::Rig(RigEvent::Tracker(f), _) => {
                 self.latest[f.body.index()] = Some(f);
                 let frames = self.latest;
                 if frames
