@@ -279,4 +279,45 @@ fn paced_run_with_disagreeing_clocks_counts_every_step_and_steps_only_with_overr
         clock_steps <= 2 * overruns / 5,
         "{clock_steps} clock steps, {overruns} overruns: {c}"
     );
+    // `/metrics` through the run (once the loop has link statistics):
+    // every clock figure per link, the step counters never going back and
+    // ending at most at the summary's, the DAQ's offset 5 s less what the
+    // skipped ticks took from the emulator's SYNC-counting device time.
+    let with_clocks: Vec<&String> = run
+        .metrics
+        .iter()
+        .filter(|m| m.contains("kneerig_clock_daq_offset_us"))
+        .collect();
+    assert!(
+        with_clocks.len() >= 3 && with_clocks.len() + 2 >= run.metrics.len(),
+        "{} of {} metrics snapshots with the clocks",
+        with_clocks.len(),
+        run.metrics.len()
+    );
+    let value = |text: &str, name: &str| -> f64 {
+        text.lines()
+            .find_map(|l| l.strip_prefix(name).and_then(|r| r.strip_prefix(' ')))
+            .unwrap_or_else(|| panic!("{name} not in /metrics:\n{text}"))
+            .trim()
+            .parse()
+            .unwrap()
+    };
+    for link in ["daq", "tracker"] {
+        let mut last = 0.0;
+        for m in &with_clocks {
+            for k in ["offset_us", "drift_ppm", "jitter_us"] {
+                assert!(value(m, &format!("kneerig_clock_{link}_{k}")).is_finite());
+            }
+            let steps = value(m, &format!("kneerig_clock_{link}_steps_total"));
+            assert!(steps >= last, "{link} steps_total went back: {last} → {steps}");
+            last = steps;
+        }
+        assert!(last <= c[link]["steps"].as_f64().unwrap(), "{link}: {last} vs {c}");
+    }
+    let off = value(with_clocks.last().unwrap(), "kneerig_clock_daq_offset_us");
+    let lost_us = overruns as f64 * 1000.0;
+    assert!(
+        off <= 5_000_000.0 + 50_000.0 && off >= 5_000_000.0 - lost_us - 50_000.0,
+        "DAQ offset {off} µs ({overruns} overruns)"
+    );
 }

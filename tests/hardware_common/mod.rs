@@ -161,6 +161,8 @@ pub struct Run {
     pub summary: Value,
     /// Every status seen over HTTP (polled every 20 ms), in order.
     pub statuses: Vec<Value>,
+    /// `GET /api/v1/metrics` once a second of the run, in order.
+    pub metrics: Vec<String>,
     /// The daemon's log.
     pub log: String,
 }
@@ -173,6 +175,8 @@ pub fn run_daemon(s: &Setup, data_dir: &Path) -> Run {
     let url = format!("http://127.0.0.1:{}/api/v1/status", s.http);
     let deadline = Instant::now() + Duration::from_secs(240);
     let mut statuses: Vec<Value> = Vec::new();
+    let mut metrics: Vec<String> = Vec::new();
+    let mut next_metrics = Instant::now();
     let mut exited = false;
     loop {
         if Instant::now() > deadline {
@@ -199,6 +203,15 @@ pub fn run_daemon(s: &Setup, data_dir: &Path) -> Run {
             let st = v["state"].as_str().unwrap_or("").to_string();
             let off = v["quad"]["enabled"] == false;
             statuses.push(v);
+            if Instant::now() >= next_metrics
+                && let Ok(r) = ureq::get(&url.replace("/status", "/metrics"))
+                    .timeout(Duration::from_secs(5))
+                    .call()
+                && let Ok(text) = r.into_string()
+            {
+                metrics.push(text);
+                next_metrics = Instant::now() + Duration::from_secs(1);
+            }
             // A run ended by a fault stays latched (state faulted/error) with
             // the drive off until reset or SIGTERM.
             if matches!(st.as_str(), "done" | "stopped" | "error" | "faulted") && off {
@@ -218,7 +231,12 @@ pub fn run_daemon(s: &Setup, data_dir: &Path) -> Run {
     let stdout = out_t.join().unwrap();
     let summary: Value = serde_json::from_str(stdout.trim())
         .unwrap_or_else(|e| panic!("summary is not JSON ({e}): {stdout}\n--- daemon log ---\n{log}"));
-    Run { summary, statuses, log }
+    Run {
+        summary,
+        statuses,
+        metrics,
+        log,
+    }
 }
 
 /// Run the daemon on the lockstep clock (`hardware.lockstep`): it runs the
@@ -245,6 +263,7 @@ pub fn run_daemon_lockstep_with(s: &Setup, data_dir: &Path, extra: &[&str]) -> R
     Run {
         summary,
         statuses: Vec::new(),
+        metrics: Vec::new(),
         log,
     }
 }
