@@ -7,6 +7,13 @@
 //! onset moves with the fixture's dimensions.
 //!
 //! `cargo run --release -p sim-backend --example wrap_onset [-- csv DIR]`
+//!
+//! `… --example wrap_onset -- candidates` runs the third pass's candidates
+//! instead (the hinge on the fixture's posterior face, the actuator's line
+//! turning with flexion, both, the posterior face without the strap's half
+//! thickness): per height the onset (wrap force > 0), the wrap force at
+//! 60/65/70/80° over the quadriceps load, |P-F| over it at 80°, and the
+//! neutral isolated A-P at 15° and 60° (one 4 s cycle to 1000 N).
 
 use sim_backend::knee::full::wrap_onset::{MECHANISMS, WrapOnset};
 use sim_backend::knee::full::{FullKnee, FullKneeParams, PatellaHeight};
@@ -23,7 +30,10 @@ struct Row {
 }
 
 fn run(p: FullKneeParams) -> Vec<Row> {
-    let mut k = FullKnee::new(p).expect("model");
+    run_on(FullKnee::new(p).expect("model"))
+}
+
+fn run_on(mut k: FullKnee) -> Vec<Row> {
     let solid = WrapOnset::solid_bending_n_mm2(&k);
     let w = WrapOnset::of(&k, solid);
     // a woven strap: its fibres slide, ≈ 1 % of the solid section's EI
@@ -71,7 +81,90 @@ fn at(rows: &[Row], deg: f64) -> &Row {
         .expect("rows")
 }
 
+/// The third pass's candidates (module doc), each on the three heights.
+fn candidates() {
+    use sim_backend::knee::full::KneeGeometry;
+    use sim_backend::knee::full::protocols::{IsolatedConfig, isolated_loading};
+    use std::sync::Arc;
+    let geo = Arc::new(KneeGeometry::parametric(&FullKneeParams::default()).expect("geometry"));
+    type Set = fn(&mut FullKneeParams);
+    let sets: [(&str, Set); 8] = [
+        ("today (hinge 14.5 mm above the apex, line fixed to the femur)", |_| {}),
+        ("(a) hinge on the posterior face, strap centreline (7.9 mm)", |p| {
+            p.quad_hinge_posterior_face = true
+        }),
+        ("(a') hinge on the posterior face itself (9.4 mm)", |p| {
+            p.quad_attach_height_mm = 9.4
+        }),
+        ("(b) line on the VIVO frame (ratio 1)", |p| {
+            p.quad_line_flexion_ratio = 1.0
+        }),
+        ("(b/2) line turning half the flexion (ratio 0.5)", |p| {
+            p.quad_line_flexion_ratio = 0.5
+        }),
+        ("(a)+(b)", |p| {
+            p.quad_hinge_posterior_face = true;
+            p.quad_line_flexion_ratio = 1.0;
+        }),
+        ("(-b/4) line turning back a quarter of the flexion (ratio -0.25)", |p| {
+            p.quad_line_flexion_ratio = -0.25
+        }),
+        ("(a)+(-b/4)", |p| {
+            p.quad_hinge_posterior_face = true;
+            p.quad_line_flexion_ratio = -0.25;
+        }),
+    ];
+    let heights = [
+        ("baja", PatellaHeight::Baja),
+        ("neutral", PatellaHeight::Neutral),
+        ("alta", PatellaHeight::Alta),
+    ];
+    for (label, set) in sets {
+        println!("# {label}");
+        let mut neutral = FullKneeParams::default();
+        set(&mut neutral);
+        let icfg = IsolatedConfig {
+            flexions_deg: vec![15.0, 60.0],
+            cycles: 1,
+            period_s: 4.0,
+            ..IsolatedConfig::default()
+        };
+        match isolated_loading(&neutral, Some(geo.clone()), &icfg) {
+            Ok(iso) => println!(
+                "  neutral isolated A-P 15° {:.1} N, 60° {:.1} N; other ≤ {:.1} N",
+                iso[0].pf_force_n[1],
+                iso[iso.len() - 1].pf_force_n[1],
+                iso.iter()
+                    .map(|r| r.pf_force_n[0].abs().max(r.pf_force_n[2].abs()))
+                    .fold(0.0, f64::max)
+            ),
+            Err(e) => println!("  neutral isolated: {e}"),
+        }
+        for (name, h) in heights {
+            let mut p = FullKneeParams::with_height(h);
+            set(&mut p);
+            let rows = run_on(FullKnee::with_geometry(p, geo.clone()).expect("model"));
+            let pct = |d: f64| 100.0 * at(&rows, d).wrap_n / 500.0;
+            println!(
+                "  {name:8} onset {:>5}  wrap 60/65/70/80° {:5.1} / {:5.1} / {:5.1} / {:5.1} %  |P-F|/quad 80° {:5.1} %  hinge 60° (y {:.1}, z {:.1})",
+                onset(&rows, |r| -r.wrap_n),
+                pct(60.0),
+                pct(65.0),
+                pct(70.0),
+                pct(80.0),
+                at(&rows, 80.0).pf_n / 5.0,
+                at(&rows, 60.0).hinge[0],
+                at(&rows, 60.0).hinge[1],
+            );
+        }
+    }
+}
+
 fn main() {
+    if std::env::args().any(|a| a == "candidates") {
+        candidates();
+        return;
+    }
     let csv_dir = std::env::args().skip_while(|a| a != "csv").nth(1);
     let heights = [
         ("baja", PatellaHeight::Baja),

@@ -253,3 +253,49 @@ fn mesh_contact_matches_the_analytic_foundation_solution() {
         );
     }
 }
+
+/// An update with the same active vertices in the same order (rebuilt in
+/// place) gives the same models as the general path (the vertices
+/// re-slotted through the scratch map): stale ones rebuilt at the new pose,
+/// the others kept. Checked by breaking the in-place path (rebuilding none,
+/// or every one): both fail here.
+#[test]
+fn local_models_updated_in_place_equal_the_general_update() {
+    let ball = sphere(20.0, Vector3::zeros(), 24);
+    let sdf = SignedDistanceField::from_mesh(&ball, 0.5, 2.0).expect("sdf");
+    let dims = sim_backend::mesh::PatellaDims {
+        r_dome: 19.0,
+        dome_height: 9.4,
+        medialisation: 0.0,
+    };
+    let surf = ContactSurface::from_mesh(&dims.mesh(0.0, 1.0), f64::NEG_INFINITY);
+    let rot = Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
+    // the dome's apex (its frame's origin) just above the ball's top
+    let t0 = Vector3::new(0.0, 0.0, 20.1);
+    let active: Vec<u32> = (0..surf.points.len() as u32)
+        .filter(|&i| sdf.distance(&(rot * surf.points[i as usize] + t0)) < 1.5)
+        .collect();
+    assert!(active.len() > 20, "{} vertices near the ball", active.len());
+    let mut scratch = Vec::new();
+    let mut first = LocalModels::default();
+    first.update(&sdf, &surf, &active, &rot, &t0, 0.25, &mut scratch);
+    // a rotation about the apex: vertices far from the axis move beyond
+    // the rebuild distance, those near it do not
+    let turn = Rotation3::from_axis_angle(&Vector3::y_axis(), 0.08) * rot;
+    let t1 = t0;
+    let mut in_place = first.clone();
+    let rebuilt = in_place.update(&sdf, &surf, &active, &turn, &t1, 0.25, &mut scratch);
+    assert!(
+        rebuilt > 0 && rebuilt < active.len(),
+        "{rebuilt} of {} rebuilt",
+        active.len()
+    );
+    // the general path: one vertex fewer, so the sets differ
+    let mut general = first.clone();
+    let n = active.len() - 1;
+    let rebuilt_general = general.update(&sdf, &surf, &active[..n], &turn, &t1, 0.25, &mut scratch);
+    assert_eq!(&in_place.models[..n], &general.models[..]);
+    let last_rebuilt = usize::from(in_place.models[n] != first.models[n]);
+    assert_eq!(rebuilt, rebuilt_general + last_rebuilt);
+    assert!(scratch.iter().all(|&s| s == u32::MAX), "scratch left clean");
+}

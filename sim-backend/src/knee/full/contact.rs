@@ -154,6 +154,22 @@ impl LocalModels {
         rebuild: f64,
         scratch: &mut Vec<u32>,
     ) -> usize {
+        let r2 = rebuild * rebuild;
+        if active.len() == self.models.len() && active.iter().zip(&self.models).all(|(&i, m)| m.idx == i) {
+            // The same vertices in the same order (most updates): rebuild
+            // the stale models in place, nothing moves.
+            let mut rebuilt = 0;
+            for m in &mut self.models {
+                let p = r * surf.points[m.idx as usize] + t;
+                let keep = (p - m.p0).norm_squared() <= r2;
+                if !keep {
+                    let (phi0, g0, hess) = build_one(sdf, &p);
+                    (m.p0, m.phi0, m.g0, m.hess) = (p, phi0, g0, hess);
+                    rebuilt += 1;
+                }
+            }
+            return rebuilt;
+        }
         if scratch.len() != surf.points.len() {
             scratch.clear();
             scratch.resize(surf.points.len(), u32::MAX);
@@ -164,7 +180,6 @@ impl LocalModels {
         let mut out = std::mem::take(&mut self.spare);
         out.clear();
         let mut rebuilt = 0;
-        let r2 = rebuild * rebuild;
         for &i in active {
             let p = r * surf.points[i as usize] + t;
             let old = scratch[i as usize];

@@ -22,7 +22,7 @@ impl FullKnee {
     ) -> StrapTerms {
         let (rt, ot) = gs::pose(q);
         let qw = pr * self.quad_local + pt;
-        let quad = super::wrap_path::groove_path(&qw, &self.quad_ref, &self.wrap);
+        let quad = super::wrap_path::groove_path(&qw, &self.quad_reference(q[0]), &self.wrap);
         let fq = quad.dir_at_patella * tension;
         let bp = pr * self.pt_local + pt;
         let bt = rt * self.tuberosity + ot;

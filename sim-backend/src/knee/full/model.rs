@@ -250,7 +250,7 @@ impl FullKnee {
             wrap,
             quad_local: Vector3::new(
                 0.0,
-                p.quad_attach_height_mm - p.patella_composite_mm,
+                p.quad_hinge_height_mm() - p.patella_composite_mm,
                 p.quad_attach_si_mm,
             ),
             pt_local: Vector3::new(0.0, p.pt_attach_height_mm - p.patella_composite_mm, -p.pt_attach_si_mm),
@@ -292,6 +292,20 @@ impl FullKnee {
         };
         k.out = KneeOutputs::default();
         Ok(k)
+    }
+
+    /// The quadriceps line-of-action reference point (femur frame) at
+    /// flexion `flex_rad`: fixed to the femur unless the line turns with
+    /// flexion (`quad_line_flexion_ratio`), then turned anteriorly about
+    /// the femoral M-L axis through the origin.
+    pub(super) fn quad_reference(&self, flex_rad: f64) -> Vector3<f64> {
+        let ratio = self.p.quad_line_flexion_ratio;
+        if ratio == 0.0 {
+            return self.quad_ref;
+        }
+        let (s, c) = (ratio * flex_rad).sin_cos();
+        let a = self.quad_ref;
+        Vector3::new(a.x, a.y * c + a.z * s, -a.y * s + a.z * c)
     }
 
     /// The parameters.
@@ -589,5 +603,33 @@ impl KneeModel for FullKnee {
 
     fn equilibrium_lost(&self) -> bool {
         self.failing_solves >= LOST_AFTER_SOLVES
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_line_of_action_turns_anteriorly_with_flexion_on_the_vivo_frame() {
+        let fixed = FullKnee::new(FullKneeParams::default()).expect("knee");
+        let a0 = fixed.quad_reference(0.0);
+        assert_eq!(fixed.quad_reference(1.0), a0, "fixed to the femur by default");
+        let turning = FullKnee::with_geometry(
+            FullKneeParams {
+                quad_line_flexion_ratio: 1.0,
+                ..FullKneeParams::default()
+            },
+            fixed.geo.clone(),
+        )
+        .expect("knee");
+        assert_eq!(turning.quad_reference(0.0), a0);
+        let flex = 60f64.to_radians();
+        let a = turning.quad_reference(flex);
+        // same distance from the F-E axis, turned anteriorly by the flexion
+        assert!((a.norm() - a0.norm()).abs() < 1e-9);
+        let angle = |v: &Vector3<f64>| v.y.atan2(v.z);
+        assert!((angle(&a) - angle(&a0) - flex).abs() < 1e-12);
+        assert!(a.y > a0.y + 200.0, "{a:?}");
     }
 }

@@ -99,6 +99,25 @@ pub struct FullKneeParams {
     /// so the hinge line stays behind the dome's sphere centre for any
     /// composite thickness: a hanging, stable patella).
     pub quad_attach_height_mm: f64,
+    /// The quadriceps strap leaves the patella fixture at its posterior
+    /// face, next to the bone (where a real patella's tendon inserts), not
+    /// inside the fixture at `quad_attach_height_mm`: the hinge's height
+    /// above the dome apex becomes the button's base (the fixture's
+    /// posterior face, `implant.patella.dome_height` above the apex) less
+    /// half the strap thickness (the centreline of a strap lying on that
+    /// face), at the same `quad_attach_si_mm`. The actuator's line of
+    /// action is unchanged. Issue 21 candidate; `false` (default): today's
+    /// hinge.
+    pub quad_hinge_posterior_face: bool,
+    /// How the actuator's line of action turns with flexion, in degrees of
+    /// its sagittal angle (femur frame, + anterior) per degree of flexion:
+    /// 0 (default) with the actuator on the femoral stage (the line fixed
+    /// to the femur, today's model); 1 with the actuator on the VIVO's
+    /// frame while the femur flexes on the upper stage about the F-E axis
+    /// (the reference point fixed in the lab, so in the femur frame it
+    /// turns anteriorly by the flexion about the femoral M-L axis through
+    /// the origin). Issue 21 candidate.
+    pub quad_line_flexion_ratio: f64,
     /// Distance of the patellar tendon hinge below the patella centre.
     pub pt_attach_si_mm: f64,
     /// Height of the patellar tendon hinge above the dome apex.
@@ -192,6 +211,8 @@ impl Default for FullKneeParams {
             quad_reference_mm: 300.0,
             quad_attach_si_mm: 20.0,
             quad_attach_height_mm: 14.5,
+            quad_hinge_posterior_face: false,
+            quad_line_flexion_ratio: 0.0,
             pt_attach_si_mm: 27.5,
             pt_attach_height_mm: 9.0,
             strap_modulus_gpa: 40.0,
@@ -261,6 +282,13 @@ impl FullKneeParams {
                 why: "must be finite and ≥ 0 (0 = off)",
             });
         }
+        if !(self.quad_line_flexion_ratio.is_finite() && self.quad_line_flexion_ratio.abs() <= 1.5) {
+            return Err(ParamError::OutOfRange {
+                name: "quad_line_flexion_ratio",
+                value: self.quad_line_flexion_ratio,
+                why: "must be finite, within ±1.5 degrees per degree of flexion",
+            });
+        }
         if !(self.poly_poisson > -1.0 && self.poly_poisson < 0.5) {
             return Err(ParamError::OutOfRange {
                 name: "poly_poisson",
@@ -326,8 +354,62 @@ impl FullKneeParams {
         .normalize()
     }
 
+    /// Height of the quadriceps hinge above the dome apex (mm):
+    /// `quad_attach_height_mm`, or the posterior face's strap centreline
+    /// with `quad_hinge_posterior_face`.
+    pub fn quad_hinge_height_mm(&self) -> f64 {
+        if self.quad_hinge_posterior_face {
+            self.implant.patella.dome_height - 0.5 * self.strap_thickness_mm
+        } else {
+            self.quad_attach_height_mm
+        }
+    }
+
     /// Axial stiffness of a strap of length `len_mm` (N/mm).
     pub fn strap_stiffness(&self, len_mm: f64) -> f64 {
         self.strap_modulus_gpa * 1e3 * self.strap_width_mm * self.strap_thickness_mm / len_mm.max(1.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_quadriceps_hinge_sits_on_the_posterior_face_only_when_asked() {
+        let p = FullKneeParams::default();
+        assert_eq!(p.quad_hinge_height_mm(), p.quad_attach_height_mm);
+        let face = FullKneeParams {
+            quad_hinge_posterior_face: true,
+            ..p.clone()
+        };
+        // the button's base (9.4 mm above the apex) less half the 3 mm strap
+        assert!((face.quad_hinge_height_mm() - 7.9).abs() < 1e-12);
+        assert_eq!(p.quad_line_flexion_ratio, 0.0);
+    }
+
+    #[test]
+    fn a_line_turning_with_flexion_is_validated() {
+        for bad in [f64::NAN, 2.0, -1.6] {
+            let p = FullKneeParams {
+                quad_line_flexion_ratio: bad,
+                ..FullKneeParams::default()
+            };
+            assert!(
+                matches!(
+                    p.validate(),
+                    Err(ParamError::OutOfRange {
+                        name: "quad_line_flexion_ratio",
+                        ..
+                    })
+                ),
+                "{bad}"
+            );
+        }
+        let ok = FullKneeParams {
+            quad_line_flexion_ratio: 1.0,
+            ..FullKneeParams::default()
+        };
+        assert!(ok.validate().is_ok());
     }
 }
