@@ -250,7 +250,13 @@ fn paced_run_with_disagreeing_clocks_counts_every_step_and_steps_only_with_overr
         Clock::new(0, 5_000_000, 200.0).toml("daq_clock"),
         Clock::new(HOUR_US, -50_000, 0.0).toml("tracker_clock")
     );
-    let s = setup_with(dir.path(), "hardware", move |t| format!("{t}\n{clocks}"));
+    // Counts and clocks are judged here, not the supervisor's deadlines
+    // (the fault tests do): a starved emulator may answer nothing for
+    // longer than the emulated config's 400 ms (as hardware_e2e's paced run).
+    let s = setup_with(dir.path(), "hardware", move |t| {
+        let t = t.replace("_deadline_ms = 400.0", "_deadline_ms = 5000.0");
+        format!("{t}\n{clocks}")
+    });
     let _emu = start_emulator(&s, &[]);
     let run = run_daemon(&s, dir.path());
     let sum = &run.summary;
