@@ -256,6 +256,10 @@ pub struct SimCommonArgs {
     /// Print one JSON object on stdout instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// Independent runs made at once (`isolated`: one per flexion);
+    /// default one per CPU. The results are those of one at a time.
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    pub jobs: Option<usize>,
 }
 
 /// `kneerig sim isolated`

@@ -499,6 +499,8 @@ fn sim_command(cmd: SimCommand) -> anyhow::Result<ExitCode> {
         data_dir: common.data_dir.clone(),
         progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
         stop: run::signal_flag()?,
+        jobs: common.jobs,
+        ..RunContext::default()
     };
     let json = common.json;
     let ok = match cmd {

@@ -260,3 +260,53 @@ fn the_seed_from_the_command_line_reaches_the_rig() {
     assert_eq!(a, b, "the same seed, the same samples");
     assert_ne!(a, c, "another seed, other sensor noise");
 }
+
+#[test]
+fn isolated_flexions_run_at_once_give_the_results_and_recordings_of_one_at_a_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let opts = IsolatedOptions {
+        // (20° trips the supervisor's rate limit at this fast cycle)
+        flexions_deg: vec![15.0, 25.0],
+        patella: Patella::Neutral,
+        cycles: 1,
+        frequency_hz: 0.5,
+    };
+    let rig = rig(dir.path());
+    let run = |jobs: usize| {
+        let sub = dir.path().join(format!("jobs-{jobs}"));
+        let ctx = RunContext {
+            jobs: Some(jobs),
+            ..ctx(&sub)
+        };
+        run_isolated(&rig, &opts, &ctx).unwrap()
+    };
+    let (one, two) = (run(1), run(2));
+    assert!(
+        one.all_completed() && two.all_completed(),
+        "{:?} {:?}",
+        one.runs,
+        two.runs
+    );
+    assert_eq!(one.results.len(), 2);
+    // Everything but where the files are and how long the loops took.
+    let comparable = |r: &kneerig::study::isolated::IsolatedReport| {
+        let mut v = serde_json::to_value(r).unwrap();
+        for e in v["results"].as_array_mut().unwrap() {
+            e["recording"] = Value::Null;
+        }
+        for e in v["runs"].as_array_mut().unwrap() {
+            for k in ["recording", "wall_time_s", "realtime_factor"] {
+                e[k] = Value::Null;
+            }
+        }
+        v["table_csv"] = Value::Null;
+        v
+    };
+    assert_eq!(comparable(&one), comparable(&two));
+    for (a, b) in one.runs.iter().zip(&two.runs) {
+        let read = |p: &Option<std::path::PathBuf>| common::messages(&common::read_file(p.as_ref().unwrap()), |_| true);
+        let (ma, mb) = (read(&a.recording), read(&b.recording));
+        assert!(ma.len() > 1000, "{} messages", ma.len());
+        assert!(ma == mb, "{}: the recordings differ", a.profile);
+    }
+}

@@ -2,8 +2,10 @@
 //! recorder thread that writes them, the channels derived from the tracker
 //! and the model while recording, and `inspect`/`export`/`recover` for
 //! files already written, in either message encoding (protobuf for the
-//! high-rate channels, or JSON).
+//! high-rate channels, or JSON). [`chunked`] is the recorder's own MCAP
+//! writer (one zstd call per chunk).
 
+pub mod chunked;
 pub mod decode;
 pub mod derived;
 pub mod mcaptools;

@@ -11,10 +11,10 @@
 //! whichever way the loop ended.
 
 use crate::kinematics::CondyleParams;
+use crate::recording::chunked::ChunkedWriter;
 use crate::recording::derived::Deriver;
 use crate::recording::proto::{self, Encoding};
 use crate::recording::record::{CHANNELS, Record, json_schema};
-use mcap::records::MessageHeader;
 use mcap::{Compression, WriteOptions};
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -212,9 +212,17 @@ impl Default for RecorderOptions {
 /// much of the run.
 const FLUSH_EVERY: Duration = Duration::from_secs(1);
 
-/// How every kneerig recording is written (the recorder's files and those
-/// `recover` rebuilds): zstd chunks of 1 MiB at `zstd_level`, compressed on
-/// the writing thread, chunk and data-section CRCs, and **no message
+/// The MCAP header's profile of every recording.
+const PROFILE: &str = "kneerig";
+/// The MCAP header's library of every recording.
+const LIBRARY: &str = concat!("kneerig ", env!("CARGO_PKG_VERSION"));
+/// Uncompressed bytes a chunk holds before it is closed (and closed at
+/// least every [`FLUSH_EVERY`] anyway).
+const CHUNK_SIZE: usize = 1 << 20;
+
+/// How the files `recover` rebuilds are written, as the recorder writes
+/// its own ([`ChunkedWriter`]): zstd chunks of 1 MiB at `zstd_level`,
+/// compressed on the writing thread, chunk and data-section CRCs, and **no message
 /// indexes**. A message index is 16 bytes per message, uncompressed: a
 /// third of a five-cycle DKB's file (27.7 of 81.6 MB). The chunk indexes
 /// in the summary still say where each chunk is and what time it spans;
@@ -228,10 +236,10 @@ pub fn write_options(zstd_level: u32) -> WriteOptions {
         // (one per physical CPU by default) cost more CPU in hand-offs and
         // locks than they save at level 1 (`kneerig bench dkb`).
         .compression_threads(0)
-        .chunk_size(Some(1 << 20))
+        .chunk_size(Some(CHUNK_SIZE as u64))
         .emit_message_indexes(false)
-        .profile("kneerig")
-        .library(concat!("kneerig ", env!("CARGO_PKG_VERSION")))
+        .profile(PROFILE)
+        .library(LIBRARY)
 }
 
 /// Create the file at `path` and start recording into it.
@@ -269,9 +277,15 @@ pub fn start_with_side(
         path: path.to_path_buf(),
         source,
     };
-    let mut w = write_options(zstd_level)
-        .create(BufWriter::with_capacity(1 << 16, file))
-        .map_err(mcap_err)?;
+    let io_err = |e: std::io::Error| mcap_err(mcap::McapError::Io(e));
+    let mut w = ChunkedWriter::new(
+        BufWriter::with_capacity(1 << 16, file),
+        PROFILE,
+        LIBRARY,
+        zstd_level as i32,
+        CHUNK_SIZE,
+    )
+    .map_err(io_err)?;
     let mut ids = Vec::with_capacity(CHANNELS.len());
     let mut protobuf = Vec::with_capacity(CHANNELS.len());
     for (topic, schema) in CHANNELS {
@@ -282,28 +296,17 @@ pub fn start_with_side(
             let data = serde_json::to_vec(&json_schema(schema)).expect("schemas serialise");
             w.add_schema(schema, "jsonschema", &data)
         }
-        .map_err(mcap_err)?;
+        .map_err(io_err)?;
         let message_encoding = if pb { "protobuf" } else { "json" };
         ids.push(
             w.add_channel(sid, topic, message_encoding, &BTreeMap::new())
-                .map_err(mcap_err)?,
+                .map_err(io_err)?,
         );
         protobuf.push(pb);
     }
-    w.write_metadata(&mcap::records::Metadata {
-        name: "kneerig.run".into(),
-        metadata: meta.fields,
-    })
-    .map_err(mcap_err)?;
+    w.write_metadata("kneerig.run", &meta.fields).map_err(io_err)?;
     for (name, media_type, data) in meta.attachments {
-        w.attach(&mcap::Attachment {
-            log_time: 0,
-            create_time: 0,
-            name,
-            media_type,
-            data: std::borrow::Cow::Owned(data),
-        })
-        .map_err(mcap_err)?;
+        w.attach(&name, &media_type, 0, 0, &data).map_err(io_err)?;
     }
 
     let (producer, mut consumer) = rtrb::RingBuffer::<Record>::new(capacity);
@@ -372,7 +375,7 @@ pub fn start_with_side(
                     // Close the chunk and put it on disk: a crash after this
                     // loses at most the next second of the run.
                     if let Err(e) = w.flush() {
-                        out.fail(e);
+                        out.fail(mcap::McapError::Io(e));
                     }
                     last_flush = Instant::now();
                 }
@@ -386,18 +389,15 @@ pub fn start_with_side(
             }
             let ids = out.ids;
             let first_error = out.first_error;
-            let summary = w.finish().map_err(mcap_err)?;
+            let summary = w.finish().map_err(|e| mcap_err(mcap::McapError::Io(e)))?;
             if let Some(e) = first_error {
                 return Err(mcap_err(e));
             }
             let mut counts = BTreeMap::new();
-            let mut messages = 0;
-            if let Some(stats) = summary.stats {
-                messages = stats.message_count;
-                for (id, n) in stats.channel_message_counts {
-                    if let Some(i) = ids.iter().position(|&x| x == id) {
-                        counts.insert(CHANNELS[i].0.to_string(), n);
-                    }
+            let messages = summary.messages;
+            for (id, n) in summary.channel_message_counts {
+                if let Some(i) = ids.iter().position(|&x| x == id) {
+                    counts.insert(CHANNELS[i].0.to_string(), n);
                 }
             }
             Ok(RecordingSummary {
@@ -435,19 +435,14 @@ struct Out {
 }
 
 impl Out {
-    fn write<W: std::io::Write + std::io::Seek>(&mut self, w: &mut mcap::Writer<W>, ch: usize, t_us: u64, data: &[u8]) {
+    fn write<W: std::io::Write>(&mut self, w: &mut ChunkedWriter<W>, ch: usize, t_us: u64, data: &[u8]) {
         self.seq[ch] = self.seq[ch].wrapping_add(1);
-        let header = MessageHeader {
-            channel_id: self.ids[ch],
-            sequence: self.seq[ch],
-            log_time: t_us * 1000,
-            publish_time: t_us * 1000,
-        };
-        match w.write_to_known_channel(&header, data) {
+        let t_ns = t_us * 1000;
+        match w.write_message(self.ids[ch], self.seq[ch], t_ns, t_ns, data) {
             Ok(()) => {
                 self.counters.written.fetch_add(1, Ordering::Relaxed);
             }
-            Err(e) => self.fail(e),
+            Err(e) => self.fail(mcap::McapError::Io(e)),
         }
     }
 

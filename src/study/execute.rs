@@ -6,7 +6,7 @@ use super::StudyError;
 use crate::config::{ClockMode, LoadedConfig};
 use crate::profile::LoadedProfile;
 use crate::run::{self, RunOverrides, RunSummary};
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use sim_backend::knee::full::KneeGeometry;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -21,6 +21,17 @@ pub struct RunContext {
     pub progress: bool,
     /// Raised by SIGINT/SIGTERM: the current run stops, actuator first.
     pub stop: Arc<AtomicBool>,
+    /// Runs of one command made at once (`--jobs`); `None`: one per CPU.
+    pub jobs: Option<usize>,
+    /// Where the progress bars of runs made at once are drawn together.
+    pub bars: MultiProgress,
+}
+
+impl RunContext {
+    /// Runs made at once: `jobs`, else one per CPU.
+    pub fn jobs(&self) -> usize {
+        self.jobs.unwrap_or_else(super::parallel::default_jobs).max(1)
+    }
 }
 
 impl Default for RunContext {
@@ -29,6 +40,8 @@ impl Default for RunContext {
             data_dir: None,
             progress: false,
             stop: Arc::new(AtomicBool::new(false)),
+            jobs: None,
+            bars: MultiProgress::with_draw_target(ProgressDrawTarget::stderr()),
         }
     }
 }
@@ -60,7 +73,7 @@ pub fn run_lockstep(
     tracing::info!(run = %name, rig_time_s = total_s, "study run starting");
     let prepared = run::prepare(cfg, profile, &overrides)?;
     let bar = if ctx.progress {
-        ProgressBar::with_draw_target(Some((total_s * 10.0) as u64), ProgressDrawTarget::stderr())
+        ctx.bars.add(ProgressBar::new((total_s * 10.0) as u64))
     } else {
         ProgressBar::hidden()
     };
@@ -74,6 +87,9 @@ pub fn run_lockstep(
         bar.set_position((s.rig_time_us as f64 * 1e-5) as u64);
     })?;
     bar.finish_and_clear();
+    if ctx.progress {
+        ctx.bars.remove(&bar);
+    }
     tracing::info!(
         run = %name,
         state = summary.state,

@@ -5,10 +5,14 @@
 
 use super::StudyError;
 use super::execute::{RunContext, completed, run_lockstep};
+use super::parallel::map_in_order;
 use super::report::{PfForce, RunInfo};
 use super::series::{Mean, Sample, read_series};
 use super::setup::{self, Patella, StudyRig};
+use crate::config::LoadedConfig;
+use sim_backend::knee::full::KneeGeometry;
 use std::path::Path;
+use std::sync::Arc;
 
 /// Half-width of the window around each quadriceps peak (cycles): ±0.2 s
 /// of a 20 s cycle, where the cosine is within 0.1 % of its peak.
@@ -93,8 +97,9 @@ pub fn analyse(series: &[Sample], flexion_deg: f64, recording: &Path) -> Result<
     })
 }
 
-/// Run isolated loading per `opts` on `rig`: one run per flexion, each
-/// analysed from its recording; the table is written beside the last one.
+/// Run isolated loading per `opts` on `rig`: one run per flexion (up to
+/// `ctx.jobs()` at once), each analysed from its recording; the table is
+/// written beside the last one.
 pub fn run_isolated(rig: &StudyRig, opts: &IsolatedOptions, ctx: &RunContext) -> Result<IsolatedReport, StudyError> {
     setup::check_common(opts.cycles, opts.frequency_hz)?;
     if opts.flexions_deg.is_empty() {
@@ -117,28 +122,17 @@ pub fn run_isolated(rig: &StudyRig, opts: &IsolatedOptions, ctx: &RunContext) ->
     }
     let cfg = rig.config_for(opts.patella)?;
     let geo = rig.geometry_for(&cfg)?;
+    // The flexions are independent runs: `ctx.jobs()` of them at once,
+    // gathered in the order asked for.
+    let outcomes = map_in_order(opts.flexions_deg.len(), ctx.jobs(), |k| {
+        run_one(&cfg, &geo, opts, opts.flexions_deg[k], ctx)
+    });
     let mut results = Vec::new();
     let mut runs = Vec::new();
-    for &flex in &opts.flexions_deg {
-        let profile = setup::isolated_profile(flex, opts.cycles, opts.frequency_hz, opts.patella);
-        let summary = run_lockstep(&cfg, &profile, geo.clone(), ctx)?;
-        runs.push(RunInfo::new(&profile.profile.name, &summary));
-        let Some(path) = summary.recording.clone() else {
-            continue;
-        };
-        let series = read_series(&path)?;
-        match analyse(&series, flex, &path) {
-            Ok(mut r) => {
-                r.quad_rmse_n = summary.quad_rmse_n;
-                results.push(r);
-            }
-            // A run that ended early (fault, stop) may hold no peak: its
-            // run entry says how it ended, and the command fails.
-            Err(e) if !completed(&summary) => {
-                tracing::warn!(error = %e, state = summary.state, "no result at {flex}°: the run ended early");
-            }
-            Err(e) => return Err(e),
-        }
+    for o in outcomes {
+        let (run, result) = o?;
+        runs.push(run);
+        results.extend(result);
     }
     let mut report = IsolatedReport {
         protocol: "isolated",
@@ -156,6 +150,36 @@ pub fn run_isolated(rig: &StudyRig, opts: &IsolatedOptions, ctx: &RunContext) ->
         report.table_csv = Some(csv);
     }
     Ok(report)
+}
+
+/// One flexion's run and, when it recorded a peak, its result.
+fn run_one(
+    cfg: &LoadedConfig,
+    geo: &Arc<KneeGeometry>,
+    opts: &IsolatedOptions,
+    flex: f64,
+    ctx: &RunContext,
+) -> Result<(RunInfo, Option<IsolatedResult>), StudyError> {
+    let profile = setup::isolated_profile(flex, opts.cycles, opts.frequency_hz, opts.patella);
+    let summary = run_lockstep(cfg, &profile, geo.clone(), ctx)?;
+    let run = RunInfo::new(&profile.profile.name, &summary);
+    let Some(path) = summary.recording.clone() else {
+        return Ok((run, None));
+    };
+    let series = read_series(&path)?;
+    match analyse(&series, flex, &path) {
+        Ok(mut r) => {
+            r.quad_rmse_n = summary.quad_rmse_n;
+            Ok((run, Some(r)))
+        }
+        // A run that ended early (fault, stop) may hold no peak: its run
+        // entry says how it ended, and the command fails.
+        Err(e) if !completed(&summary) => {
+            tracing::warn!(error = %e, state = summary.state, "no result at {flex}°: the run ended early");
+            Ok((run, None))
+        }
+        Err(e) => Err(e),
+    }
 }
 
 #[cfg(test)]

@@ -12,6 +12,7 @@
 //!
 //! - [`setup`]: the study's rig config, patella height, profiles of the protocols.
 //! - [`execute`]: one lockstep run with progress.
+//! - [`parallel`]: a command's independent runs on several threads (`--jobs`).
 //! - [`series`]: a recording read back as a 100 Hz series.
 //! - [`isolated`], [`dkb`]: the two protocols and their analyses.
 //! - [`report`]: the JSON shapes shared by both.
@@ -23,6 +24,7 @@ pub mod dkb;
 pub mod error;
 pub mod execute;
 pub mod isolated;
+pub mod parallel;
 pub mod report;
 pub mod series;
 pub mod setup;

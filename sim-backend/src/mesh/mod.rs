@@ -8,6 +8,7 @@
 pub mod geom;
 pub mod parametric;
 pub mod sdf;
+mod sdf_band;
 pub mod stl;
 pub mod trimesh;
 

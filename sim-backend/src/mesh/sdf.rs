@@ -8,10 +8,9 @@
 //! everywhere else the field reads `+band` (no contact), which is all an
 //! elastic-foundation contact with micrometre overclosures needs.
 
-use super::geom::{Feature, closest_point_triangle};
+use super::sdf_band::{self, Band, Grid};
 use super::trimesh::TriMesh;
 use nalgebra::Vector3;
-use std::collections::HashMap;
 use thiserror::Error;
 
 /// Errors building a distance field.
@@ -67,55 +66,14 @@ impl SignedDistanceField {
         if !(band.is_finite() && band > 0.0) {
             return Err(SdfError::BadBand(band));
         }
-        let bb = mesh.aabb();
-        let pad = band + 2.0 * h;
-        let origin = bb.min - Vector3::repeat(pad);
-        let ext = bb.extent() + Vector3::repeat(2.0 * pad);
-        let n = [
-            (ext.x / h).ceil() as usize + 1,
-            (ext.y / h).ceil() as usize + 1,
-            (ext.z / h).ceil() as usize + 1,
-        ];
-        let cells = n[0].saturating_mul(n[1]).saturating_mul(n[2]);
-        if cells > MAX_CELLS {
-            return Err(SdfError::TooLarge {
-                cells,
-                limit: MAX_CELLS,
-            });
-        }
-        let normals = PseudoNormals::new(mesh);
-        let mut values = vec![band as f32; cells];
-        let mut best = vec![f32::INFINITY; cells];
+        let grid = grid_of(mesh, h, band)?;
+        let (origin, n) = (grid.origin, grid.n);
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let Band { values, best } = sdf_band::fill(mesh, &grid, band, threads);
         let inv_h = 1.0 / h;
-        for t in 0..mesh.triangles.len() {
-            let [a, b, c] = mesh.corners(t);
-            let lo = a.inf(&b).inf(&c) - Vector3::repeat(band);
-            let hi = a.sup(&b).sup(&c) + Vector3::repeat(band);
-            let i0 = idx_floor(lo, origin, inv_h, n);
-            let i1 = idx_ceil(hi, origin, inv_h, n);
-            for k in i0[2]..=i1[2] {
-                for j in i0[1]..=i1[1] {
-                    for i in i0[0]..=i1[0] {
-                        let p = origin + Vector3::new(i as f64, j as f64, k as f64) * h;
-                        let (q, feat) = closest_point_triangle(&p, &a, &b, &c);
-                        let d = (p - q).norm();
-                        if d > band {
-                            continue;
-                        }
-                        let cell = i + n[0] * (j + n[1] * k);
-                        if (d as f32) < best[cell] {
-                            best[cell] = d as f32;
-                            let nrm = normals.of(t, feat);
-                            let s = if (p - q).dot(&nrm) >= 0.0 { 1.0 } else { -1.0 };
-                            values[cell] = (s * d) as f32;
-                        }
-                    }
-                }
-            }
-        }
         // Node gradients by central differences inside the band, so the
         // interpolated normal field is continuous across cells.
-        let mut grads = vec![[0.0f32; 3]; cells];
+        let mut grads = vec![[0.0f32; 3]; values.len()];
         let (sx, sy, sz) = (1, n[0], n[0] * n[1]);
         for k in 1..n[2] - 1 {
             for j in 1..n[1] - 1 {
@@ -246,6 +204,28 @@ impl SignedDistanceField {
     }
 }
 
+/// The grid of `mesh`'s field: its bounding box grown by `band` and two
+/// spacings each side.
+fn grid_of(mesh: &TriMesh, h: f64, band: f64) -> Result<Grid, SdfError> {
+    let bb = mesh.aabb();
+    let pad = band + 2.0 * h;
+    let origin = bb.min - Vector3::repeat(pad);
+    let ext = bb.extent() + Vector3::repeat(2.0 * pad);
+    let n = [
+        (ext.x / h).ceil() as usize + 1,
+        (ext.y / h).ceil() as usize + 1,
+        (ext.z / h).ceil() as usize + 1,
+    ];
+    let cells = n[0].saturating_mul(n[1]).saturating_mul(n[2]);
+    if cells > MAX_CELLS {
+        return Err(SdfError::TooLarge {
+            cells,
+            limit: MAX_CELLS,
+        });
+    }
+    Ok(Grid { origin, h, n })
+}
+
 /// Minimum node value of each block of `COARSE`³ cells (nodes
 /// `COARSE·b ..= COARSE·(b+1)` per axis, clamped to the grid).
 fn block_minima(values: &[f32], n: [usize; 3]) -> (Vec<f32>, [usize; 3]) {
@@ -279,69 +259,46 @@ fn block_minima(values: &[f32], n: [usize; 3]) -> (Vec<f32>, [usize; 3]) {
     (out, nc)
 }
 
-fn idx_floor(p: Vector3<f64>, o: Vector3<f64>, inv_h: f64, n: [usize; 3]) -> [usize; 3] {
-    let g = (p - o) * inv_h;
-    [
-        (g.x.floor().max(0.0) as usize).min(n[0] - 1),
-        (g.y.floor().max(0.0) as usize).min(n[1] - 1),
-        (g.z.floor().max(0.0) as usize).min(n[2] - 1),
-    ]
-}
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::{FemurDims, ImplantDims};
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 
-fn idx_ceil(p: Vector3<f64>, o: Vector3<f64>, inv_h: f64, n: [usize; 3]) -> [usize; 3] {
-    let g = (p - o) * inv_h;
-    [
-        (g.x.ceil().max(0.0) as usize).min(n[0] - 1),
-        (g.y.ceil().max(0.0) as usize).min(n[1] - 1),
-        (g.z.ceil().max(0.0) as usize).min(n[2] - 1),
-    ]
-}
-
-/// Angle-weighted pseudo-normals of faces, edges and vertices.
-struct PseudoNormals {
-    face: Vec<Vector3<f64>>,
-    vertex: Vec<Vector3<f64>>,
-    edge: HashMap<(u32, u32), Vector3<f64>>,
-    tris: Vec<[u32; 3]>,
-}
-
-impl PseudoNormals {
-    fn new(mesh: &TriMesh) -> Self {
-        let mut face = Vec::with_capacity(mesh.triangles.len());
-        let mut vertex = vec![Vector3::zeros(); mesh.vertices.len()];
-        let mut edge: HashMap<(u32, u32), Vector3<f64>> = HashMap::new();
-        for (t, tri) in mesh.triangles.iter().enumerate() {
-            let n = mesh.face_normal(t);
-            face.push(n);
-            let c = mesh.corners(t);
-            for k in 0..3 {
-                let e1 = (c[(k + 1) % 3] - c[k]).try_normalize(1e-300);
-                let e2 = (c[(k + 2) % 3] - c[k]).try_normalize(1e-300);
-                if let (Some(e1), Some(e2)) = (e1, e2) {
-                    let ang = e1.dot(&e2).clamp(-1.0, 1.0).acos();
-                    vertex[tri[k] as usize] += n * ang;
-                }
-                let (a, b) = (tri[(k + 1) % 3], tri[(k + 2) % 3]);
-                *edge.entry((a.min(b), a.max(b))).or_insert_with(Vector3::zeros) += n;
+    fn assert_same_band(mesh: &TriMesh, h: f64, band: f64, what: &str) {
+        let grid = grid_of(mesh, h, band).unwrap();
+        let want = sdf_band::fill_reference(mesh, &grid, band);
+        let inside = want.best.iter().filter(|b| b.is_finite()).count();
+        assert!(inside > 1000, "{what}: only {inside} nodes in the band");
+        for threads in [1, 3] {
+            let got = sdf_band::fill(mesh, &grid, band, threads);
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            for (name, g, w) in [("values", &got.values, &want.values), ("best", &got.best, &want.best)] {
+                let (g, w) = (bits(g), bits(w));
+                let diff = g.iter().zip(&w).position(|(a, b)| a != b);
+                assert!(
+                    diff.is_none(),
+                    "{what}, {threads} threads: {name} differ at node {diff:?}"
+                );
             }
-        }
-        PseudoNormals {
-            face,
-            vertex,
-            edge,
-            tris: mesh.triangles.clone(),
         }
     }
 
-    fn of(&self, t: usize, f: Feature) -> Vector3<f64> {
-        let tri = self.tris[t];
-        match f {
-            Feature::Face => self.face[t],
-            Feature::Vertex(k) => self.vertex[tri[k as usize] as usize],
-            Feature::Edge(k) => {
-                let (a, b) = (tri[(k as usize + 1) % 3], tri[(k as usize + 2) % 3]);
-                self.edge.get(&(a.min(b), a.max(b))).copied().unwrap_or(self.face[t])
-            }
+    #[test]
+    fn the_band_is_bit_identical_to_the_brute_force_one() {
+        let f = FemurDims::default();
+        // the calibrated knee's meshing and the tests' coarse one
+        for (edge, h) in [(1.0, 0.5), (1.5, 1.0)] {
+            assert_same_band(&f.condyles_mesh(edge), h, 2.0, &format!("condyles at {edge}/{h} mm"));
+            assert_same_band(&f.trochlea_mesh(edge), h, 2.0, &format!("trochlea at {edge}/{h} mm"));
         }
+        let p = ImplantDims::default().patella;
+        // a mesh at an oblique orientation, off the grid's axes
+        let mut button = p.mesh(10.0, 0.8);
+        button.transform(&Isometry3::from_parts(
+            Translation3::new(0.3, -1.7, 2.9),
+            UnitQuaternion::from_euler_angles(0.4, -0.7, 1.1),
+        ));
+        assert_same_band(&button, 0.37, 1.3, "rotated button");
     }
 }
