@@ -3,9 +3,11 @@
 //! and the model while recording, and `inspect`/`export`/`recover` for
 //! files already written, in either message encoding (protobuf for the
 //! high-rate channels, or JSON). [`chunked`] is the recorder's own MCAP
-//! writer (one zstd call per chunk).
+//! writer (one zstd call per chunk), [`chunks`] a fast reader of finished
+//! files.
 
 pub mod chunked;
+pub mod chunks;
 pub mod decode;
 pub mod derived;
 pub mod mcaptools;

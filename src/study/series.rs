@@ -261,33 +261,31 @@ pub fn read_series(path: &Path) -> Result<Vec<Sample>, StudyError> {
         reason,
     };
     let bytes = std::fs::read(path).map_err(|e| err(e.to_string()))?;
-    let stream = mcap::MessageStream::new(&bytes).map_err(|e| err(e.to_string()))?;
     let mut cur = Sample {
         tf_compression_n: f64::NAN,
         ..Sample::default()
     };
     let mut out = Vec::new();
     let mut decoder = Decoder::new();
-    for m in stream {
-        let m = m.map_err(|e| err(e.to_string()))?;
-        let Some(topic) = TOPICS.iter().position(|t| *t == m.channel.topic) else {
-            continue;
+    let mut one = |channel: &mcap::Channel, data: &[u8]| -> Result<(), StudyError> {
+        let Some(topic) = TOPICS.iter().position(|t| *t == channel.topic) else {
+            return Ok(());
         };
-        let known = m.channel.message_encoding == "protobuf"
-            && m.channel.schema.as_ref().is_some_and(|s| s.name == SCHEMAS[topic]);
+        let known =
+            channel.message_encoding == "protobuf" && channel.schema.as_ref().is_some_and(|s| s.name == SCHEMAS[topic]);
         if known {
-            let closes = read_protobuf(topic, &m.data, &mut cur)
-                .map_err(|e| err(format!("message on {}: {e}", m.channel.topic)))?;
+            let closes =
+                read_protobuf(topic, data, &mut cur).map_err(|e| err(format!("message on {}: {e}", channel.topic)))?;
             if closes {
                 out.push(cur);
             }
-            continue;
+            return Ok(());
         }
         let data = decoder
-            .json(&m.channel, &m.data)
-            .map_err(|e| err(format!("message on {}: {e}", m.channel.topic)))?;
+            .json(channel, data)
+            .map_err(|e| err(format!("message on {}: {e}", channel.topic)))?;
         let bad = |topic: &str, e: serde_json::Error| err(format!("message on {topic}: {e}"));
-        match m.channel.topic.as_str() {
+        match channel.topic.as_str() {
             t @ "/quad/load" => cur.quad_n = serde_json::from_slice::<Quad>(data).map_err(|e| bad(t, e))?.force_n,
             t @ "/pf/load" => {
                 let p: Pf = serde_json::from_slice(data).map_err(|e| bad(t, e))?;
@@ -322,6 +320,17 @@ pub fn read_series(path: &Path) -> Result<Vec<Sample>, StudyError> {
                 out.push(cur);
             }
             _ => {}
+        }
+        Ok(())
+    };
+    // The recorder's files are read chunk by chunk, decompressed a chunk
+    // ahead on a second thread; anything else message by message.
+    let fast = crate::recording::chunks::for_each_message(&bytes, |c, _, data| one(c, data), |reason| err(reason))?;
+    if !fast {
+        let stream = mcap::MessageStream::new(&bytes).map_err(|e| err(e.to_string()))?;
+        for m in stream {
+            let m = m.map_err(|e| err(e.to_string()))?;
+            one(&m.channel, &m.data)?;
         }
     }
     if out.is_empty() {
