@@ -325,7 +325,7 @@ pub fn read_series(path: &Path) -> Result<Vec<Sample>, StudyError> {
     };
     // The recorder's files are read chunk by chunk, decompressed a chunk
     // ahead on a second thread; anything else message by message.
-    let fast = crate::recording::chunks::for_each_message(&bytes, |c, _, data| one(c, data), &err)?;
+    let fast = crate::recording::chunks::for_each_message(&bytes, |c, _, data| one(c, data), err)?;
     if !fast {
         let stream = mcap::MessageStream::new(&bytes).map_err(|e| err(e.to_string()))?;
         for m in stream {
