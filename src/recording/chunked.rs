@@ -473,10 +473,20 @@ mod tests {
         assert_eq!(att.data.as_ref(), b"a = 1");
         let meta = mcap::read::metadata(&bytes, &summary.metadata_indexes[0]).unwrap();
         assert_eq!(meta.metadata.get("x").map(String::as_str), Some("1"));
-        // The data section's and the summary's CRCs hold.
+        // The data section's and the summary's CRCs hold (the footer is the
+        // last 29 bytes before the closing magic, the data end the 13 before
+        // the summary).
         for r in mcap::read::LinearReader::new(&bytes).unwrap() {
             r.unwrap();
         }
+        let footer = bytes.len() - 8 - 29;
+        let u64_at = |at: usize| u64::from_le_bytes(bytes[at..at + 8].try_into().unwrap());
+        let u32_at = |at: usize| u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap());
+        let summary_start = u64_at(footer + 9) as usize;
+        assert_eq!(u32_at(footer + 25), crc32fast::hash(&bytes[summary_start..footer + 25]));
+        let data_end = summary_start - 13;
+        assert_eq!(bytes[data_end], op::DATA_END);
+        assert_eq!(u32_at(data_end + 9), crc32fast::hash(&bytes[..data_end]));
         for c in &summary.chunk_indexes {
             assert_eq!(summary.stream_chunk(&bytes, c).unwrap().count(), {
                 let n = (c.message_end_time - c.message_start_time) / 1000 + 1;
