@@ -450,7 +450,11 @@ mod tests {
         assert_eq!(written.messages, 1000);
         assert!(written.chunks >= 3, "{written:?}");
 
-        let msgs: Vec<_> = mcap::MessageStream::new(&bytes).unwrap().map(|m| m.unwrap()).collect();
+        let checked = enumset::enum_set!(mcap::read::Options::ValidateChunkCrcs);
+        let msgs: Vec<_> = mcap::MessageStream::new_with_options(&bytes, checked)
+            .unwrap()
+            .map(|m| m.unwrap())
+            .collect();
         assert_eq!(msgs.len(), 1000);
         for (k, m) in msgs.iter().enumerate() {
             assert_eq!(
