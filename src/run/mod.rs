@@ -673,7 +673,7 @@ pub fn summarize(
 /// controlled unload. Process-wide, as signals are.
 static SECOND_SIGNAL: AtomicBool = AtomicBool::new(false);
 
-/// Whether a second SIGINT/SIGTERM arrived ([`SECOND_SIGNAL`]).
+/// Whether a second SIGINT/SIGTERM arrived after a [`signal_flag`] was raised.
 pub fn second_signal() -> bool {
     SECOND_SIGNAL.load(Ordering::Relaxed)
 }
