@@ -96,6 +96,15 @@ impl RunState {
         )
     }
 
+    /// Whether the actuator is switched off in this state the fast way
+    /// (the drive's quick stop): the loop stopped without unloading the
+    /// force first — the e-stop, a supervisor's *disable* reaction, a
+    /// backend error (the loop lost the rig). Every other way off has
+    /// brought the force down under control already.
+    pub fn stops_fast(self) -> bool {
+        matches!(self, RunState::Estopped | RunState::Faulted | RunState::Error)
+    }
+
     /// Whether the run is over.
     pub fn is_terminal(self) -> bool {
         matches!(

@@ -531,7 +531,7 @@ pub fn json_schema(name: &str) -> serde_json::Value {
             ("to", sup_state),
             (
                 "cause",
-                json!({"type": "string", "description": "a fault cause (see docs/faults.md) or run_started, vivo_started, run_ended, stopped, hold_complete, reset, reset_refused"}),
+                json!({"type": "string", "description": "a fault cause (see docs/faults.md) or run_started, vivo_started, stopping, run_ended, stopped, hold_complete, reset, reset_refused"}),
             ),
             (
                 "reaction",

@@ -551,12 +551,8 @@ pub fn run(mut backend: Box<dyn RigBackend>, setup: LoopSetup, mut io: LoopIo) -
         }
         let want = state.actuator_enabled();
         if want != enabled {
-            // Disabling goes first, before anything else can fail. The
-            // e-stop and a supervisor's disable reaction stop the carriage
-            // the fast way (the drive's quick stop); every other way out
-            // has unloaded the force under control first.
-            let fast = matches!(state, RunState::Estopped | RunState::Faulted);
-            let r = if !want && fast {
+            // Disabling goes first, before anything else can fail.
+            let r = if !want && state.stops_fast() {
                 backend.quick_stop()
             } else {
                 backend.set_enabled(want)

@@ -9,6 +9,7 @@
 //! |---|---|---|
 //! | idle | armed | the run enables the drive (`run_started`) |
 //! | armed | running | the VIVO's first step (`vivo_started`), or a manual run |
+//! | armed | running | a stop asked before the VIVO started: the unload is supervised (`stopping`) |
 //! | armed, running | idle | the run ends or is stopped (`run_ended`, `stopped`) |
 //! | armed, running | holding | a fault whose reaction is `ramp_down` (its cause) |
 //! | armed, running, holding | faulted | a fault whose reaction is `disable` (its cause) |
