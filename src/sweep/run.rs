@@ -104,7 +104,7 @@ pub fn run_sweep(opts: &SweepOptions, stop: Arc<AtomicBool>) -> Result<SweepRepo
     let todo: Vec<usize> = mine.iter().copied().filter(|i| !existing.contains_key(i)).collect();
     let jobs = opts
         .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .unwrap_or_else(crate::study::parallel::default_jobs)
         .clamp(1, 256);
     let mut report = SweepReport {
         name: problem.name.clone(),
