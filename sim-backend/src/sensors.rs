@@ -42,6 +42,9 @@ pub struct LoadCell {
     params: LoadCellParams,
     filtered: f64,
     noise: Gaussian,
+    /// The filter's gain for the step it was last computed for: the rig
+    /// steps at one fixed `dt`, so the `exp` is taken once, not per step.
+    gain: (f64, f64),
 }
 
 impl LoadCell {
@@ -51,13 +54,16 @@ impl LoadCell {
             params,
             filtered: 0.0,
             noise,
+            gain: (f64::NAN, 0.0),
         }
     }
 
     /// Feed the true value over a physics step of `dt_s`.
     pub fn update(&mut self, true_value: f64, dt_s: f64) {
-        let a = 1.0 - (-2.0 * PI * self.params.bandwidth_hz * dt_s).exp();
-        self.filtered += a * (true_value - self.filtered);
+        if self.gain.0.to_bits() != dt_s.to_bits() {
+            self.gain = (dt_s, 1.0 - (-2.0 * PI * self.params.bandwidth_hz * dt_s).exp());
+        }
+        self.filtered += self.gain.1 * (true_value - self.filtered);
     }
 
     /// What the channel reads without noise: filtered value + offset (a
@@ -159,6 +165,26 @@ mod tests {
             c.update(100.3, 250e-6);
         }
         assert_eq!(c.sample(), 100.5);
+    }
+
+    #[test]
+    fn the_filter_gain_follows_the_step() {
+        // The gain is cached per step length; a new `dt` recomputes it, and
+        // the result is bit for bit the uncached filter's.
+        let p = LoadCellParams {
+            noise_rms_n: 0.0,
+            resolution_n: 0.0,
+            bandwidth_hz: 50.0,
+            ..Default::default()
+        };
+        let mut c = LoadCell::new(p, Gaussian::new(1, stream::QUAD_CELL));
+        let mut want = 0.0f64;
+        for (i, dt) in [250e-6, 250e-6, 1e-3, 250e-6, 2e-3].into_iter().enumerate() {
+            let v = 10.0 * (i + 1) as f64;
+            c.update(v, dt);
+            want += (1.0 - (-2.0 * PI * 50.0 * dt).exp()) * (v - want);
+            assert_eq!(c.noiseless().to_bits(), want.to_bits(), "step {i} (dt {dt})");
+        }
     }
 
     #[test]

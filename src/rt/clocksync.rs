@@ -96,6 +96,11 @@ impl ClockMap {
     /// The aligned loop time (µs) of device stamp `device_us` (saturating
     /// at 0).
     pub fn to_loop_us(&self, device_us: u64) -> u64 {
+        if self.is_identity() {
+            // The simulated rig's and an unfitted link's map: every event
+            // of every tick passes here.
+            return device_us;
+        }
         let dd = device_us as i128 - self.d_ref as i128;
         let corr = self.alpha + self.beta * dd as f64;
         let t = device_us as i128 + corr.round() as i128;
