@@ -424,14 +424,38 @@ fn metadata(
     m
 }
 
-fn recording_path(dir: &Path, run_id: &str) -> PathBuf {
-    let mut p = dir.join(format!("{run_id}.mcap"));
-    let mut n = 2;
-    while p.exists() {
-        p = dir.join(format!("{run_id}-{n}.mcap"));
-        n += 1;
+/// The `n`-th candidate file of run `run_id`: `<run id>.mcap`, then
+/// `<run id>-2.mcap`, `-3`, ….
+fn recording_candidate(dir: &Path, run_id: &str, n: u32) -> PathBuf {
+    if n <= 1 {
+        dir.join(format!("{run_id}.mcap"))
+    } else {
+        dir.join(format!("{run_id}-{n}.mcap"))
     }
-    p
+}
+
+/// Start the recorder on the first free candidate of `run_id`. The file is
+/// created with `create_new` (no separate existence check to race with), so
+/// two runs that start in the same second (`sim isolated --jobs`, two
+/// daemons on one data folder) each get their own: a name already taken
+/// moves on to the next.
+fn start_recording(
+    dir: &Path,
+    run_id: &str,
+    meta: RunMetadata,
+    opts: RecorderOptions,
+    side: usize,
+) -> Result<(PathBuf, (RecordSink, Recorder, Option<RecordSink>)), RecorderError> {
+    let mut n = 1;
+    loop {
+        let path = recording_candidate(dir, run_id, n);
+        n += 1;
+        match recorder::start_with_side(&path, meta.clone(), opts.clone(), side) {
+            Err(RecorderError::Create { source, .. })
+                if source.kind() == std::io::ErrorKind::AlreadyExists && n < 100_000 => {}
+            r => return r.map(|started| (path, started)),
+        }
+    }
 }
 
 /// Everything a run needs, built but not started.
@@ -530,7 +554,6 @@ pub fn prepare(
         profile.profile.name,
         chrono::Utc::now().format("%Y%m%dT%H%M%SZ")
     );
-    let path = recording_path(&data_dir, &run_id);
     let mut meta = metadata(cfg, profile, &run_id, clock, seed, &gains);
     if let Some(log) = backend.startup_log() {
         meta.fields.insert("hardware_bringup".into(), log);
@@ -550,7 +573,7 @@ pub fn prepare(
         meta.fields.insert("shadow".into(), "on".into());
     }
     let side = if shadowed { c.shadow.record_capacity } else { 0 };
-    let (mut sink, recorder, side_sink) = recorder::start_with_side(&path, meta, opts, side)?;
+    let (path, (mut sink, recorder, side_sink)) = start_recording(&data_dir, &run_id, meta, opts, side)?;
     let shadow = if shadowed {
         let s = crate::shadow::build(
             &c.shadow,
@@ -797,4 +820,57 @@ pub fn run_to_end_with(
         summary.shadow = Some(s.map_err(|_| DaemonError::Unsupported("the shadow thread panicked".into()))?);
     }
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn runs_started_in_the_same_second_get_their_own_files() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        std::fs::write(dir.path().join("dkb-x.mcap"), b"an earlier run").expect("written");
+        let n = 6;
+        let barrier = std::sync::Barrier::new(n);
+        let paths: Vec<PathBuf> = std::thread::scope(|s| {
+            let handles: Vec<_> = (0..n)
+                .map(|_| {
+                    s.spawn(|| {
+                        barrier.wait();
+                        let (path, (sink, rec, _)) = start_recording(
+                            dir.path(),
+                            "dkb-x",
+                            RunMetadata::default(),
+                            RecorderOptions::default(),
+                            0,
+                        )
+                        .expect("a free name");
+                        drop(sink);
+                        rec.finish().expect("recording finished");
+                        path
+                    })
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().expect("thread")).collect()
+        });
+        let mut names: Vec<String> = paths
+            .iter()
+            .map(|p| p.file_name().expect("name").to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        names.dedup();
+        assert_eq!(names.len(), n, "one file per run: {names:?}");
+        assert!(
+            !names.iter().any(|f| f == "dkb-x.mcap"),
+            "the earlier run's file was taken: {names:?}"
+        );
+        assert_eq!(
+            std::fs::read(dir.path().join("dkb-x.mcap")).expect("kept"),
+            b"an earlier run"
+        );
+        for p in &paths {
+            let m = crate::recording::mcaptools::inspect(p);
+            assert!(m.is_ok(), "{} is a finished recording: {:?}", p.display(), m.err());
+        }
+    }
 }
