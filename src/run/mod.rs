@@ -424,6 +424,10 @@ fn metadata(
     m
 }
 
+/// The loop's sink, the recorder and the shadow's side sink, as
+/// [`recorder::start_with_side`] gives them.
+type StartedRecorder = (RecordSink, Recorder, Option<RecordSink>);
+
 /// The `n`-th candidate file of run `run_id`: `<run id>.mcap`, then
 /// `<run id>-2.mcap`, `-3`, ….
 fn recording_candidate(dir: &Path, run_id: &str, n: u32) -> PathBuf {
@@ -445,7 +449,7 @@ fn start_recording(
     meta: RunMetadata,
     opts: RecorderOptions,
     side: usize,
-) -> Result<(PathBuf, (RecordSink, Recorder, Option<RecordSink>)), RecorderError> {
+) -> Result<(PathBuf, StartedRecorder), RecorderError> {
     let mut n = 1;
     loop {
         let path = recording_candidate(dir, run_id, n);
