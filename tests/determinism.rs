@@ -1,6 +1,6 @@
 //! Lockstep runs are deterministic: the same config and seed record the same
-//! messages on every channel (topic, timestamps, sequence, payload), in
-//! either message encoding.
+//! messages on every channel (topic, timestamps, sequence, payload: the
+//! same bytes, batches included), in either message encoding.
 
 mod common;
 
@@ -28,9 +28,12 @@ fn short_config(dir: &Path, encoding: &str) -> std::path::PathBuf {
     cfg
 }
 
-fn record(cfg: &Path, dir: &Path, seed: &str) -> Vec<Msg> {
+/// The messages of a run as written, and its samples (batches expanded).
+fn record(cfg: &Path, dir: &Path, seed: &str) -> (Vec<Msg>, Vec<(String, u64, serde_json::Value)>) {
     let s = run_lockstep(cfg, dir, &["--seed", seed]);
-    messages(&read_file(Path::new(s["recording"].as_str().unwrap())), |_| true)
+    let bytes = read_file(Path::new(s["recording"].as_str().unwrap()));
+    let samples = kneerig::recording::decode::json_messages(&bytes, |_| true).unwrap();
+    (messages(&bytes, |_| true), samples)
 }
 
 #[test]
@@ -48,23 +51,25 @@ fn same_seed_same_messages_other_seed_other_noise_json() {
 fn same_seed_same_messages_other_seed_other_noise(encoding: &str) {
     let dir = tempfile::tempdir().unwrap();
     let cfg = short_config(dir.path(), encoding);
-    let a = record(&cfg, &dir.path().join("a"), "7");
+    let (a, sa) = record(&cfg, &dir.path().join("a"), "7");
     let want = if encoding == "json" { "json" } else { "protobuf" };
     assert!(
         a.iter().any(|m| m.topic == "/control" && m.encoding == want),
         "/control is not recorded as {want}"
     );
-    let b = record(&cfg, &dir.path().join("b"), "7");
-    assert!(a.len() > 30_000, "{} messages", a.len());
+    let (b, sb) = record(&cfg, &dir.path().join("b"), "7");
+    assert!(sa.len() > 30_000, "{} samples", sa.len());
     assert_eq!(a.len(), b.len());
     for (x, y) in a.iter().zip(&b) {
         assert_eq!(x, y, "runs diverge at {} t={}", x.topic, x.log_time);
     }
-    let c = record(&cfg, &dir.path().join("c"), "8");
-    let differ = a
+    assert_eq!(sa, sb);
+    let (_, sc) = record(&cfg, &dir.path().join("c"), "8");
+    assert_eq!(sa.len(), sc.len());
+    let differ = sa
         .iter()
-        .zip(&c)
-        .filter(|(x, y)| x.topic == "/quad/load" && x.data != y.data)
+        .zip(&sc)
+        .filter(|(x, y)| x.0 == "/quad/load" && x.2 != y.2)
         .count();
     assert!(differ > 1000, "another seed changed only {differ} load samples");
 }

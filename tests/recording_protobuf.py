@@ -8,6 +8,11 @@ Each protobuf message is walked through its descriptor and every JSON
 object key must be a field of it, so a field added to a record but not to
 `proto/` (or the other way round) fails here.
 
+A batch (`kneerig.XBatch`, several samples of one channel in columns, see
+`proto/kneerig/recording.proto`) is expanded here into messages of its
+sample schema `X`, one per sample with its own log time, by the rules the
+.proto states, and each is compared with the JSON recording's message.
+
 usage: recording_protobuf.py PROTOBUF.mcap JSON.mcap
 """
 import json
@@ -16,6 +21,7 @@ import struct
 import sys
 from collections import defaultdict
 
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from google.protobuf.descriptor import FieldDescriptor
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
@@ -90,26 +96,109 @@ def compare(msg, j, where, errors):
         errors.append(f"{where}.{key}: in the JSON, not in the protobuf schema {msg.DESCRIPTOR.full_name}")
 
 
+# Batch schemas and the sample schemas they carry.
+BATCHES = {
+    "kneerig.QuadLoadBatch": "kneerig.QuadLoadSample",
+    "kneerig.PfLoadBatch": "kneerig.PfLoadSample",
+    "kneerig.VivoStateBatch": "kneerig.VivoState",
+    "kneerig.TrackerFrameBatch": "kneerig.TrackerFrame",
+    "kneerig.DriveFeedbackBatch": "kneerig.DriveFeedback",
+    "kneerig.ControlBatch": "kneerig.Control",
+    "kneerig.SimTruthBatch": "kneerig.SimTruth",
+    "kneerig.JointKinematicsBatch": "kneerig.JointKinematics",
+    "kneerig.LowestPointsBatch": "kneerig.LowestPoints",
+}
+INTEGERS = (FieldDescriptor.TYPE_UINT32, FieldDescriptor.TYPE_UINT64)
+
+
+def sample_class(schema):
+    pool = descriptor_pool.DescriptorPool()
+    fds = descriptor_pb2.FileDescriptorSet.FromString(schema.data)
+    for f in fds.file:
+        pool.Add(f)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(BATCHES[schema.name]))
+
+
+def undelta(values):
+    out, v = [], 0
+    for d in values:
+        v += d
+        out.append(v)
+    return out
+
+
+def expand(batch, cls):
+    """[(log_time, sample message)] of one batch."""
+    times = undelta(batch.log_time_ns)
+    n = len(times)
+    columns = {}
+    for field, values in batch.ListFields():
+        columns[field.name] = list(values)
+    samples = [cls() for _ in range(n)]
+
+    def fill(desc, targets, prefix):
+        for field in desc.fields:
+            name = prefix + field.name
+            if field.type == FieldDescriptor.TYPE_MESSAGE:
+                fill(field.message_type, [getattr(t, field.name) for t in targets], name + "__")
+                for t in targets:  # the recorder writes nested messages even when empty
+                    getattr(t, field.name).SetInParent()
+                continue
+            col = columns.get(name, [])
+            if field.type in INTEGERS:
+                col = undelta(col)
+            if repeated(field):
+                stride = len(col) // n if n else 0
+                for k, t in enumerate(targets):
+                    getattr(t, field.name).extend(col[k * stride:(k + 1) * stride])
+                continue
+            if len(col) != n:
+                # proto3 leaves an all-default packed column out only if empty
+                col = col or [field.default_value] * n
+            for t, v in zip(targets, col):
+                if field.has_presence and isinstance(v, float) and math.isnan(v):
+                    continue  # NaN marks an absent optional field
+                setattr(t, field.name, v)
+
+    fill(cls.DESCRIPTOR, samples, "")
+    return list(zip(times, samples))
+
+
 def read(path):
     """topic -> [(log_time, encoding, schema name, payload or decoded)]"""
     out = defaultdict(list)
+    batches = [0]
     with open(path, "rb") as f:
-        factory, decoders = DecoderFactory(), {}
+        factory, decoders, classes = DecoderFactory(), {}, {}
         reader = make_reader(f)
         for schema, channel, message in reader.iter_messages(log_time_order=False):
             if channel.message_encoding == "protobuf":
                 if schema.id not in decoders:
                     decoders[schema.id] = factory.decoder_for(channel.message_encoding, schema)
                 value = decoders[schema.id](message.data)
+                if schema.name in BATCHES:
+                    if schema.name not in classes:
+                        classes[schema.name] = sample_class(schema)
+                    if message.log_time != undelta(value.log_time_ns)[0]:
+                        raise SystemExit(f"{channel.topic}: a batch at {message.log_time} ns starts elsewhere")
+                    for t, sample in expand(value, classes[schema.name]):
+                        out[channel.topic].append((t, "protobuf", BATCHES[schema.name], sample))
+                    batches[0] += 1
+                    continue
             else:
                 value = json.loads(message.data)
             out[channel.topic].append((message.log_time, channel.message_encoding, schema.name, value))
+    out[None] = batches[0]
     return out
 
 
 def main():
     pb, js = read(sys.argv[1]), read(sys.argv[2])
+    batches = pb.pop(None)
+    js.pop(None)
     errors = []
+    if batches == 0:
+        errors.append("no batch in the protobuf recording")
     if sorted(pb) != sorted(js):
         errors.append(f"topics differ: {sorted(pb)} vs {sorted(js)}")
     protobuf_topics = 0
@@ -143,7 +232,10 @@ def main():
     if errors:
         print("\n".join(errors[:50]))
         sys.exit(1)
-    print(f"{len(pb)} topics, {protobuf_topics} protobuf, {fields_checked} protobuf messages equal to JSON field by field")
+    print(
+        f"{len(pb)} topics, {protobuf_topics} protobuf, {batches} batches, "
+        f"{fields_checked} protobuf samples equal to JSON field by field"
+    )
 
 
 if __name__ == "__main__":

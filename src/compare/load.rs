@@ -15,7 +15,6 @@ use super::error::CompareError;
 use mcap::records::Record;
 use serde::Deserialize;
 use sim_backend::VivoProgramKind;
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 /// The condition of a DKB named by a profile (`study-dkb-80-alta`): its last
@@ -235,7 +234,6 @@ pub fn read_mcap_side(
     let bytes = std::fs::read(path).map_err(|e| CompareError::io(path, e))?;
     let opts = enumset::enum_set!(mcap::read::Options::IgnoreEndMagic);
     let records = mcap::read::ChunkFlattener::new_with_options(&bytes, opts).map_err(|e| rec(e.to_string()))?;
-    let mut slots: HashMap<u16, Slot> = HashMap::new();
     let mut decoder = crate::recording::decode::Decoder::new();
     let mut scratch = Vec::new();
     let mut latest = Latest::default();
@@ -248,42 +246,10 @@ pub fn read_mcap_side(
         // A file cut short still gives what it holds up to the damage.
         let Ok(r) = r else { break };
         match r {
-            Record::Schema { header, data } => decoder
-                .add_schema(header.id, &header.name, &header.encoding, &data)
-                .map_err(|e| rec(e.to_string()))?,
-            Record::Channel(c) => {
-                decoder.add_channel(c.id, c.schema_id, &c.message_encoding);
-                if let Some(s) = slot_of(&c.topic, side) {
-                    slots.insert(c.id, s);
-                }
-            }
-            Record::Message { header, data } => {
+            Record::Message { .. } => {
                 count += 1;
                 if count.is_multiple_of(65536) {
                     progress.inc(65536);
-                }
-                let Some(s) = slots.get(&header.channel_id) else {
-                    continue;
-                };
-                let id = header.channel_id;
-                let mut keep = |b: &mut Vec<u8>| decoder.json_into(id, &data, b).map_err(|e| rec(e.to_string()));
-                match s {
-                    Slot::Quad => keep(&mut latest.quad)?,
-                    Slot::Pf => keep(&mut latest.pf)?,
-                    Slot::Control => keep(&mut latest.control)?,
-                    Slot::Vivo => keep(&mut latest.vivo)?,
-                    Slot::TfKin => keep(&mut latest.tf)?,
-                    Slot::PfKin => keep(&mut latest.pfk)?,
-                    Slot::Truth => keep(&mut latest.truth)?,
-                    Slot::Lowest => {
-                        let mut lowest = std::mem::take(&mut scratch);
-                        keep(&mut lowest)?;
-                        let got = latest.sample(path, &lowest);
-                        scratch = lowest;
-                        if let Some(s) = got? {
-                            samples.push(s);
-                        }
-                    }
                 }
             }
             Record::Metadata(m) if m.name == "kneerig.run" => meta = Some(m.metadata),
@@ -295,6 +261,40 @@ pub fn read_mcap_side(
             _ => {}
         }
     }
+    // The samples, batches expanded, in the order the recorder wrote them;
+    // a file cut short gives what it holds up to the damage.
+    crate::recording::samples::for_each_sample(
+        &bytes,
+        |t| slot_of(t, side).is_some(),
+        true,
+        |channel, _, data| {
+            let Some(s) = slot_of(&channel.topic, side) else {
+                return Ok(());
+            };
+            let json = decoder.json(channel, data).map_err(|e| rec(e.to_string()))?;
+            let keep = |b: &mut Vec<u8>| {
+                b.clear();
+                b.extend_from_slice(json);
+            };
+            match s {
+                Slot::Quad => keep(&mut latest.quad),
+                Slot::Pf => keep(&mut latest.pf),
+                Slot::Control => keep(&mut latest.control),
+                Slot::Vivo => keep(&mut latest.vivo),
+                Slot::TfKin => keep(&mut latest.tf),
+                Slot::PfKin => keep(&mut latest.pfk),
+                Slot::Truth => keep(&mut latest.truth),
+                Slot::Lowest => {
+                    keep(&mut scratch);
+                    if let Some(s) = latest.sample(path, &scratch)? {
+                        samples.push(s);
+                    }
+                }
+            }
+            Ok(())
+        },
+        rec,
+    )?;
     let meta = meta.unwrap_or_default();
     let profile: Option<Profile> = profile_text.as_deref().and_then(|t| toml::from_str(t).ok());
     let name = profile

@@ -46,13 +46,13 @@ fn chunk_parts(body: &[u8]) -> Option<(&[u8], usize, &[u8])> {
 }
 
 /// Hand every message of `bytes` (a whole MCAP file), in file order, to
-/// `f(channel, log_time_ns, data)`; `Ok(false)` (nothing handed over) when
+/// `f(channel, log_time_ns, sequence, data)`; `Ok(false)` (nothing handed over) when
 /// the file is not one this reads (see the module's doc). `f`'s first
 /// error ends the read and is returned; so is a chunk that does not
 /// decompress.
 pub fn for_each_message<E>(
     bytes: &[u8],
-    mut f: impl FnMut(&Channel<'static>, u64, &[u8]) -> Result<(), E>,
+    mut f: impl FnMut(&Channel<'static>, u64, u32, &[u8]) -> Result<(), E>,
     bad: impl Fn(String) -> E,
 ) -> Result<bool, E> {
     let Ok(Some(summary)) = mcap::Summary::read(bytes) else {
@@ -115,13 +115,14 @@ pub fn for_each_message<E>(
                         .map(|b| u16::from_le_bytes([b[0], b[1]]))
                         .ok_or_else(|| bad("a message record is cut short".into()))?;
                     let log_time = u64_at(body, 6).ok_or_else(|| bad("a message record is cut short".into()))?;
+                    let sequence = u32_at(body, 2).ok_or_else(|| bad("a message record is cut short".into()))?;
                     let channel = channels
                         .get(&id)
                         .ok_or_else(|| bad(format!("a message on channel {id}, which the summary does not name")))?;
                     let data = body
                         .get(22..)
                         .ok_or_else(|| bad("a message record is cut short".into()))?;
-                    f(channel, log_time, data)?;
+                    f(channel, log_time, sequence, data)?;
                 }
                 at = next;
             }
@@ -135,23 +136,26 @@ mod tests {
     use super::*;
     use std::collections::BTreeMap;
 
+    /// Topic, log time, sequence, payload.
+    type Msg = (String, u64, u32, Vec<u8>);
+
     /// Messages as `mcap::MessageStream` reads them.
-    fn reference(bytes: &[u8]) -> Vec<(String, u64, Vec<u8>)> {
+    fn reference(bytes: &[u8]) -> Vec<Msg> {
         mcap::MessageStream::new(bytes)
             .unwrap()
             .map(|m| {
                 let m = m.unwrap();
-                (m.channel.topic.clone(), m.log_time, m.data.to_vec())
+                (m.channel.topic.clone(), m.log_time, m.sequence, m.data.to_vec())
             })
             .collect()
     }
 
-    fn fast(bytes: &[u8]) -> Option<Vec<(String, u64, Vec<u8>)>> {
+    fn fast(bytes: &[u8]) -> Option<Vec<Msg>> {
         let mut out = Vec::new();
         let read = for_each_message(
             bytes,
-            |c, t, d| {
-                out.push((c.topic.clone(), t, d.to_vec()));
+            |c, t, q, d| {
+                out.push((c.topic.clone(), t, q, d.to_vec()));
                 Ok::<(), String>(())
             },
             |e| e,

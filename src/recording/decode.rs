@@ -284,22 +284,25 @@ fn write_value(
     }
 }
 
-/// Every message of `bytes` (an MCAP file, finished or not) on topics that
+/// Every sample of `bytes` (an MCAP file, finished or not) on topics that
 /// `keep` accepts, as (topic, log time ns, JSON value as [`Decoder::value`]
-/// gives it), in file order: for
+/// gives it), batches expanded, in the order the recorder wrote them
+/// ([`super::samples`]): for
 /// tests and tools that look at a recording as JSON.
 pub fn json_messages(bytes: &[u8], keep: impl Fn(&str) -> bool) -> Result<Vec<(String, u64, Value)>, String> {
-    let opts = enumset::enum_set!(mcap::read::Options::IgnoreEndMagic);
     let mut d = Decoder::new();
     let mut out = Vec::new();
-    for m in mcap::MessageStream::new_with_options(bytes, opts).map_err(|e| e.to_string())? {
-        let m = m.map_err(|e| e.to_string())?;
-        if !keep(&m.channel.topic) {
-            continue;
-        }
-        let v = d.value_of(&m.channel, &m.data).map_err(|e| e.to_string())?;
-        out.push((m.channel.topic.clone(), m.log_time, v));
-    }
+    super::samples::for_each_sample(
+        bytes,
+        keep,
+        false,
+        |channel, log_time, data| {
+            let v = d.value_of(channel, data).map_err(|e| e.to_string())?;
+            out.push((channel.topic.clone(), log_time, v));
+            Ok(())
+        },
+        |e| e,
+    )?;
     Ok(out)
 }
 

@@ -59,7 +59,7 @@ pub struct ChannelInfo {
     pub schema: String,
     /// Message encoding.
     pub encoding: String,
-    /// Messages.
+    /// Messages (samples: a batch counts those it holds).
     pub messages: u64,
     /// First message time (s).
     pub first_s: Option<f64>,
@@ -131,12 +131,18 @@ pub fn inspect(path: &Path) -> Result<Inspection, ToolError> {
                 ..Default::default()
             });
         }
-        Record::Message { header, .. } => {
+        Record::Message { header, data } => {
             if let Some(c) = chans.get_mut(&header.channel_id) {
-                let t = header.log_time as f64 * 1e-9;
-                c.messages += 1;
-                c.first_s = Some(c.first_s.map_or(t, |f| f.min(t)));
-                c.last_s = Some(c.last_s.map_or(t, |l| l.max(t)));
+                // A batch counts its samples, from its first to its last.
+                let (n, first, last) = if crate::recording::batch::sample_of(&c.schema).is_some() {
+                    crate::recording::batch::times(&data).unwrap_or((1, header.log_time, header.log_time))
+                } else {
+                    (1, header.log_time, header.log_time)
+                };
+                let (a, b) = (first as f64 * 1e-9, last as f64 * 1e-9);
+                c.messages += n;
+                c.first_s = Some(c.first_s.map_or(a, |f| f.min(a)));
+                c.last_s = Some(c.last_s.map_or(b, |l| l.max(b)));
             }
         }
         Record::Metadata(m) => {
@@ -220,52 +226,70 @@ pub fn export_csv(path: &Path, dir: &Path) -> Result<Vec<(PathBuf, u64)>, ToolEr
     let bar = progress(info.messages, "exporting");
     let mut failure = None;
     let mut row = Vec::new();
-    let stream = mcap::MessageStream::new_with_options(&bytes, enumset::enum_set!(mcap::read::Options::IgnoreEndMagic))
-        .map_err(|source| ToolError::Mcap {
-            path: path.to_path_buf(),
-            source,
-        })?;
     let mut decoder = Decoder::new();
-    for m in stream {
-        let Ok(m) = m else { break };
-        bar.inc(1);
-        let topic = m.channel.topic.clone();
-        let value: Value = decoder.value_of(&m.channel, &m.data).unwrap_or(Value::Null);
-        row.clear();
-        flatten("", &value, &mut row);
-        if !sheets.contains_key(&topic) {
-            let name = topic.trim_start_matches('/').replace('/', "_");
-            let p = dir.join(format!("{name}.csv"));
-            let writer = match csv::Writer::from_path(&p) {
-                Ok(w) => w,
-                Err(source) => return Err(ToolError::Csv { path: p, source }),
-            };
-            let columns: Vec<String> = row.iter().map(|(k, _)| k.clone()).collect();
-            let mut s = Sheet {
-                path: p,
-                writer,
-                columns,
-                rows: 0,
-            };
-            let mut header = vec!["log_time_s".to_string()];
-            header.extend(s.columns.iter().cloned());
-            if let Err(e) = s.writer.write_record(&header) {
-                failure = Some((s.path.clone(), e));
+    let mut fatal = None;
+    // One row per sample (batches expanded); a file cut short gives what it
+    // holds up to the damage.
+    let read = crate::recording::samples::for_each_sample(
+        &bytes,
+        |_| true,
+        true,
+        |channel, log_time, data| {
+            bar.inc(1);
+            let topic = channel.topic.clone();
+            let value: Value = decoder.value_of(channel, data).unwrap_or(Value::Null);
+            row.clear();
+            flatten("", &value, &mut row);
+            if !sheets.contains_key(&topic) {
+                let name = topic.trim_start_matches('/').replace('/', "_");
+                let p = dir.join(format!("{name}.csv"));
+                let writer = match csv::Writer::from_path(&p) {
+                    Ok(w) => w,
+                    Err(source) => {
+                        fatal = Some(ToolError::Csv { path: p, source });
+                        return Err(());
+                    }
+                };
+                let columns: Vec<String> = row.iter().map(|(k, _)| k.clone()).collect();
+                let mut s = Sheet {
+                    path: p,
+                    writer,
+                    columns,
+                    rows: 0,
+                };
+                let mut header = vec!["log_time_s".to_string()];
+                header.extend(s.columns.iter().cloned());
+                if let Err(e) = s.writer.write_record(&header) {
+                    failure = Some((s.path.clone(), e));
+                }
+                sheets.insert(topic.clone(), s);
             }
-            sheets.insert(topic.clone(), s);
-        }
-        let s = sheets.get_mut(&topic).expect("sheet just made");
-        let lookup: BTreeMap<&str, &str> = row.iter().map(|(k, v)| (k.as_str(), v.as_str())).collect();
-        let mut rec = vec![format!("{:.6}", m.log_time as f64 * 1e-9)];
-        rec.extend(
-            s.columns
-                .iter()
-                .map(|c| lookup.get(c.as_str()).map_or(String::new(), |v| v.to_string())),
-        );
-        if let Err(e) = s.writer.write_record(&rec) {
-            failure.get_or_insert((s.path.clone(), e));
-        }
-        s.rows += 1;
+            let s = sheets.get_mut(&topic).expect("sheet just made");
+            let lookup: BTreeMap<&str, &str> = row.iter().map(|(k, v)| (k.as_str(), v.as_str())).collect();
+            let mut rec = vec![format!("{:.6}", log_time as f64 * 1e-9)];
+            rec.extend(
+                s.columns
+                    .iter()
+                    .map(|c| lookup.get(c.as_str()).map_or(String::new(), |v| v.to_string())),
+            );
+            if let Err(e) = s.writer.write_record(&rec) {
+                failure.get_or_insert((s.path.clone(), e));
+            }
+            s.rows += 1;
+            Ok(())
+        },
+        |_| (),
+    );
+    if let Some(e) = fatal {
+        return Err(e);
+    }
+    if read.is_err() {
+        // A batch that does not expand: the file is damaged past what a
+        // crash leaves.
+        return Err(ToolError::Mcap {
+            path: path.to_path_buf(),
+            source: mcap::McapError::UnexpectedEof,
+        });
     }
     bar.finish_and_clear();
     if let Some((path, source)) = failure {

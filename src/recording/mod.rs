@@ -4,8 +4,10 @@
 //! files already written, in either message encoding (protobuf for the
 //! high-rate channels, or JSON). [`chunked`] is the recorder's own MCAP
 //! writer (one zstd call per chunk), [`chunks`] a fast reader of finished
-//! files.
+//! files; [`batch`] the columnar batches the high-rate channels are
+//! recorded in.
 
+pub mod batch;
 pub mod chunked;
 pub mod chunks;
 pub mod decode;
@@ -15,3 +17,4 @@ pub mod pb;
 pub mod proto;
 pub mod record;
 pub mod recorder;
+pub mod samples;

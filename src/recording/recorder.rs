@@ -11,6 +11,7 @@
 //! whichever way the loop ended.
 
 use crate::kinematics::CondyleParams;
+use crate::recording::batch;
 use crate::recording::chunked::ChunkedWriter;
 use crate::recording::derived::Deriver;
 use crate::recording::proto::{self, Encoding};
@@ -288,9 +289,16 @@ pub fn start_with_side(
     .map_err(io_err)?;
     let mut ids = Vec::with_capacity(CHANNELS.len());
     let mut protobuf = Vec::with_capacity(CHANNELS.len());
+    let plans = batch::own_plans();
+    let mut batchers = Vec::with_capacity(CHANNELS.len());
     for (topic, schema) in CHANNELS {
         let pb = encoding.protobuf_for(schema);
-        let sid = if pb {
+        // The high-rate channels are written in batches of samples.
+        let batched = batch::batch_of(schema).filter(|_| pb);
+        batchers.push(batched.and_then(|b| plans.iter().find(|p| p.batch == b).cloned().map(batch::Batcher::new)));
+        let sid = if let Some(b) = batched {
+            w.add_schema(b, "protobuf", proto::DESCRIPTOR_SET)
+        } else if pb {
             w.add_schema(schema, "protobuf", proto::DESCRIPTOR_SET)
         } else {
             let data = serde_json::to_vec(&json_schema(schema)).expect("schemas serialise");
@@ -332,6 +340,11 @@ pub fn start_with_side(
                 ids,
                 counters: c,
                 first_error: None,
+                order: 0,
+                global_order: encoding == Encoding::Protobuf,
+                samples: vec![0u64; CHANNELS.len()],
+                batchers,
+                batch_buf: Vec::with_capacity(4096),
             };
             let mut deriver = Deriver::with_encoding(condyles, encoding);
             let mut last_flush = Instant::now();
@@ -374,6 +387,7 @@ pub fn start_with_side(
                 if last_flush.elapsed() >= FLUSH_EVERY {
                     // Close the chunk and put it on disk: a crash after this
                     // loses at most the next second of the run.
+                    out.close_batches(&mut w);
                     if let Err(e) = w.flush() {
                         out.fail(mcap::McapError::Io(e));
                     }
@@ -387,16 +401,17 @@ pub fn start_with_side(
                     std::thread::sleep(Duration::from_micros(500));
                 }
             }
-            let ids = out.ids;
+            out.close_batches(&mut w);
             let first_error = out.first_error;
-            let summary = w.finish().map_err(|e| mcap_err(mcap::McapError::Io(e)))?;
+            w.finish().map_err(|e| mcap_err(mcap::McapError::Io(e)))?;
             if let Some(e) = first_error {
                 return Err(mcap_err(e));
             }
+            // Samples per channel (a batch holds several).
             let mut counts = BTreeMap::new();
-            let messages = summary.messages;
-            for (id, n) in summary.channel_message_counts {
-                if let Some(i) = ids.iter().position(|&x| x == id) {
+            let messages = out.samples.iter().sum();
+            for (i, &n) in out.samples.iter().enumerate() {
+                if n > 0 {
                     counts.insert(CHANNELS[i].0.to_string(), n);
                 }
             }
@@ -432,17 +447,66 @@ struct Out {
     ids: Vec<u16>,
     counters: Arc<RecorderCounters>,
     first_error: Option<mcap::McapError>,
+    /// Messages (samples) written so far, every channel.
+    order: u64,
+    /// A message's MCAP sequence is its `order` (protobuf recordings, whose
+    /// batches' samples carry theirs), else its number on its channel.
+    global_order: bool,
+    /// Samples per channel.
+    samples: Vec<u64>,
+    /// The open batch of each batched channel.
+    batchers: Vec<Option<batch::Batcher>>,
+    batch_buf: Vec<u8>,
 }
 
 impl Out {
     fn write<W: std::io::Write>(&mut self, w: &mut ChunkedWriter<W>, ch: usize, t_us: u64, data: &[u8]) {
         self.seq[ch] = self.seq[ch].wrapping_add(1);
+        self.order += 1;
+        self.samples[ch] += 1;
         let t_ns = t_us * 1000;
-        match w.write_message(self.ids[ch], self.seq[ch], t_ns, t_ns, data) {
+        if let Some(b) = self.batchers[ch].as_mut() {
+            let pushed = b.push(t_ns, self.order, data);
+            let full = b.len() >= batch::BATCH_SAMPLES;
+            match pushed {
+                Ok(()) => {
+                    self.counters.written.fetch_add(1, Ordering::Relaxed);
+                }
+                Err(e) => self.fail(mcap::McapError::Io(std::io::Error::other(e))),
+            }
+            if full {
+                self.close_batch(w, ch);
+            }
+            return;
+        }
+        let seq = if self.global_order {
+            self.order as u32
+        } else {
+            self.seq[ch]
+        };
+        match w.write_message(self.ids[ch], seq, t_ns, t_ns, data) {
             Ok(()) => {
                 self.counters.written.fetch_add(1, Ordering::Relaxed);
             }
             Err(e) => self.fail(mcap::McapError::Io(e)),
+        }
+    }
+
+    /// Write channel `ch`'s open batch, if it holds a sample: its first
+    /// sample's log time and order are the message's.
+    fn close_batch<W: std::io::Write>(&mut self, w: &mut ChunkedWriter<W>, ch: usize) {
+        let Some(b) = self.batchers[ch].as_mut() else { return };
+        if let Some((t_ns, order)) = b.close(&mut self.batch_buf)
+            && let Err(e) = w.write_message(self.ids[ch], order as u32, t_ns, t_ns, &self.batch_buf)
+        {
+            self.fail(mcap::McapError::Io(e));
+        }
+    }
+
+    /// Write every open batch (before a chunk is flushed, and at the end).
+    fn close_batches<W: std::io::Write>(&mut self, w: &mut ChunkedWriter<W>) {
+        for ch in 0..self.batchers.len() {
+            self.close_batch(w, ch);
         }
     }
 

@@ -323,16 +323,10 @@ pub fn read_series(path: &Path) -> Result<Vec<Sample>, StudyError> {
         }
         Ok(())
     };
-    // The recorder's files are read chunk by chunk, decompressed a chunk
-    // ahead on a second thread; anything else message by message.
-    let fast = crate::recording::chunks::for_each_message(&bytes, |c, _, data| one(c, data), err)?;
-    if !fast {
-        let stream = mcap::MessageStream::new(&bytes).map_err(|e| err(e.to_string()))?;
-        for m in stream {
-            let m = m.map_err(|e| err(e.to_string()))?;
-            one(&m.channel, &m.data)?;
-        }
-    }
+    // Sample by sample, batches expanded, in the order the recorder wrote
+    // them (the recorder's files chunk by chunk, decompressed a chunk ahead
+    // on a second thread).
+    crate::recording::samples::for_each_sample(&bytes, |t| TOPICS.contains(&t), false, |c, _, data| one(c, data), err)?;
     if out.is_empty() {
         return Err(StudyError::NoData {
             path: path.to_path_buf(),

@@ -200,20 +200,18 @@ fn read_paths(path: &Path) -> Result<Vec<f64>, String> {
         quad_path_mm: f64,
     }
     let bytes = std::fs::read(path).map_err(|e| e.to_string())?;
-    let stream = mcap::MessageStream::new(&bytes).map_err(|e| e.to_string())?;
     let mut out = Vec::new();
     let mut decoder = crate::recording::decode::Decoder::new();
-    for m in stream {
-        let m = m.map_err(|e| e.to_string())?;
-        if m.channel.topic == "/sim/truth" {
-            out.push(
-                decoder
-                    .decode::<T>(&m.channel, &m.data)
-                    .map_err(|e| e.to_string())?
-                    .quad_path_mm,
-            );
-        }
-    }
+    crate::recording::samples::for_each_sample(
+        &bytes,
+        |t| t == "/sim/truth",
+        false,
+        |c, _, data| {
+            out.push(decoder.decode::<T>(c, data).map_err(|e| e.to_string())?.quad_path_mm);
+            Ok(())
+        },
+        |e| e,
+    )?;
     Ok(out)
 }
 

@@ -1,0 +1,602 @@
+//! Batches of samples: the columnar messages (`kneerig.XBatch`,
+//! `proto/kneerig/recording.proto`) that carry up to [`BATCH_SAMPLES`]
+//! samples of one high-rate channel, written from the samples' own
+//! protobuf encoding ([`Batcher`]) and expanded back into it ([`expand`]),
+//! sample for sample, so every reader sees one message per sample as the
+//! JSON encoding records it.
+//!
+//! A [`Plan`] maps the sample message's fields (depth first, nested
+//! messages flattened as `outer__inner`) to the batch's columns; it is
+//! built from the descriptors, so the `.proto` file is the only place the
+//! layout is written down.
+
+use crate::recording::pb::{self, Wire, WireError};
+use prost_reflect::{DescriptorPool, Kind as PKind, MessageDescriptor};
+
+/// Samples per batch (20 ms of a 1 kHz channel): past 20 the file shrinks
+/// little (`examples/recording_layouts.rs`).
+pub const BATCH_SAMPLES: usize = 20;
+
+/// The sample schemas recorded in batches, and their batch schemas.
+pub const BATCHED: &[(&str, &str)] = &[
+    ("kneerig.QuadLoadSample", "kneerig.QuadLoadBatch"),
+    ("kneerig.PfLoadSample", "kneerig.PfLoadBatch"),
+    ("kneerig.VivoState", "kneerig.VivoStateBatch"),
+    ("kneerig.TrackerFrame", "kneerig.TrackerFrameBatch"),
+    ("kneerig.DriveFeedback", "kneerig.DriveFeedbackBatch"),
+    ("kneerig.Control", "kneerig.ControlBatch"),
+    ("kneerig.SimTruth", "kneerig.SimTruthBatch"),
+    ("kneerig.JointKinematics", "kneerig.JointKinematicsBatch"),
+    ("kneerig.LowestPoints", "kneerig.LowestPointsBatch"),
+];
+
+/// The batch schema of sample schema `sample`, if it is batched.
+pub fn batch_of(sample: &str) -> Option<&'static str> {
+    BATCHED.iter().find(|(s, _)| *s == sample).map(|(_, b)| *b)
+}
+
+/// The sample schema of batch schema `batch`, if it is one.
+pub fn sample_of(batch: &str) -> Option<&'static str> {
+    BATCHED.iter().find(|(_, b)| *b == batch).map(|(s, _)| *s)
+}
+
+/// How a column holds a sample's field.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Col {
+    /// An integer, delta-coded `sint64`.
+    Delta,
+    /// An enum or bool, packed as it is.
+    Varint,
+    /// A `float` (NaN when absent, if the field has presence).
+    Float,
+    /// A `double` (NaN when absent, if the field has presence).
+    Double,
+    /// A `repeated float`: the samples' vectors one after the other.
+    Floats,
+    /// A `string`, one element per sample.
+    Str,
+}
+
+#[derive(Debug, Clone)]
+struct Leaf {
+    /// The batch column's field number.
+    column: u32,
+    col: Col,
+    /// The sample field has presence (`optional`).
+    presence: bool,
+}
+
+/// One level of the sample message: its fields in field order.
+#[derive(Debug, Clone)]
+enum Node {
+    /// A scalar field: (sample field number, leaf index).
+    Leaf(u32, usize),
+    /// A nested message: (sample field number, its fields).
+    Message(u32, Vec<Node>),
+}
+
+/// The layout of one batch schema over its sample schema.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// The sample message's full name.
+    pub sample: String,
+    /// The batch message's full name.
+    pub batch: String,
+    nodes: Vec<Node>,
+    leaves: Vec<Leaf>,
+}
+
+/// A batch schema that does not fit its sample schema.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("batch schema {batch}: {reason}")]
+pub struct PlanError {
+    /// The batch schema.
+    pub batch: String,
+    /// What does not fit.
+    pub reason: String,
+}
+
+const LOG_TIME: u32 = 1;
+const ORDER: u32 = 2;
+
+impl Plan {
+    /// The plan of `batch` (a name in [`BATCHED`]) from `pool`, which
+    /// defines it and its sample message.
+    pub fn new(pool: &DescriptorPool, batch: &str) -> Result<Plan, PlanError> {
+        let bad = |reason: String| PlanError {
+            batch: batch.to_string(),
+            reason,
+        };
+        let sample = sample_of(batch).ok_or_else(|| bad("not a batch schema".into()))?;
+        let bd = pool
+            .get_message_by_name(batch)
+            .ok_or_else(|| bad("not in the descriptor set".into()))?;
+        let sd = pool
+            .get_message_by_name(sample)
+            .ok_or_else(|| bad(format!("its sample schema {sample} is not in the descriptor set")))?;
+        for (n, name) in [(LOG_TIME, "log_time_ns"), (ORDER, "order")] {
+            let ok = bd
+                .get_field(n)
+                .is_some_and(|f| f.name() == name && f.is_list() && f.kind() == PKind::Sint64);
+            if !ok {
+                return Err(bad(format!("field {n} is not `repeated sint64 {name}`")));
+            }
+        }
+        let mut leaves = Vec::new();
+        let nodes = walk(&sd, &bd, "", &mut leaves).map_err(bad)?;
+        if bd.fields().count() != leaves.len() + 2 {
+            return Err(bad(format!(
+                "{} fields, {} columns of {sample} and the two of every batch",
+                bd.fields().count(),
+                leaves.len()
+            )));
+        }
+        Ok(Plan {
+            sample: sample.to_string(),
+            batch: batch.to_string(),
+            nodes,
+            leaves,
+        })
+    }
+}
+
+fn walk(
+    sd: &MessageDescriptor,
+    bd: &MessageDescriptor,
+    prefix: &str,
+    leaves: &mut Vec<Leaf>,
+) -> Result<Vec<Node>, String> {
+    let mut nodes = Vec::new();
+    for f in sd.fields() {
+        let name = format!("{prefix}{}", f.name());
+        if let PKind::Message(m) = f.kind() {
+            if f.is_list() {
+                return Err(format!("{name}: a repeated message has no column form"));
+            }
+            nodes.push(Node::Message(f.number(), walk(&m, bd, &format!("{name}__"), leaves)?));
+            continue;
+        }
+        let col = match (f.kind(), f.is_list()) {
+            (PKind::Float, true) => Col::Floats,
+            (_, true) => return Err(format!("{name}: only repeated floats have a column form")),
+            (PKind::Uint32 | PKind::Uint64, _) => Col::Delta,
+            (PKind::Bool | PKind::Enum(_), _) => Col::Varint,
+            (PKind::Float, _) => Col::Float,
+            (PKind::Double, _) => Col::Double,
+            (PKind::String, _) => Col::Str,
+            (k, _) => return Err(format!("{name}: a {k:?} field has no column form")),
+        };
+        let column = bd.get_field_by_name(&name).ok_or_else(|| format!("no column {name}"))?;
+        let want = match col {
+            Col::Delta => column.kind() == PKind::Sint64,
+            Col::Floats => column.kind() == PKind::Float,
+            _ => column.kind() == f.kind(),
+        };
+        if !(want && column.is_list()) {
+            return Err(format!("column {name} is not a repeated field of the sample's type"));
+        }
+        nodes.push(Node::Leaf(f.number(), leaves.len()));
+        leaves.push(Leaf {
+            column: column.number(),
+            col,
+            presence: f.supports_presence(),
+        });
+    }
+    Ok(nodes)
+}
+
+/// The plans of every batch schema of `proto/` (the recorder's own).
+pub fn own_plans() -> Vec<Plan> {
+    let pool =
+        DescriptorPool::decode(crate::recording::proto::DESCRIPTOR_SET).expect("the built-in descriptor set decodes");
+    BATCHED
+        .iter()
+        .map(|(_, b)| Plan::new(&pool, b).expect("the built-in batch schemas fit their samples"))
+        .collect()
+}
+
+fn zigzag(v: i64) -> u64 {
+    ((v << 1) ^ (v >> 63)) as u64
+}
+
+fn unzigzag(v: u64) -> i64 {
+    ((v >> 1) as i64) ^ -((v & 1) as i64)
+}
+
+/// The next varint of `b` from `*at`.
+fn read_varint(b: &[u8], at: &mut usize) -> Result<u64, WireError> {
+    let mut v = 0u64;
+    for shift in (0..64).step_by(7) {
+        let Some(&x) = b.get(*at) else {
+            return Err(WireError {
+                at: *at,
+                what: "a packed varint cut short",
+            });
+        };
+        *at += 1;
+        v |= u64::from(x & 0x7f) << shift;
+        if x < 0x80 {
+            return Ok(v);
+        }
+    }
+    Err(WireError {
+        at: *at,
+        what: "a varint longer than ten bytes",
+    })
+}
+
+/// Builds one channel's batch from its samples' protobuf encoding; reused
+/// batch after batch, so it allocates nothing once its columns have grown.
+#[derive(Debug, Clone)]
+pub struct Batcher {
+    plan: Plan,
+    cols: Vec<Vec<u8>>,
+    prev: Vec<i64>,
+    times: Vec<u8>,
+    orders: Vec<u8>,
+    prev_time: i64,
+    prev_order: i64,
+    first: Option<(u64, u64)>,
+    n: usize,
+}
+
+impl Batcher {
+    /// An empty batch of `plan`.
+    pub fn new(plan: Plan) -> Self {
+        let k = plan.leaves.len();
+        Batcher {
+            plan,
+            cols: vec![Vec::with_capacity(256); k],
+            prev: vec![0; k],
+            times: Vec::with_capacity(256),
+            orders: Vec::with_capacity(256),
+            prev_time: 0,
+            prev_order: 0,
+            first: None,
+            n: 0,
+        }
+    }
+
+    /// Samples in the open batch.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Whether the open batch holds no sample.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Add one sample (`sample`: its protobuf message) logged at `log_ns`,
+    /// the recording's `order`-th message.
+    pub fn push(&mut self, log_ns: u64, order: u64, sample: &[u8]) -> Result<(), WireError> {
+        let mut slots: [Option<Wire<'_>>; 32] = [None; 32];
+        fill(&self.plan.nodes, sample, &mut slots)?;
+        for (i, leaf) in self.plan.leaves.iter().enumerate() {
+            let c = &mut self.cols[i];
+            let v = slots.get(i).copied().flatten();
+            match leaf.col {
+                Col::Delta => {
+                    let x = v.map_or(0, Wire::uint) as i64;
+                    pb::varint(c, zigzag(x.wrapping_sub(self.prev[i])));
+                    self.prev[i] = x;
+                }
+                Col::Varint => pb::varint(c, v.map_or(0, Wire::uint)),
+                Col::Float => {
+                    let bits = match v {
+                        Some(Wire::Fixed32(b)) => b,
+                        _ if leaf.presence => f32::NAN.to_bits(),
+                        _ => 0,
+                    };
+                    c.extend_from_slice(&bits.to_le_bytes());
+                }
+                Col::Double => {
+                    let bits = match v {
+                        Some(Wire::Fixed64(b)) => b,
+                        _ if leaf.presence => f64::NAN.to_bits(),
+                        _ => 0,
+                    };
+                    c.extend_from_slice(&bits.to_le_bytes());
+                }
+                Col::Floats => {
+                    if let Some(Wire::Len(b)) = v {
+                        c.extend_from_slice(b);
+                    }
+                }
+                Col::Str => {
+                    let s = v.map_or(&[][..], |w| match w {
+                        Wire::Len(b) => b,
+                        _ => &[],
+                    });
+                    pb::varint(c, u64::from(leaf.column << 3 | 2));
+                    pb::varint(c, s.len() as u64);
+                    c.extend_from_slice(s);
+                }
+            }
+        }
+        pb::varint(&mut self.times, zigzag((log_ns as i64).wrapping_sub(self.prev_time)));
+        pb::varint(&mut self.orders, zigzag((order as i64).wrapping_sub(self.prev_order)));
+        self.prev_time = log_ns as i64;
+        self.prev_order = order as i64;
+        self.first.get_or_insert((log_ns, order));
+        self.n += 1;
+        Ok(())
+    }
+
+    /// Close the batch: its message into `out` (cleared first), and its
+    /// first sample's log time and order; `None` (and `out` untouched) if
+    /// it holds no sample.
+    pub fn close(&mut self, out: &mut Vec<u8>) -> Option<(u64, u64)> {
+        let first = self.first.take()?;
+        out.clear();
+        packed(out, LOG_TIME, &self.times);
+        packed(out, ORDER, &self.orders);
+        for (leaf, c) in self.plan.leaves.iter().zip(&mut self.cols) {
+            if leaf.col == Col::Str {
+                out.extend_from_slice(c);
+            } else {
+                packed(out, leaf.column, c);
+            }
+            c.clear();
+        }
+        self.times.clear();
+        self.orders.clear();
+        self.prev.iter_mut().for_each(|p| *p = 0);
+        (self.prev_time, self.prev_order, self.n) = (0, 0, 0);
+        Some(first)
+    }
+}
+
+/// A length-delimited value's bytes, borrowed from the message (empty for
+/// a scalar).
+fn len_bytes(v: Wire<'_>) -> &[u8] {
+    match v {
+        Wire::Len(b) => b,
+        _ => &[],
+    }
+}
+
+fn packed(out: &mut Vec<u8>, field: u32, body: &[u8]) {
+    if !body.is_empty() {
+        pb::varint(out, u64::from(field << 3 | 2));
+        pb::varint(out, body.len() as u64);
+        out.extend_from_slice(body);
+    }
+}
+
+/// The fields of `data` into `slots` by leaf index, through nested messages.
+fn fill<'a>(nodes: &[Node], data: &'a [u8], slots: &mut [Option<Wire<'a>>]) -> Result<(), WireError> {
+    for f in pb::fields(data) {
+        let (k, v) = f?;
+        for n in nodes {
+            match n {
+                Node::Leaf(num, i) if *num == k => {
+                    if let Some(s) = slots.get_mut(*i) {
+                        *s = Some(v);
+                    }
+                }
+                Node::Message(num, sub) if *num == k => fill(sub, len_bytes(v), slots)?,
+                _ => {}
+            }
+        }
+    }
+    Ok(())
+}
+
+/// A column of a batch being expanded: its bytes and a cursor.
+#[derive(Default, Clone, Copy)]
+struct Cursor<'a> {
+    bytes: &'a [u8],
+    at: usize,
+    prev: i64,
+    /// Bytes per sample (fixed-width columns).
+    width: usize,
+}
+
+/// Expand `batch` (a message of `plan`'s batch schema) into its samples:
+/// `f(log_ns, order, sample)` with each sample's protobuf message as the
+/// recorder encodes it one sample a message (fields at their default left
+/// out, a NaN of an `optional` field as no field).
+pub fn expand(
+    plan: &Plan,
+    batch: &[u8],
+    buf: &mut Vec<u8>,
+    mut f: impl FnMut(u64, u64, &[u8]),
+) -> Result<(), WireError> {
+    let mut times: &[u8] = &[];
+    let mut orders: &[u8] = &[];
+    let mut cols = vec![Cursor::default(); plan.leaves.len()];
+    let mut strings: Vec<Vec<&[u8]>> = vec![Vec::new(); plan.leaves.len()];
+    for field in pb::fields(batch) {
+        let (k, v) = field?;
+        match k {
+            LOG_TIME => times = len_bytes(v),
+            ORDER => orders = len_bytes(v),
+            _ => {
+                if let Some(i) = plan.leaves.iter().position(|l| l.column == k) {
+                    if plan.leaves[i].col == Col::Str {
+                        strings[i].push(len_bytes(v));
+                    } else {
+                        cols[i].bytes = len_bytes(v);
+                    }
+                }
+            }
+        }
+    }
+    let mut log = Vec::with_capacity(BATCH_SAMPLES);
+    let (mut at, mut prev) = (0, 0i64);
+    while at < times.len() {
+        prev = prev.wrapping_add(unzigzag(read_varint(times, &mut at)?));
+        log.push(prev as u64);
+    }
+    let n = log.len();
+    let short = |what| WireError { at: 0, what };
+    for (c, l) in cols.iter_mut().zip(&plan.leaves) {
+        c.width = match l.col {
+            Col::Float => 4,
+            Col::Double => 8,
+            Col::Floats => c.bytes.len() / n.max(1),
+            _ => 0,
+        };
+        if c.width > 0 && c.bytes.len() != c.width * n {
+            return Err(short("a column of another length than the batch's log times"));
+        }
+    }
+    let (mut at, mut order) = (0, 0i64);
+    for (k, &t) in log.iter().enumerate() {
+        order = order.wrapping_add(unzigzag(read_varint(orders, &mut at)?));
+        buf.clear();
+        write_sample(&plan.nodes, &plan.leaves, &mut cols, &strings, k, buf)?;
+        f(t, order as u64, buf);
+    }
+    Ok(())
+}
+
+/// The next sample's bytes of a fixed-width column.
+fn fixed<'a>(c: &mut Cursor<'a>) -> &'a [u8] {
+    let s = &c.bytes[c.at..c.at + c.width];
+    c.at += c.width;
+    s
+}
+
+fn write_sample(
+    nodes: &[Node],
+    leaves: &[Leaf],
+    cols: &mut [Cursor<'_>],
+    strings: &[Vec<&[u8]>],
+    k: usize,
+    b: &mut Vec<u8>,
+) -> Result<(), WireError> {
+    let mut err = None;
+    for n in nodes {
+        match n {
+            Node::Message(num, sub) => pb::message(b, *num, |b| {
+                if let Err(e) = write_sample(sub, leaves, cols, strings, k, b) {
+                    err = Some(e);
+                }
+            }),
+            Node::Leaf(num, i) => {
+                let (l, c) = (&leaves[*i], &mut cols[*i]);
+                match l.col {
+                    Col::Delta => {
+                        c.prev = c.prev.wrapping_add(unzigzag(read_varint(c.bytes, &mut c.at)?));
+                        pb::uint(b, *num, c.prev as u64);
+                    }
+                    Col::Varint => pb::uint(b, *num, read_varint(c.bytes, &mut c.at)?),
+                    Col::Float => {
+                        let v = f32::from_le_bytes(fixed(c).try_into().expect("4 bytes"));
+                        if l.presence {
+                            pb::optional_float(b, *num, (!v.is_nan()).then_some(v));
+                        } else {
+                            pb::float(b, *num, v);
+                        }
+                    }
+                    Col::Double => {
+                        let v = f64::from_le_bytes(fixed(c).try_into().expect("8 bytes"));
+                        if l.presence {
+                            pb::optional_double(b, *num, (!v.is_nan()).then_some(v));
+                        } else {
+                            pb::double(b, *num, v);
+                        }
+                    }
+                    Col::Floats => {
+                        let s = fixed(c);
+                        if !s.is_empty() {
+                            pb::varint(b, u64::from(*num << 3 | 2));
+                            pb::varint(b, s.len() as u64);
+                            b.extend_from_slice(s);
+                        }
+                    }
+                    Col::Str => {
+                        let s = strings[*i].get(k).ok_or(WireError {
+                            at: 0,
+                            what: "a string column shorter than the batch",
+                        })?;
+                        if !s.is_empty() {
+                            pb::varint(b, u64::from(*num << 3 | 2));
+                            pb::varint(b, s.len() as u64);
+                            b.extend_from_slice(s);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    err.map_or(Ok(()), Err)
+}
+
+/// A batch's sample count and its first and last samples' log times (ns),
+/// from its `log_time_ns` column alone (for `inspect`).
+pub fn times(batch: &[u8]) -> Result<(u64, u64, u64), WireError> {
+    for field in pb::fields(batch) {
+        let (k, v) = field?;
+        if k == LOG_TIME {
+            let b = len_bytes(v);
+            let (mut at, mut t, mut n, mut first) = (0, 0i64, 0u64, None);
+            while at < b.len() {
+                t = t.wrapping_add(unzigzag(read_varint(b, &mut at)?));
+                first.get_or_insert(t as u64);
+                n += 1;
+            }
+            return Ok((n, first.unwrap_or(0), t as u64));
+        }
+    }
+    Ok((0, 0, 0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::recording::proto;
+    use crate::recording::record::{ControlRecord, Record};
+
+    #[test]
+    fn every_batch_schema_fits_its_sample_schema() {
+        let plans = own_plans();
+        assert_eq!(plans.len(), BATCHED.len());
+        for p in &plans {
+            assert!(!p.leaves.is_empty(), "{}", p.batch);
+        }
+    }
+
+    /// Samples through a batch come back byte for byte as their own
+    /// messages, with their log times and orders (an unset optional, a NaN,
+    /// a −0.0 and defaults included).
+    #[test]
+    fn a_batch_expands_to_the_samples_it_was_built_from() {
+        let plan = own_plans()
+            .into_iter()
+            .find(|p| p.batch == "kneerig.ControlBatch")
+            .unwrap();
+        let mut b = Batcher::new(plan.clone());
+        let mut want = Vec::new();
+        for k in 0..7u64 {
+            let r = Record::Control(ControlRecord {
+                t_us: 1000 * k,
+                tick: k,
+                phase: (k % 3 != 0).then_some(0.1 * k as f64),
+                setpoint_n: 10.0 - 3.0 * k as f64,
+                measured_n: if k == 4 { f64::NAN } else { -0.0 },
+                saturated: k == 2,
+                ..ControlRecord::default()
+            });
+            let mut m = Vec::new();
+            assert!(proto::encode_record(&r, &mut m));
+            b.push(1_000_000 * k + 5, 3 * k + 1, &m).unwrap();
+            want.push((1_000_000 * k + 5, 3 * k + 1, m));
+        }
+        let mut msg = Vec::new();
+        assert_eq!(b.close(&mut msg), Some((5, 1)));
+        assert!(b.is_empty() && b.close(&mut Vec::new()).is_none());
+        let mut got = Vec::new();
+        expand(&plan, &msg, &mut Vec::new(), |t, o, s| got.push((t, o, s.to_vec()))).unwrap();
+        assert_eq!(got, want);
+        assert_eq!(times(&msg).unwrap(), (7, 5, 6_000_005));
+        // A batch reused after close starts afresh.
+        b.push(9, 9, &want[3].2).unwrap();
+        b.close(&mut msg);
+        let mut again = Vec::new();
+        expand(&plan, &msg, &mut Vec::new(), |t, o, s| again.push((t, o, s.to_vec()))).unwrap();
+        assert_eq!(again, vec![(9, 9, want[3].2.clone())]);
+    }
+}
