@@ -38,6 +38,8 @@ enum Kind {
 #[derive(Default)]
 struct Channel {
     log_ns: Vec<u64>,
+    /// Each sample's place among every message of the file.
+    order: Vec<u64>,
     raw: Vec<Vec<u8>>,
     columns: BTreeMap<String, Column>,
     /// Strings (enum names, frame ids) numbered per column.
@@ -124,6 +126,15 @@ fn batch(topic: &str, ch: &Channel, r: std::ops::Range<usize>, quantise: bool, f
         prev = t;
     }
     packed(&mut b, field, &col);
+    field += 1;
+    col.clear();
+    let mut prev = 0i64;
+    for k in r.clone() {
+        let o = ch.order[k] as i64;
+        varint(&mut col, zigzag(o - prev));
+        prev = o;
+    }
+    packed(&mut b, field, &col);
     for (name, c) in &ch.columns {
         field += 1;
         col.clear();
@@ -206,9 +217,13 @@ fn main() {
     let bytes = std::fs::read(&path).expect("read the recording");
     let mut channels: BTreeMap<String, Channel> = BTreeMap::new();
     let mut d = Decoder::new();
+    // Every message in file order: (topic, log time, payload), for the
+    // whole-file candidates.
+    let mut all: Vec<(String, u64, Vec<u8>)> = Vec::new();
     for m in mcap::MessageStream::new(&bytes).expect("an MCAP file") {
         let m = m.expect("a message");
         let topic = m.channel.topic.clone();
+        all.push((topic.clone(), m.log_time, m.data.to_vec()));
         if !HIGH_RATE.contains(&topic.as_str()) {
             continue;
         }
@@ -218,6 +233,7 @@ fn main() {
         flatten("", &v, &mut leaves);
         let ch = channels.entry(topic.clone()).or_default();
         ch.log_ns.push(m.log_time);
+        ch.order.push(all.len() as u64);
         ch.raw.push(m.data.to_vec());
         for (name, x) in leaves {
             let n_dict = ch.dict.len() as i64;
@@ -312,4 +328,42 @@ fn main() {
     }
     println!();
     println!("batches kept as floats (off the grid): {fallbacks}");
+    println!();
+    println!("whole file, the channels' messages interleaved as the recorder writes them (MB):");
+    // /tf stays one message per sample (Foxglove shows it).
+    let whole: Vec<(&str, usize, bool, i32, usize)> = vec![
+        ("a", 1, false, 1, 1 << 20),
+        ("b10", 10, false, 1, 1 << 20),
+        ("b20", 20, false, 1, 1 << 20),
+        ("b30", 30, false, 1, 1 << 20),
+        ("b50", 50, false, 1, 1 << 20),
+        ("b100", 100, false, 1, 1 << 20),
+        ("c20", 20, true, 1, 1 << 20),
+        ("c50", 50, true, 1, 1 << 20),
+        ("b20-z3", 20, false, 3, 1 << 20),
+        ("b20-4M", 20, false, 1, 4 << 20),
+        ("b50-z3", 50, false, 3, 1 << 20),
+    ];
+    for (name, n, quantise, level, chunk) in whole {
+        let mut next: BTreeMap<&str, usize> = BTreeMap::new();
+        let mut open: BTreeMap<&str, usize> = BTreeMap::new();
+        let mut out: Vec<(u64, Vec<u8>)> = Vec::new();
+        let mut fb = 0;
+        for (topic, t, data) in &all {
+            let batched = name != "a" && topic != "/tf" && channels.contains_key(topic.as_str());
+            if !batched {
+                out.push((*t, data.clone()));
+                continue;
+            }
+            let ch = &channels[topic.as_str()];
+            let k = next.entry(topic).or_insert(0);
+            let start = *open.entry(topic).or_insert(*k);
+            *k += 1;
+            if *k - start == n || *k == ch.log_ns.len() {
+                out.push((ch.log_ns[start], batch(topic, ch, start..*k, quantise, &mut fb)));
+                open.insert(topic, *k);
+            }
+        }
+        println!("{name:<8} {:>8.2}", compressed(&out, level, chunk) as f64 / 1e6);
+    }
 }

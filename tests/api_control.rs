@@ -277,6 +277,12 @@ fn a_run_killed_with_sigkill_is_recovered_to_its_last_chunk() {
     // Every message recovered is intact (protobuf, decoded with the
     // schema the recovered file carries).
     let intact = kneerig::recording::decode::json_messages(&rec, |t| t == "/control").unwrap();
-    assert_eq!(intact.len(), ctl.len());
+    // (A protobuf message of /control is a batch of several samples.)
+    assert!(
+        intact.len() >= ctl.len(),
+        "{} samples in {} messages",
+        intact.len(),
+        ctl.len()
+    );
     assert!(intact.iter().take(500).all(|(_, _, v)| v["setpoint_n"].is_number()));
 }

@@ -13,9 +13,10 @@
 use crate::recording::pb::{self, Wire, WireError};
 use prost_reflect::{DescriptorPool, Kind as PKind, MessageDescriptor};
 
-/// Samples per batch (20 ms of a 1 kHz channel): past 20 the file shrinks
-/// little (`examples/recording_layouts.rs`).
-pub const BATCH_SAMPLES: usize = 20;
+/// Samples per batch (50 ms of a 1 kHz channel, 0.5 s of a 100 Hz one; a
+/// batch is closed at every chunk flush anyway): the five-cycle DKB's file
+/// is 30.1 MB at 20, 28.6 at 50, 27.9 at 100 (`examples/recording_layouts.rs`).
+pub const BATCH_SAMPLES: usize = 50;
 
 /// The sample schemas recorded in batches, and their batch schemas.
 pub const BATCHED: &[(&str, &str)] = &[
@@ -366,18 +367,28 @@ fn packed(out: &mut Vec<u8>, field: u32, body: &[u8]) {
 
 /// The fields of `data` into `slots` by leaf index, through nested messages.
 fn fill<'a>(nodes: &[Node], data: &'a [u8], slots: &mut [Option<Wire<'a>>]) -> Result<(), WireError> {
+    let number = |n: &Node| match n {
+        Node::Leaf(k, _) | Node::Message(k, _) => *k,
+    };
+    // Fields come in field order from the recorder's encoders: one pass
+    // over the nodes (any other order is found from the start).
+    let mut j = 0;
     for f in pb::fields(data) {
         let (k, v) = f?;
-        for n in nodes {
-            match n {
-                Node::Leaf(num, i) if *num == k => {
-                    if let Some(s) = slots.get_mut(*i) {
-                        *s = Some(v);
-                    }
+        if nodes.get(j).is_some_and(|n| number(n) > k) {
+            j = 0;
+        }
+        while nodes.get(j).is_some_and(|n| number(n) < k) {
+            j += 1;
+        }
+        match nodes.get(j) {
+            Some(Node::Leaf(num, i)) if *num == k => {
+                if let Some(s) = slots.get_mut(*i) {
+                    *s = Some(v);
                 }
-                Node::Message(num, sub) if *num == k => fill(sub, len_bytes(v), slots)?,
-                _ => {}
             }
+            Some(Node::Message(num, sub)) if *num == k => fill(sub, len_bytes(v), slots)?,
+            _ => {}
         }
     }
     Ok(())
