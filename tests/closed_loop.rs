@@ -107,13 +107,16 @@ fn every_channel_is_recorded_with_a_schema_and_metadata() {
         let c = s.channels.values().find(|c| c.topic == t).unwrap();
         assert_eq!(c.message_encoding, "protobuf", "{t}");
     }
-    let stats = s.stats.unwrap();
-    assert_eq!(stats.message_count, summary["recording_messages"].as_u64().unwrap());
+    // (The high-rate channels' messages are batches of samples: counted
+    // in samples, batches expanded.)
+    let samples = kneerig::recording::decode::json_messages(&bytes, |_| true).unwrap();
+    assert_eq!(samples.len() as u64, summary["recording_messages"].as_u64().unwrap());
+    assert!(s.stats.unwrap().message_count <= samples.len() as u64);
     // What the loop produced is what the file holds: one control record
     // per tick, one load sample per 1 kHz DAQ sample, every VIVO step.
     let ticks = summary["ticks"].as_u64().unwrap();
-    assert_eq!(messages(&bytes, |t| t == "/control").len() as u64, ticks);
-    let quad = messages(&bytes, |t| t == "/quad/load").len() as u64;
+    assert_eq!(json_of(&bytes, "/control").len() as u64, ticks);
+    let quad = json_of(&bytes, "/quad/load").len() as u64;
     assert!(quad.abs_diff(ticks) <= 1, "{quad} quad samples in {ticks} ticks");
     assert_eq!(
         messages(&bytes, |t| t == "/vivo/step").len() as u64,

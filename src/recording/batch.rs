@@ -97,6 +97,10 @@ pub struct PlanError {
     pub reason: String,
 }
 
+/// Columns a batch may have besides its log times and orders (the
+/// recorder's per-sample scratch is this long).
+const MAX_COLUMNS: usize = 32;
+
 const LOG_TIME: u32 = 1;
 const ORDER: u32 = 2;
 
@@ -125,6 +129,9 @@ impl Plan {
         }
         let mut leaves = Vec::new();
         let nodes = walk(&sd, &bd, "", &mut leaves).map_err(bad)?;
+        if leaves.len() > MAX_COLUMNS {
+            return Err(bad(format!("{} columns, more than {MAX_COLUMNS}", leaves.len())));
+        }
         if bd.fields().count() != leaves.len() + 2 {
             return Err(bad(format!(
                 "{} fields, {} columns of {sample} and the two of every batch",
@@ -271,7 +278,7 @@ impl Batcher {
     /// Add one sample (`sample`: its protobuf message) logged at `log_ns`,
     /// the recording's `order`-th message.
     pub fn push(&mut self, log_ns: u64, order: u64, sample: &[u8]) -> Result<(), WireError> {
-        let mut slots: [Option<Wire<'_>>; 32] = [None; 32];
+        let mut slots: [Option<Wire<'_>>; MAX_COLUMNS] = [None; MAX_COLUMNS];
         fill(&self.plan.nodes, sample, &mut slots)?;
         for (i, leaf) in self.plan.leaves.iter().enumerate() {
             let c = &mut self.cols[i];

@@ -4,7 +4,8 @@
 //! recorded (the proto field names, enum value names, 64-bit integers as
 //! numbers, fields at their default written out). Every reader of
 //! recordings (inspect/export, the study, compare, sweep, the tests) goes
-//! through here.
+//! through here, after [`super::samples`] has expanded the batches into
+//! one message per sample.
 //!
 //! `foxglove.FrameTransform`'s `timestamp` (a `google.protobuf.Timestamp`)
 //! reads as the JSON encoding's `{"sec", "nsec"}`, and a NaN or infinite

@@ -1,6 +1,7 @@
 //! The recorder: a thread that drains the loop's records from a wait-free
 //! bounded queue and writes them to an MCAP file (zstd chunks; protobuf
-//! messages for the high-rate channels and JSON with JSON Schemas for the
+//! messages for the high-rate channels, most in batches of samples
+//! ([`super::batch`]) and JSON with JSON Schemas for the
 //! rest, or JSON throughout: [`RecorderOptions::encoding`]), with the run's metadata and the config and profile
 //! as attachments, so a recording alone says how it was made.
 //!
