@@ -53,11 +53,13 @@ fn main() {
     ];
     let rows: Vec<_> = conds.iter().map(|&(h, bp)| (h, bp, heights(h))).collect();
     // Fit at 30° (where Blackburne–Peel is read): BP = height / L.
-    let (num, den) = rows
-        .iter()
-        .fold((0.0, 0.0), |(n, d), (_, bp, (hs, _))| (n + hs[1] * bp, d + hs[1] * hs[1]));
+    let (num, den) = rows.iter().fold((0.0, 0.0), |(n, d), (_, bp, (hs, _))| {
+        (n + hs[1] * bp, d + hs[1] * hs[1])
+    });
     let l_fit = den / num;
-    println!("condition  RIG.md BP  pole height above the tibial surface (mm) at 20/30/45/60°   BP (button)   BP (L = {l_fit:.1} mm)");
+    println!(
+        "condition  RIG.md BP  pole height above the tibial surface (mm) at 20/30/45/60°   BP (button)   BP (L = {l_fit:.1} mm)"
+    );
     for (h, bp, (hs, len)) in &rows {
         println!(
             "{:<9}  {bp:>9.2}  {:>8.1} {:>6.1} {:>6.1} {:>6.1}   {:>36.2}   {:>10.2}",

@@ -97,8 +97,8 @@ pub struct PlanError {
     pub reason: String,
 }
 
-/// Columns a batch may have besides its log times and orders (the
-/// recorder's per-sample scratch is this long).
+/// Columns a batch may have besides its log times and orders (a push
+/// marks the columns it wrote in a `u64`, so at most 64).
 const MAX_COLUMNS: usize = 32;
 
 const LOG_TIME: u32 = 1;
@@ -278,48 +278,15 @@ impl Batcher {
     /// Add one sample (`sample`: its protobuf message) logged at `log_ns`,
     /// the recording's `order`-th message.
     pub fn push(&mut self, log_ns: u64, order: u64, sample: &[u8]) -> Result<(), WireError> {
-        let mut slots: [Option<Wire<'_>>; MAX_COLUMNS] = [None; MAX_COLUMNS];
-        fill(&self.plan.nodes, sample, &mut slots)?;
-        for (i, leaf) in self.plan.leaves.iter().enumerate() {
-            let c = &mut self.cols[i];
-            let v = slots.get(i).copied().flatten();
-            match leaf.col {
-                Col::Delta => {
-                    let x = v.map_or(0, Wire::uint) as i64;
-                    pb::varint(c, zigzag(x.wrapping_sub(self.prev[i])));
-                    self.prev[i] = x;
-                }
-                Col::Varint => pb::varint(c, v.map_or(0, Wire::uint)),
-                Col::Float => {
-                    let bits = match v {
-                        Some(Wire::Fixed32(b)) => b,
-                        _ if leaf.presence => f32::NAN.to_bits(),
-                        _ => 0,
-                    };
-                    c.extend_from_slice(&bits.to_le_bytes());
-                }
-                Col::Double => {
-                    let bits = match v {
-                        Some(Wire::Fixed64(b)) => b,
-                        _ if leaf.presence => f64::NAN.to_bits(),
-                        _ => 0,
-                    };
-                    c.extend_from_slice(&bits.to_le_bytes());
-                }
-                Col::Floats => {
-                    if let Some(Wire::Len(b)) = v {
-                        c.extend_from_slice(b);
-                    }
-                }
-                Col::Str => {
-                    let s = v.map_or(&[][..], |w| match w {
-                        Wire::Len(b) => b,
-                        _ => &[],
-                    });
-                    pb::varint(c, u64::from(leaf.column << 3 | 2));
-                    pb::varint(c, s.len() as u64);
-                    c.extend_from_slice(s);
-                }
+        // One pass: each field goes straight into its column as it is
+        // read; the leaves the sample leaves out (default values) get
+        // their default after it.
+        let Batcher { plan, cols, prev, .. } = self;
+        let mut seen = 0u64;
+        put(&plan.nodes, &plan.leaves, cols, prev, sample, &mut seen)?;
+        for (i, leaf) in plan.leaves.iter().enumerate() {
+            if seen & (1 << i) == 0 {
+                put_leaf(leaf, &mut cols[i], &mut prev[i], None);
             }
         }
         pb::varint(&mut self.times, zigzag((log_ns as i64).wrapping_sub(self.prev_time)));
@@ -372,8 +339,17 @@ fn packed(out: &mut Vec<u8>, field: u32, body: &[u8]) {
     }
 }
 
-/// The fields of `data` into `slots` by leaf index, through nested messages.
-fn fill<'a>(nodes: &[Node], data: &'a [u8], slots: &mut [Option<Wire<'a>>]) -> Result<(), WireError> {
+/// The fields of `data` into their columns, through nested messages;
+/// `seen` marks the leaves written (a leaf twice in one sample is an
+/// error: the recorder's encoders write each field once).
+fn put(
+    nodes: &[Node],
+    leaves: &[Leaf],
+    cols: &mut [Vec<u8>],
+    prev: &mut [i64],
+    data: &[u8],
+    seen: &mut u64,
+) -> Result<(), WireError> {
     let number = |n: &Node| match n {
         Node::Leaf(k, _) | Node::Message(k, _) => *k,
     };
@@ -390,15 +366,65 @@ fn fill<'a>(nodes: &[Node], data: &'a [u8], slots: &mut [Option<Wire<'a>>]) -> R
         }
         match nodes.get(j) {
             Some(Node::Leaf(num, i)) if *num == k => {
-                if let Some(s) = slots.get_mut(*i) {
-                    *s = Some(v);
+                let bit = 1u64 << *i;
+                if *seen & bit != 0 {
+                    return Err(WireError {
+                        at: 0,
+                        what: "each field once in a sample (the recorder's encoders write a field once)",
+                    });
                 }
+                *seen |= bit;
+                put_leaf(&leaves[*i], &mut cols[*i], &mut prev[*i], Some(v));
             }
-            Some(Node::Message(num, sub)) if *num == k => fill(sub, len_bytes(v), slots)?,
+            Some(Node::Message(num, sub)) if *num == k => put(sub, leaves, cols, prev, len_bytes(v), seen)?,
             _ => {}
         }
     }
     Ok(())
+}
+
+/// One sample's value of `leaf` (`None`: the field left out, its default)
+/// appended to its column `c`; `prev` is the column's last integer (delta
+/// coding).
+fn put_leaf(leaf: &Leaf, c: &mut Vec<u8>, prev: &mut i64, v: Option<Wire<'_>>) {
+    match leaf.col {
+        Col::Delta => {
+            let x = v.map_or(0, Wire::uint) as i64;
+            pb::varint(c, zigzag(x.wrapping_sub(*prev)));
+            *prev = x;
+        }
+        Col::Varint => pb::varint(c, v.map_or(0, Wire::uint)),
+        Col::Float => {
+            let bits = match v {
+                Some(Wire::Fixed32(b)) => b,
+                _ if leaf.presence => f32::NAN.to_bits(),
+                _ => 0,
+            };
+            c.extend_from_slice(&bits.to_le_bytes());
+        }
+        Col::Double => {
+            let bits = match v {
+                Some(Wire::Fixed64(b)) => b,
+                _ if leaf.presence => f64::NAN.to_bits(),
+                _ => 0,
+            };
+            c.extend_from_slice(&bits.to_le_bytes());
+        }
+        Col::Floats => {
+            if let Some(Wire::Len(b)) = v {
+                c.extend_from_slice(b);
+            }
+        }
+        Col::Str => {
+            let s = v.map_or(&[][..], |w| match w {
+                Wire::Len(b) => b,
+                _ => &[],
+            });
+            pb::varint(c, u64::from(leaf.column << 3 | 2));
+            pb::varint(c, s.len() as u64);
+            c.extend_from_slice(s);
+        }
+    }
 }
 
 /// A column of a batch being expanded: its bytes and a cursor.
