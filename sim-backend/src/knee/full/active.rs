@@ -32,30 +32,31 @@ impl FullKnee {
     pub(super) fn refresh_active(&mut self, force: bool) {
         let (r, t) = gs::pose(&self.q);
         if force || self.moved_since(&self.cand_pose) > 0.5 * (CANDIDATE_MARGIN - ACTIVE_MARGIN) {
-            let n_tf = self.geo.insert.points.len() as u32;
-            let n_pf = self.geo.button.points.len() as u32;
-            Self::within_into(
-                &mut self.cand_tf,
+            // A scan is followed by a full pick at the same pose (the
+            // odometer restarts): the pick's distances are the scan's, so
+            // both are made in one pass over the surface.
+            let mut c = self.counters.get();
+            c[3] += Self::scan_and_pick(
+                [&mut self.cand_tf, &mut self.active_tf],
+                &mut self.cand_next[0],
                 &self.geo.femur_tf,
                 &self.geo.insert,
-                0..n_tf,
                 &r,
                 &t,
-                CANDIDATE_MARGIN,
             );
-            Self::within_into(
-                &mut self.cand_pf,
+            c[3] += Self::scan_and_pick(
+                [&mut self.cand_pf, &mut self.active_pf],
+                &mut self.cand_next[1],
                 &self.geo.femur_pf,
                 &self.geo.button,
-                0..n_pf,
                 &self.pat_r,
                 &self.pat_t,
-                CANDIDATE_MARGIN,
             );
+            self.counters.set(c);
             self.cand_pose = (self.q, self.pat_t, self.pat_r);
-            self.refresh_pose = ([f64::NAN; 6], Vector3::zeros(), Rotation3::identity());
-            self.cand_next[0].clear();
-            self.cand_next[1].clear();
+            self.refresh_pose = self.cand_pose;
+            self.pick_odometer = 0.0;
+            return;
         }
         let moved = self.moved_since(&self.refresh_pose);
         if force || moved > 0.5 * ACTIVE_MARGIN {
@@ -99,6 +100,52 @@ impl FullKnee {
         }
     }
 
+    /// A full candidate scan of `surf` (posed by `r`, `t`) and the pick that
+    /// follows it at the same pose, in one pass: `cand` gets the vertices
+    /// within `CANDIDATE_MARGIN`, `active` those
+    /// within `ACTIVE_MARGIN` and `next` the odometer readings of a pick
+    /// from a zero odometer (as [`Self::pick_into`]). Returns how many
+    /// distances the pick would have evaluated (the work counter).
+    fn scan_and_pick(
+        [cand, active]: [&mut Vec<u32>; 2],
+        next: &mut Vec<f64>,
+        sdf: &crate::mesh::SignedDistanceField,
+        surf: &contact::ContactSurface,
+        r: &Rotation3<f64>,
+        t: &Vector3<f64>,
+    ) -> u64 {
+        cand.clear();
+        active.clear();
+        next.clear();
+        let mut evaluated = 0;
+        for (i, q) in surf.points.iter().enumerate() {
+            let p = r * q + t;
+            let lb = sdf.lower_bound(&p);
+            if lb >= CANDIDATE_MARGIN {
+                continue;
+            }
+            let d = sdf.distance(&p);
+            if d >= CANDIDATE_MARGIN {
+                continue;
+            }
+            cand.push(i as u32);
+            // the pick: the lower bound where it clears the margin
+            let d = if lb >= ACTIVE_MARGIN {
+                lb
+            } else {
+                evaluated += 1;
+                d
+            };
+            if d < ACTIVE_MARGIN {
+                active.push(i as u32);
+                next.push(0.0);
+            } else {
+                next.push((d - ACTIVE_MARGIN) / LIPSCHITZ);
+            }
+        }
+        evaluated
+    }
+
     /// The candidates within `ACTIVE_MARGIN`, written into `out`; `next[k]`
     /// is the odometer reading before which candidate `k` need not be
     /// checked again. Returns how many distances were evaluated.
@@ -134,25 +181,6 @@ impl FullKnee {
             }
         }
         evaluated
-    }
-
-    /// The vertices of `from` (posed by `r`, `t`) closer than `margin` to
-    /// the femur, written into `out` (its allocation is reused).
-    #[allow(clippy::too_many_arguments)]
-    pub(super) fn within_into(
-        out: &mut Vec<u32>,
-        sdf: &crate::mesh::SignedDistanceField,
-        surf: &contact::ContactSurface,
-        from: impl Iterator<Item = u32>,
-        r: &Rotation3<f64>,
-        t: &Vector3<f64>,
-        margin: f64,
-    ) {
-        out.clear();
-        out.extend(from.filter(|&i| {
-            let p = r * surf.points[i as usize] + t;
-            sdf.lower_bound(&p) < margin && sdf.distance(&p) < margin
-        }));
     }
 
     pub(super) fn build_planes(&mut self) {
