@@ -126,6 +126,33 @@ impl SignedDistanceField {
         self.coarse[i + self.nc[0] * (j + self.nc[1] * k)] as f64
     }
 
+    /// [`Self::lower_bound`] at `p` and, where it is below `below`,
+    /// [`Self::distance`] (else the bound again): the same two values from
+    /// one grid transform, for the active-set scans.
+    #[inline]
+    pub fn bound_and_distance(&self, p: &Vector3<f64>, below: f64) -> (f64, f64) {
+        let g = (p - self.origin) * self.inv_h;
+        let lim = |x: f64, n: usize| x >= 0.0 && x < (n - 1) as f64;
+        if !(lim(g.x, self.n[0]) && lim(g.y, self.n[1]) && lim(g.z, self.n[2])) {
+            return (self.band, self.band);
+        }
+        let (i, j, k) = (g.x as usize, g.y as usize, g.z as usize);
+        let lb = self.coarse[i / COARSE + self.nc[0] * (j / COARSE + self.nc[1] * (k / COARSE))] as f64;
+        if lb >= below {
+            return (lb, lb);
+        }
+        match self.cell_at(&g) {
+            Some((idx, w)) => {
+                let mut val = 0.0;
+                for (wk, &ik) in w.iter().zip(&idx) {
+                    val += self.nodes[ik][0] as f64 * wk;
+                }
+                (lb, val)
+            }
+            None => (lb, self.band),
+        }
+    }
+
     /// Signed distance at `p` (mesh units): `+band` outside the grid. The
     /// same trilinear value as [`Self::sample`], without the gradient (the
     /// active-set scans only need the value).
@@ -172,6 +199,13 @@ impl SignedDistanceField {
         if !(lim(g.x, self.n[0]) && lim(g.y, self.n[1]) && lim(g.z, self.n[2])) {
             return None;
         }
+        self.cell_at(&g)
+    }
+
+    /// [`Self::cell`] from grid coordinates `g` already within the float
+    /// bounds.
+    #[inline]
+    fn cell_at(&self, g: &Vector3<f64>) -> Option<([usize; 8], [f64; 8])> {
         let (i, j, k) = (g.x as usize, g.y as usize, g.z as usize);
         if i + 1 >= self.n[0] || j + 1 >= self.n[1] || k + 1 >= self.n[2] {
             return None;

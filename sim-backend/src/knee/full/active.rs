@@ -119,13 +119,8 @@ impl FullKnee {
         next.clear();
         let mut evaluated = 0;
         for (i, q) in surf.points.iter().enumerate() {
-            let p = r * q + t;
-            let lb = sdf.lower_bound(&p);
-            if lb >= CANDIDATE_MARGIN {
-                continue;
-            }
-            let d = sdf.distance(&p);
-            if d >= CANDIDATE_MARGIN {
+            let (lb, d) = sdf.bound_and_distance(&(r * q + t), CANDIDATE_MARGIN);
+            if lb >= CANDIDATE_MARGIN || d >= CANDIDATE_MARGIN {
                 continue;
             }
             cand.push(i as u32);
@@ -166,14 +161,10 @@ impl FullKnee {
             if odometer < *nx {
                 continue;
             }
-            let p = r * surf.points[i as usize] + t;
-            let lb = sdf.lower_bound(&p);
-            let d = if lb >= ACTIVE_MARGIN {
-                lb
-            } else {
+            let (lb, d) = sdf.bound_and_distance(&(r * surf.points[i as usize] + t), ACTIVE_MARGIN);
+            if lb < ACTIVE_MARGIN {
                 evaluated += 1;
-                sdf.distance(&p)
-            };
+            }
             if d < ACTIVE_MARGIN {
                 out.push(i);
             } else {

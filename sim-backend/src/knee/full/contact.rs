@@ -264,7 +264,7 @@ pub fn evaluate_models(
         }
         let n = g / gn;
         let d = -phi;
-        let (pr, dpr) = law.pressure(d);
+        let (pr, dpr, energy) = law.pressure_energy(d);
         let a = surf.areas[i];
         let fnorm = pr * a;
         let arm = p - t;
@@ -289,7 +289,7 @@ pub fn evaluate_models(
         out.side_force[s] += f;
         out.side_normal[s] += fnorm;
         cop_acc[s] += p * fnorm;
-        out.energy += law.energy(d) * a;
+        out.energy += energy * a;
         out.in_contact += 1;
         if want_stiffness {
             // A = ∂f/∂p = dir·(p'a)·(−gᵀ) + p·a·[(I − n nᵀ)·H/|g| + ∂τ/∂p]

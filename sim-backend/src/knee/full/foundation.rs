@@ -27,6 +27,24 @@ impl Foundation {
         }
     }
 
+    /// [`Self::pressure`] and [`Self::energy`] at `d` with one logarithm
+    /// (the same values, bit for bit).
+    #[inline]
+    pub fn pressure_energy(&self, d: f64) -> (f64, f64, f64) {
+        let h = self.thickness;
+        if d < 0.9 * h {
+            let ln = (1.0 - d / h).ln();
+            (
+                -self.modulus * ln,
+                self.modulus / (h - d),
+                self.modulus * ((h - d) * ln + d),
+            )
+        } else {
+            let (p, k) = self.pressure(d);
+            (p, k, self.energy(d))
+        }
+    }
+
     /// Stored energy per unit area (N/mm = mJ/mm²) at overclosure `d`.
     pub fn energy(&self, d: f64) -> f64 {
         let h = self.thickness;
@@ -57,6 +75,8 @@ mod tests {
             assert!(((p2 - p) / 1e-7 - k).abs() / k < 1e-4);
             let de = (f.energy(d + 1e-7) - f.energy(d)) / 1e-7;
             assert!((de - p).abs() / p < 1e-4);
+            let (p1, k1, e1) = f.pressure_energy(d);
+            assert_eq!([p1, k1, e1].map(f64::to_bits), [p, k, f.energy(d)].map(f64::to_bits));
         }
     }
 }
