@@ -42,6 +42,8 @@ pub struct SignedDistanceField {
     h: f64,
     inv_h: f64,
     n: [usize; 3],
+    /// `n − 1` per axis as floats: grid coordinates must lie below them.
+    hi: [f64; 3],
     band: f64,
     /// Per node: signed distance and its gradient, interleaved for locality.
     nodes: Vec<[f32; 4]>,
@@ -94,6 +96,7 @@ impl SignedDistanceField {
             h,
             inv_h,
             n,
+            hi: n.map(|m| (m - 1) as f64),
             band,
             nodes,
             coarse,
@@ -117,13 +120,31 @@ impl SignedDistanceField {
     /// margin reject most points with it.
     #[inline]
     pub fn lower_bound(&self, p: &Vector3<f64>) -> f64 {
-        let g = (p - self.origin) * self.inv_h;
-        let lim = |x: f64, n: usize| x >= 0.0 && x < (n - 1) as f64;
-        if !(lim(g.x, self.n[0]) && lim(g.y, self.n[1]) && lim(g.z, self.n[2])) {
+        let Some((_, [i, j, k])) = self.grid_at(p) else {
             return self.band;
+        };
+        self.block_min(i, j, k)
+    }
+
+    /// The grid coordinates of `p` and the node below them per axis; `None`
+    /// outside the grid (or for a non-finite `p`).
+    #[inline]
+    fn grid_at(&self, p: &Vector3<f64>) -> Option<(Vector3<f64>, [usize; 3])> {
+        let g = (p - self.origin) * self.inv_h;
+        // Float bounds first (also rejects NaN and huge values).
+        let lim = |x: f64, hi: f64| x >= 0.0 && x < hi;
+        if !(lim(g.x, self.hi[0]) && lim(g.y, self.hi[1]) && lim(g.z, self.hi[2])) {
+            return None;
         }
-        let (i, j, k) = (g.x as usize / COARSE, g.y as usize / COARSE, g.z as usize / COARSE);
-        self.coarse[i + self.nc[0] * (j + self.nc[1] * k)] as f64
+        // in range, so truncating through i64 is the plain floor (and
+        // cheaper than a saturating float-to-usize cast)
+        Some((g, [g.x as i64 as usize, g.y as i64 as usize, g.z as i64 as usize]))
+    }
+
+    /// The lower bound of the block holding node (i, j, k).
+    #[inline]
+    fn block_min(&self, i: usize, j: usize, k: usize) -> f64 {
+        self.coarse[i / COARSE + self.nc[0] * (j / COARSE + self.nc[1] * (k / COARSE))] as f64
     }
 
     /// [`Self::lower_bound`] at `p` and, where it is below `below`,
@@ -131,24 +152,15 @@ impl SignedDistanceField {
     /// one grid transform, for the active-set scans.
     #[inline]
     pub fn bound_and_distance(&self, p: &Vector3<f64>, below: f64) -> (f64, f64) {
-        let g = (p - self.origin) * self.inv_h;
-        let lim = |x: f64, n: usize| x >= 0.0 && x < (n - 1) as f64;
-        if !(lim(g.x, self.n[0]) && lim(g.y, self.n[1]) && lim(g.z, self.n[2])) {
+        let Some((g, [i, j, k])) = self.grid_at(p) else {
             return (self.band, self.band);
-        }
-        let (i, j, k) = (g.x as usize, g.y as usize, g.z as usize);
-        let lb = self.coarse[i / COARSE + self.nc[0] * (j / COARSE + self.nc[1] * (k / COARSE))] as f64;
+        };
+        let lb = self.block_min(i, j, k);
         if lb >= below {
             return (lb, lb);
         }
-        match self.cell_at(&g) {
-            Some((idx, w)) => {
-                let mut val = 0.0;
-                for (wk, &ik) in w.iter().zip(&idx) {
-                    val += self.nodes[ik][0] as f64 * wk;
-                }
-                (lb, val)
-            }
+        match self.cell_at(&g, [i, j, k]) {
+            Some((rows, w)) => (lb, self.value_of(&rows, &w)),
             None => (lb, self.band),
         }
     }
@@ -158,14 +170,10 @@ impl SignedDistanceField {
     /// active-set scans only need the value).
     #[inline]
     pub fn distance(&self, p: &Vector3<f64>) -> f64 {
-        let Some((idx, w)) = self.cell(p) else {
+        let Some((rows, w)) = self.cell(p) else {
             return self.band;
         };
-        let mut val = 0.0;
-        for (wk, &ik) in w.iter().zip(&idx) {
-            val += self.nodes[ik][0] as f64 * wk;
-        }
-        val
+        self.value_of(&rows, &w)
     }
 
     /// Signed distance (trilinear) and gradient (trilinear interpolation of
@@ -173,57 +181,47 @@ impl SignedDistanceField {
     /// grid returns `(band, 0)`.
     #[inline]
     pub fn sample(&self, p: &Vector3<f64>) -> (f64, Vector3<f64>) {
-        let Some((idx, w)) = self.cell(p) else {
+        let Some((rows, w)) = self.cell(p) else {
             return (self.band, Vector3::zeros());
         };
         // Trilinear value; trilinear interpolation of the central-difference
         // node gradients (a continuous normal field; the value's own
         // gradient jumps across cells).
-        let mut val = 0.0;
-        let mut grad = Vector3::zeros();
-        for (wk, &ik) in w.iter().zip(&idx) {
-            let nd = self.nodes[ik];
-            val += nd[0] as f64 * wk;
-            grad += Vector3::new(nd[1] as f64, nd[2] as f64, nd[3] as f64) * *wk;
+        // value and gradient accumulated side by side (the same products
+        // and sums per component as one at a time, in packed registers)
+        let mut acc = [0.0f64; 4];
+        for (&row, wr) in rows.iter().zip(w.chunks_exact(2)) {
+            let pair = &self.nodes[row..row + 2];
+            for (nd, wk) in pair.iter().zip(wr) {
+                for (a, v) in acc.iter_mut().zip(nd) {
+                    *a += *v as f64 * wk;
+                }
+            }
         }
-        (val, grad)
+        (acc[0], Vector3::new(acc[1], acc[2], acc[3]))
     }
 
-    /// The eight nodes of the grid cell holding `p` and their trilinear
-    /// weights; `None` outside the grid (or for a non-finite `p`).
+    /// The grid cell holding `p` (the first node of each of its four
+    /// x-edges) and the trilinear weights of its eight nodes (x fastest);
+    /// `None` outside the grid (or for a non-finite `p`).
     #[inline]
-    fn cell(&self, p: &Vector3<f64>) -> Option<([usize; 8], [f64; 8])> {
-        let g = (p - self.origin) * self.inv_h;
-        // Float bounds first (also rejects NaN and huge values).
-        let lim = |x: f64, n: usize| x >= 0.0 && x < (n - 1) as f64;
-        if !(lim(g.x, self.n[0]) && lim(g.y, self.n[1]) && lim(g.z, self.n[2])) {
-            return None;
-        }
-        self.cell_at(&g)
+    fn cell(&self, p: &Vector3<f64>) -> Option<([usize; 4], [f64; 8])> {
+        let (g, ijk) = self.grid_at(p)?;
+        self.cell_at(&g, ijk)
     }
 
-    /// [`Self::cell`] from grid coordinates `g` already within the float
-    /// bounds.
+    /// [`Self::cell`] from [`Self::grid_at`]'s coordinates and nodes.
     #[inline]
-    fn cell_at(&self, g: &Vector3<f64>) -> Option<([usize; 8], [f64; 8])> {
-        let (i, j, k) = (g.x as usize, g.y as usize, g.z as usize);
+    fn cell_at(&self, g: &Vector3<f64>, [i, j, k]: [usize; 3]) -> Option<([usize; 4], [f64; 8])> {
         if i + 1 >= self.n[0] || j + 1 >= self.n[1] || k + 1 >= self.n[2] {
             return None;
         }
-        let (fx, fy, fz) = (g.x - i as f64, g.y - j as f64, g.z - k as f64);
+        let (fx, fy, fz) = (g.x - i as i64 as f64, g.y - j as i64 as f64, g.z - k as i64 as f64);
         let nx = self.n[0];
         let nxy = nx * self.n[1];
         let b = i + nx * j + nxy * k;
-        let idx = [
-            b,
-            b + 1,
-            b + nx,
-            b + nx + 1,
-            b + nxy,
-            b + nxy + 1,
-            b + nxy + nx,
-            b + nxy + nx + 1,
-        ];
+        // the cell's four x-edges (node pairs k, k + 1), in the weights' order
+        let rows = [b, b + nx, b + nxy, b + nxy + nx];
         let w = [
             (1.0 - fx) * (1.0 - fy) * (1.0 - fz),
             fx * (1.0 - fy) * (1.0 - fz),
@@ -234,7 +232,20 @@ impl SignedDistanceField {
             (1.0 - fx) * fy * fz,
             fx * fy * fz,
         ];
-        Some((idx, w))
+        Some((rows, w))
+    }
+
+    /// The trilinear value of the cell from [`Self::cell_at`]: the weighted
+    /// node values summed in the weights' order.
+    #[inline]
+    fn value_of(&self, rows: &[usize; 4], w: &[f64; 8]) -> f64 {
+        let mut val = 0.0;
+        for (&row, wr) in rows.iter().zip(w.chunks_exact(2)) {
+            let pair = &self.nodes[row..row + 2];
+            val += pair[0][0] as f64 * wr[0];
+            val += pair[1][0] as f64 * wr[1];
+        }
+        val
     }
 }
 
