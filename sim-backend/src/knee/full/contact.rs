@@ -269,17 +269,17 @@ pub fn evaluate_models(
         let fnorm = pr * a;
         let arm = p - t;
         let proj = id - n * n.transpose();
-        let (tau, dtau) = match prev {
+        // the friction direction, and what its tangent needs (built only
+        // for the tangent)
+        let (tau, slip) = match prev {
             Some(pp) if use_fric => {
                 let pprev = pp.r * surf.points[i] + pp.t;
                 let vt = proj * (p - pprev) / pp.dt;
                 let s2 = vt.norm_squared() + eps2;
                 let s1 = s2.sqrt();
-                let tau = vt * (-fric.mu / s1);
-                let dphi = (id * s2 - vt * vt.transpose()) / (s2 * s1);
-                (tau, dphi * proj * (-fric.mu / pp.dt))
+                (vt * (-fric.mu / s1), Some((vt, s2, s1, pp.dt)))
             }
-            _ => (Vector3::zeros(), nalgebra::Matrix3::zeros()),
+            _ => (Vector3::zeros(), None),
         };
         let dir = n + tau;
         let f = dir * fnorm;
@@ -292,6 +292,13 @@ pub fn evaluate_models(
         out.energy += energy * a;
         out.in_contact += 1;
         if want_stiffness {
+            let dtau = match slip {
+                Some((vt, s2, s1, dt)) => {
+                    let dphi = (id * s2 - vt * vt.transpose()) / (s2 * s1);
+                    dphi * proj * (-fric.mu / dt)
+                }
+                None => nalgebra::Matrix3::zeros(),
+            };
             // A = ∂f/∂p = dir·(p'a)·(−gᵀ) + p·a·[(I − n nᵀ)·H/|g| + ∂τ/∂p]
             let amat = dir * g.transpose() * (-dpr * a) + proj * lm.hess * (fnorm / gn) + dtau * fnorm;
             let sa = skew(&arm);
