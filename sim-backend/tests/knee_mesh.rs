@@ -299,3 +299,68 @@ fn local_models_updated_in_place_equal_the_general_update() {
     assert_eq!(rebuilt, rebuilt_general + last_rebuilt);
     assert!(scratch.iter().all(|&s| s == u32::MAX), "scratch left clean");
 }
+
+/// An evaluation without the tangent gives the same forces, moments,
+/// centres of pressure and energy, bit for bit, as one with it, friction
+/// included (the friction tangent is built only for the tangent). Checked
+/// by breaking it (the friction direction scaled by 1 + 1e-12 in the
+/// evaluation without the tangent): fails here.
+#[test]
+fn an_evaluation_without_the_tangent_gives_the_same_loads() {
+    let ball = sphere(20.0, Vector3::zeros(), 24);
+    let sdf = SignedDistanceField::from_mesh(&ball, 0.5, 2.0).expect("sdf");
+    let dims = sim_backend::mesh::PatellaDims {
+        r_dome: 19.0,
+        dome_height: 9.4,
+        medialisation: 0.0,
+    };
+    let surf = ContactSurface::from_mesh(&dims.mesh(0.0, 1.0), 0.0);
+    let rot = Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
+    // the dome pressed 0.6 mm into the ball's top, sliding and turning
+    // since the previous solve
+    let t = Vector3::new(0.0, 0.0, 19.4);
+    let active: Vec<u32> = (0..surf.points.len() as u32)
+        .filter(|&i| sdf.distance(&(rot * surf.points[i as usize] + t)) < 0.3)
+        .collect();
+    let mut models = LocalModels::default();
+    models.update(&sdf, &surf, &active, &rot, &t, 0.25, &mut Vec::new());
+    let r_prev = Rotation3::from_axis_angle(&Vector3::y_axis(), 0.002) * rot;
+    let t_prev = t + Vector3::new(0.004, -0.003, 0.0);
+    let prev = Some(contact::PrevPose {
+        r: &r_prev,
+        t: &t_prev,
+        dt: 0.02,
+    });
+    let law = Foundation {
+        modulus: 500.0,
+        thickness: 8.0,
+    };
+    let fric = Friction { mu: 0.05, eps: 0.1 };
+    let with = contact::evaluate_models(&models, &surf, &rot, &t, &law, &fric, prev, true);
+    let without = contact::evaluate_models(&models, &surf, &rot, &t, &law, &fric, prev, false);
+    assert!(with.in_contact > 20, "{} vertices in contact", with.in_contact);
+    assert!(with.stiffness.norm() > 0.0 && without.stiffness == nalgebra::Matrix6::zeros());
+    let loads = |e: &contact::ContactEval| {
+        let mut v: Vec<u64> = Vec::new();
+        for x in [
+            e.force,
+            e.moment,
+            e.side_force[0],
+            e.side_force[1],
+            e.side_cop[0],
+            e.side_cop[1],
+        ] {
+            v.extend(x.iter().map(|c| c.to_bits()));
+        }
+        v.extend([e.side_normal[0], e.side_normal[1], e.energy].map(f64::to_bits));
+        v.push(e.in_contact as u64);
+        v
+    };
+    assert_eq!(loads(&with), loads(&without));
+    // friction is on: the force is not along the contact normal alone
+    assert!(
+        with.force.x.abs() + with.force.y.abs() > 1e-3 * with.force.z.abs(),
+        "{:?}",
+        with.force
+    );
+}

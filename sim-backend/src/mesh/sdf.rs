@@ -329,6 +329,95 @@ mod tests {
         }
     }
 
+    /// The lookups as first written (eight node indices, float-to-usize
+    /// casts, one node at a time): the reference the faster ones must
+    /// match bit for bit. Returns the lower bound, the distance and the
+    /// gradient.
+    fn reference(f: &SignedDistanceField, p: &Vector3<f64>) -> (f64, f64, Vector3<f64>) {
+        let g = (p - f.origin) * f.inv_h;
+        let lim = |x: f64, n: usize| x >= 0.0 && x < (n - 1) as f64;
+        if !(lim(g.x, f.n[0]) && lim(g.y, f.n[1]) && lim(g.z, f.n[2])) {
+            return (f.band, f.band, Vector3::zeros());
+        }
+        let (i, j, k) = (g.x as usize, g.y as usize, g.z as usize);
+        let lb = f.coarse[i / COARSE + f.nc[0] * (j / COARSE + f.nc[1] * (k / COARSE))] as f64;
+        let (fx, fy, fz) = (g.x - i as f64, g.y - j as f64, g.z - k as f64);
+        let (nx, nxy) = (f.n[0], f.n[0] * f.n[1]);
+        let b = i + nx * j + nxy * k;
+        let idx = [
+            b,
+            b + 1,
+            b + nx,
+            b + nx + 1,
+            b + nxy,
+            b + nxy + 1,
+            b + nxy + nx,
+            b + nxy + nx + 1,
+        ];
+        let w = [
+            (1.0 - fx) * (1.0 - fy) * (1.0 - fz),
+            fx * (1.0 - fy) * (1.0 - fz),
+            (1.0 - fx) * fy * (1.0 - fz),
+            fx * fy * (1.0 - fz),
+            (1.0 - fx) * (1.0 - fy) * fz,
+            fx * (1.0 - fy) * fz,
+            (1.0 - fx) * fy * fz,
+            fx * fy * fz,
+        ];
+        let mut val = 0.0;
+        let mut grad = Vector3::zeros();
+        for (wk, &ik) in w.iter().zip(&idx) {
+            let nd = f.nodes[ik];
+            val += nd[0] as f64 * wk;
+            grad += Vector3::new(nd[1] as f64, nd[2] as f64, nd[3] as f64) * *wk;
+        }
+        (lb, val, grad)
+    }
+
+    /// The lookups (bound, distance, value and gradient, the scans' fused
+    /// bound and distance) give the reference's bits at points all over
+    /// the grid and beyond it. Checked by breaking them: summing a cell's
+    /// x-edge pairs in the wrong order, or reading the bound of the
+    /// neighbouring block, fails here.
+    #[test]
+    fn the_lookups_are_bit_identical_to_the_reference() {
+        let mesh = FemurDims::default().trochlea_mesh(1.5);
+        let f = SignedDistanceField::from_mesh(&mesh, 1.0, 2.0).expect("field");
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let lo = f.origin - Vector3::repeat(3.0);
+        let span = f.n.map(|m| (m - 1) as f64 * f.h + 6.0);
+        // a Weyl sequence: deterministic, dense in the box
+        let frac = |k: usize, a: f64| (k as f64 * a).fract();
+        let mut near = 0;
+        for k in 0..200_000 {
+            let p = lo
+                + Vector3::new(
+                    frac(k, 0.754_877_666) * span[0],
+                    frac(k, 0.569_840_290) * span[1],
+                    frac(k, 0.362_281_826) * span[2],
+                );
+            let (lb, d, g) = reference(&f, &p);
+            near += usize::from(d < f.band);
+            assert_eq!(bits(&[f.lower_bound(&p)]), bits(&[lb]), "bound at {p:?}");
+            assert_eq!(bits(&[f.distance(&p)]), bits(&[d]), "distance at {p:?}");
+            let (v, gr) = f.sample(&p);
+            assert_eq!(
+                bits(&[v, gr.x, gr.y, gr.z]),
+                bits(&[d, g.x, g.y, g.z]),
+                "sample at {p:?}"
+            );
+            for below in [0.3, 1.5] {
+                let want = if lb < below { d } else { lb };
+                assert_eq!(
+                    bits(&[f.bound_and_distance(&p, below).0, f.bound_and_distance(&p, below).1]),
+                    bits(&[lb, want]),
+                    "bound and distance below {below} at {p:?}"
+                );
+            }
+        }
+        assert!(near > 5_000, "only {near} points in the band");
+    }
+
     #[test]
     fn the_band_is_bit_identical_to_the_brute_force_one() {
         let f = FemurDims::default();

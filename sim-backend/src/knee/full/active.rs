@@ -200,3 +200,63 @@ impl FullKnee {
         self.scratch = [s_tf, s_pf];
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::knee::full::FullKneeParams;
+    use crate::knee::{KneeModel, VivoTargets};
+
+    /// A full scan and then a pick from a zero odometer, as two passes.
+    fn scan_then_pick(
+        sdf: &crate::mesh::SignedDistanceField,
+        surf: &contact::ContactSurface,
+        r: &Rotation3<f64>,
+        t: &Vector3<f64>,
+    ) -> (Vec<u32>, Vec<u32>, Vec<f64>, u64) {
+        let cand: Vec<u32> = (0..surf.points.len() as u32)
+            .filter(|&i| {
+                let p = r * surf.points[i as usize] + t;
+                sdf.lower_bound(&p) < CANDIDATE_MARGIN && sdf.distance(&p) < CANDIDATE_MARGIN
+            })
+            .collect();
+        let (mut active, mut next) = (Vec::new(), vec![0.0; cand.len()]);
+        let evaluated = FullKnee::pick_into(&mut active, &mut next, 0.0, sdf, surf, &cand, r, t);
+        (cand, active, next, evaluated)
+    }
+
+    /// The one-pass scan and pick gives the candidates, active vertices,
+    /// odometer readings and work count of a scan followed by a pick, on
+    /// both surfaces of a knee at 20–80° flexion. Checked by breaking it:
+    /// odometer readings from the distance where the block's bound already
+    /// clears the margin (or no work counted) fail here.
+    #[test]
+    fn a_scan_and_its_pick_in_one_pass_equal_the_two_passes() {
+        let mut k = FullKnee::new(FullKneeParams::default()).expect("knee");
+        for flex in [20.0, 50.0, 80.0] {
+            for _ in 0..3 {
+                k.step(&VivoTargets::study(flex, 200.0, true), 500.0, 0.02);
+            }
+            let (r, t) = gs::pose(&k.q);
+            let cases = [
+                (&k.geo.femur_tf, &k.geo.insert, r, t),
+                (&k.geo.femur_pf, &k.geo.button, k.pat_r, k.pat_t),
+            ];
+            for (which, (sdf, surf, r, t)) in cases.into_iter().enumerate() {
+                let want = scan_then_pick(sdf, surf, &r, &t);
+                let (mut cand, mut active, mut next) = (vec![7], vec![7], vec![7.0]);
+                let evaluated = FullKnee::scan_and_pick([&mut cand, &mut active], &mut next, sdf, surf, &r, &t);
+                assert!(!want.1.is_empty(), "surface {which} at {flex}°: nothing active");
+                assert_eq!(cand, want.0, "surface {which} at {flex}°: candidates");
+                assert_eq!(active, want.1, "surface {which} at {flex}°: active");
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    bits(&next),
+                    bits(&want.2),
+                    "surface {which} at {flex}°: odometer readings"
+                );
+                assert_eq!(evaluated, want.3, "surface {which} at {flex}°: work count");
+            }
+        }
+    }
+}

@@ -75,8 +75,27 @@ mod tests {
             assert!(((p2 - p) / 1e-7 - k).abs() / k < 1e-4);
             let de = (f.energy(d + 1e-7) - f.energy(d)) / 1e-7;
             assert!((de - p).abs() / p < 1e-4);
-            let (p1, k1, e1) = f.pressure_energy(d);
-            assert_eq!([p1, k1, e1].map(f64::to_bits), [p, k, f.energy(d)].map(f64::to_bits));
+        }
+    }
+
+    /// The one-logarithm form gives the two functions' bits on both
+    /// branches of the law. Checked by breaking it (the energy as
+    /// K·(h − d)·ln + K·d, the modulus multiplied out): fails here.
+    #[test]
+    fn pressure_and_energy_together_equal_each_alone() {
+        let f = Foundation {
+            modulus: 2000.0,
+            thickness: 8.0,
+        };
+        for k in 0..2000 {
+            let d = k as f64 * 0.005 + 1e-4;
+            let (p, dp) = f.pressure(d);
+            let (p1, dp1, e1) = f.pressure_energy(d);
+            assert_eq!(
+                [p1, dp1, e1].map(f64::to_bits),
+                [p, dp, f.energy(d)].map(f64::to_bits),
+                "at {d} mm"
+            );
         }
     }
 }
