@@ -206,6 +206,14 @@ impl LocalModels {
     }
 }
 
+/// `a·b`, written out: the same products summed in the same order as
+/// nalgebra's product (column by column, k = 0, 1, 2), so the same bits,
+/// without its generic loops.
+#[inline(always)]
+fn mul3(a: &nalgebra::Matrix3<f64>, b: &nalgebra::Matrix3<f64>) -> nalgebra::Matrix3<f64> {
+    nalgebra::Matrix3::from_fn(|i, j| a[(i, 0)] * b[(0, j)] + a[(i, 1)] * b[(1, j)] + a[(i, 2)] * b[(2, j)])
+}
+
 fn skew(v: &Vector3<f64>) -> nalgebra::Matrix3<f64> {
     nalgebra::Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
 }
@@ -295,18 +303,18 @@ pub fn evaluate_models(
             let dtau = match slip {
                 Some((vt, s2, s1, dt)) => {
                     let dphi = (id * s2 - vt * vt.transpose()) / (s2 * s1);
-                    dphi * proj * (-fric.mu / dt)
+                    mul3(&dphi, &proj) * (-fric.mu / dt)
                 }
                 None => nalgebra::Matrix3::zeros(),
             };
             // A = ∂f/∂p = dir·(p'a)·(−gᵀ) + p·a·[(I − n nᵀ)·H/|g| + ∂τ/∂p]
-            let amat = dir * g.transpose() * (-dpr * a) + proj * lm.hess * (fnorm / gn) + dtau * fnorm;
+            let amat = dir * g.transpose() * (-dpr * a) + mul3(&proj, &lm.hess) * (fnorm / gn) + dtau * fnorm;
             let sa = skew(&arm);
             let sf = skew(&f);
             kff -= amat;
-            kft -= -amat * sa;
-            kmf -= sa * amat;
-            kmt -= -sa * amat * sa + sf * sa;
+            kft -= mul3(&-amat, &sa);
+            kmf -= mul3(&sa, &amat);
+            kmt -= mul3(&mul3(&-sa, &amat), &sa) + mul3(&sf, &sa);
         }
     }
     if want_stiffness {
