@@ -32,30 +32,31 @@ impl FullKnee {
     pub(super) fn refresh_active(&mut self, force: bool) {
         let (r, t) = gs::pose(&self.q);
         if force || self.moved_since(&self.cand_pose) > 0.5 * (CANDIDATE_MARGIN - ACTIVE_MARGIN) {
-            let n_tf = self.geo.insert.points.len() as u32;
-            let n_pf = self.geo.button.points.len() as u32;
-            Self::within_into(
-                &mut self.cand_tf,
+            // A scan is followed by a full pick at the same pose (the
+            // odometer restarts): the pick's distances are the scan's, so
+            // both are made in one pass over the surface.
+            let mut c = self.counters.get();
+            c[3] += Self::scan_and_pick(
+                [&mut self.cand_tf, &mut self.active_tf],
+                &mut self.cand_next[0],
                 &self.geo.femur_tf,
                 &self.geo.insert,
-                0..n_tf,
                 &r,
                 &t,
-                CANDIDATE_MARGIN,
             );
-            Self::within_into(
-                &mut self.cand_pf,
+            c[3] += Self::scan_and_pick(
+                [&mut self.cand_pf, &mut self.active_pf],
+                &mut self.cand_next[1],
                 &self.geo.femur_pf,
                 &self.geo.button,
-                0..n_pf,
                 &self.pat_r,
                 &self.pat_t,
-                CANDIDATE_MARGIN,
             );
+            self.counters.set(c);
             self.cand_pose = (self.q, self.pat_t, self.pat_r);
-            self.refresh_pose = ([f64::NAN; 6], Vector3::zeros(), Rotation3::identity());
-            self.cand_next[0].clear();
-            self.cand_next[1].clear();
+            self.refresh_pose = self.cand_pose;
+            self.pick_odometer = 0.0;
+            return;
         }
         let moved = self.moved_since(&self.refresh_pose);
         if force || moved > 0.5 * ACTIVE_MARGIN {
@@ -99,6 +100,47 @@ impl FullKnee {
         }
     }
 
+    /// A full candidate scan of `surf` (posed by `r`, `t`) and the pick that
+    /// follows it at the same pose, in one pass: `cand` gets the vertices
+    /// within `CANDIDATE_MARGIN`, `active` those
+    /// within `ACTIVE_MARGIN` and `next` the odometer readings of a pick
+    /// from a zero odometer (as [`Self::pick_into`]). Returns how many
+    /// distances the pick would have evaluated (the work counter).
+    fn scan_and_pick(
+        [cand, active]: [&mut Vec<u32>; 2],
+        next: &mut Vec<f64>,
+        sdf: &crate::mesh::SignedDistanceField,
+        surf: &contact::ContactSurface,
+        r: &Rotation3<f64>,
+        t: &Vector3<f64>,
+    ) -> u64 {
+        cand.clear();
+        active.clear();
+        next.clear();
+        let mut evaluated = 0;
+        for (i, q) in surf.points.iter().enumerate() {
+            let (lb, d) = sdf.bound_and_distance(&(r * q + t), CANDIDATE_MARGIN);
+            if lb >= CANDIDATE_MARGIN || d >= CANDIDATE_MARGIN {
+                continue;
+            }
+            cand.push(i as u32);
+            // the pick: the lower bound where it clears the margin
+            let d = if lb >= ACTIVE_MARGIN {
+                lb
+            } else {
+                evaluated += 1;
+                d
+            };
+            if d < ACTIVE_MARGIN {
+                active.push(i as u32);
+                next.push(0.0);
+            } else {
+                next.push((d - ACTIVE_MARGIN) / LIPSCHITZ);
+            }
+        }
+        evaluated
+    }
+
     /// The candidates within `ACTIVE_MARGIN`, written into `out`; `next[k]`
     /// is the odometer reading before which candidate `k` need not be
     /// checked again. Returns how many distances were evaluated.
@@ -119,14 +161,10 @@ impl FullKnee {
             if odometer < *nx {
                 continue;
             }
-            let p = r * surf.points[i as usize] + t;
-            let lb = sdf.lower_bound(&p);
-            let d = if lb >= ACTIVE_MARGIN {
-                lb
-            } else {
+            let (lb, d) = sdf.bound_and_distance(&(r * surf.points[i as usize] + t), ACTIVE_MARGIN);
+            if lb < ACTIVE_MARGIN {
                 evaluated += 1;
-                sdf.distance(&p)
-            };
+            }
             if d < ACTIVE_MARGIN {
                 out.push(i);
             } else {
@@ -134,25 +172,6 @@ impl FullKnee {
             }
         }
         evaluated
-    }
-
-    /// The vertices of `from` (posed by `r`, `t`) closer than `margin` to
-    /// the femur, written into `out` (its allocation is reused).
-    #[allow(clippy::too_many_arguments)]
-    pub(super) fn within_into(
-        out: &mut Vec<u32>,
-        sdf: &crate::mesh::SignedDistanceField,
-        surf: &contact::ContactSurface,
-        from: impl Iterator<Item = u32>,
-        r: &Rotation3<f64>,
-        t: &Vector3<f64>,
-        margin: f64,
-    ) {
-        out.clear();
-        out.extend(from.filter(|&i| {
-            let p = r * surf.points[i as usize] + t;
-            sdf.lower_bound(&p) < margin && sdf.distance(&p) < margin
-        }));
     }
 
     pub(super) fn build_planes(&mut self) {
@@ -179,5 +198,65 @@ impl FullKnee {
         ) as u64;
         self.counters.set(c);
         self.scratch = [s_tf, s_pf];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::knee::full::FullKneeParams;
+    use crate::knee::{KneeModel, VivoTargets};
+
+    /// A full scan and then a pick from a zero odometer, as two passes.
+    fn scan_then_pick(
+        sdf: &crate::mesh::SignedDistanceField,
+        surf: &contact::ContactSurface,
+        r: &Rotation3<f64>,
+        t: &Vector3<f64>,
+    ) -> (Vec<u32>, Vec<u32>, Vec<f64>, u64) {
+        let cand: Vec<u32> = (0..surf.points.len() as u32)
+            .filter(|&i| {
+                let p = r * surf.points[i as usize] + t;
+                sdf.lower_bound(&p) < CANDIDATE_MARGIN && sdf.distance(&p) < CANDIDATE_MARGIN
+            })
+            .collect();
+        let (mut active, mut next) = (Vec::new(), vec![0.0; cand.len()]);
+        let evaluated = FullKnee::pick_into(&mut active, &mut next, 0.0, sdf, surf, &cand, r, t);
+        (cand, active, next, evaluated)
+    }
+
+    /// The one-pass scan and pick gives the candidates, active vertices,
+    /// odometer readings and work count of a scan followed by a pick, on
+    /// both surfaces of a knee at 20–80° flexion. Checked by breaking it:
+    /// odometer readings from the distance where the block's bound already
+    /// clears the margin (or no work counted) fail here.
+    #[test]
+    fn a_scan_and_its_pick_in_one_pass_equal_the_two_passes() {
+        let mut k = FullKnee::new(FullKneeParams::default()).expect("knee");
+        for flex in [20.0, 50.0, 80.0] {
+            for _ in 0..3 {
+                k.step(&VivoTargets::study(flex, 200.0, true), 500.0, 0.02);
+            }
+            let (r, t) = gs::pose(&k.q);
+            let cases = [
+                (&k.geo.femur_tf, &k.geo.insert, r, t),
+                (&k.geo.femur_pf, &k.geo.button, k.pat_r, k.pat_t),
+            ];
+            for (which, (sdf, surf, r, t)) in cases.into_iter().enumerate() {
+                let want = scan_then_pick(sdf, surf, &r, &t);
+                let (mut cand, mut active, mut next) = (vec![7], vec![7], vec![7.0]);
+                let evaluated = FullKnee::scan_and_pick([&mut cand, &mut active], &mut next, sdf, surf, &r, &t);
+                assert!(!want.1.is_empty(), "surface {which} at {flex}°: nothing active");
+                assert_eq!(cand, want.0, "surface {which} at {flex}°: candidates");
+                assert_eq!(active, want.1, "surface {which} at {flex}°: active");
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    bits(&next),
+                    bits(&want.2),
+                    "surface {which} at {flex}°: odometer readings"
+                );
+                assert_eq!(evaluated, want.3, "surface {which} at {flex}°: work count");
+            }
+        }
     }
 }
