@@ -289,13 +289,58 @@ impl Batcher {
                 put_leaf(leaf, &mut cols[i], &mut prev[i], None);
             }
         }
+        self.end_sample(log_ns, order);
+        Ok(())
+    }
+
+    /// Add one record's sample straight into the columns: `encode` writes
+    /// its fields into them (`proto::encode_into`) under the wire
+    /// format's rules, with no message in between; the batch is bit for
+    /// bit the one [`Batcher::push`] of the encoded sample builds.
+    /// `Ok(false)`, with nothing added, if `encode` has no fields for it.
+    pub fn push_with(
+        &mut self,
+        log_ns: u64,
+        order: u64,
+        encode: impl FnOnce(&mut Columns<'_>) -> bool,
+    ) -> Result<bool, WireError> {
+        let Batcher { plan, cols, prev, .. } = self;
+        let mut c = Columns {
+            nodes: &plan.nodes,
+            leaves: &plan.leaves,
+            cols,
+            prev,
+            seen: 0,
+            j: 0,
+            twice: false,
+        };
+        if !encode(&mut c) {
+            return Ok(false);
+        }
+        let (seen, twice) = (c.seen, c.twice);
+        if twice {
+            return Err(WireError {
+                at: 0,
+                what: "each field once in a sample (the recorder's encoders write a field once)",
+            });
+        }
+        for (i, leaf) in plan.leaves.iter().enumerate() {
+            if seen & (1 << i) == 0 {
+                put_leaf(leaf, &mut cols[i], &mut prev[i], None);
+            }
+        }
+        self.end_sample(log_ns, order);
+        Ok(true)
+    }
+
+    /// The sample's log time and order, once its columns are written.
+    fn end_sample(&mut self, log_ns: u64, order: u64) {
         pb::varint(&mut self.times, zigzag((log_ns as i64).wrapping_sub(self.prev_time)));
         pb::varint(&mut self.orders, zigzag((order as i64).wrapping_sub(self.prev_order)));
         self.prev_time = log_ns as i64;
         self.prev_order = order as i64;
         self.first.get_or_insert((log_ns, order));
         self.n += 1;
-        Ok(())
     }
 
     /// Close the batch: its message into `out` (cleared first), and its
@@ -336,6 +381,116 @@ fn packed(out: &mut Vec<u8>, field: u32, body: &[u8]) {
         pb::varint(out, u64::from(field << 3 | 2));
         pb::varint(out, body.len() as u64);
         out.extend_from_slice(body);
+    }
+}
+
+/// One sample's fields going straight into a batch's columns
+/// ([`Batcher::push_with`]): an encoder's field calls, by field number,
+/// through nested messages, to their leaves.
+pub struct Columns<'a> {
+    /// The message level being written (the sample, or a nested message).
+    nodes: &'a [Node],
+    leaves: &'a [Leaf],
+    cols: &'a mut [Vec<u8>],
+    prev: &'a mut [i64],
+    /// Leaves written.
+    seen: u64,
+    /// Cursor into `nodes` (fields come in field order).
+    j: usize,
+    /// A leaf was written twice.
+    twice: bool,
+}
+
+impl<'a> Columns<'a> {
+    /// The node of field `k` at this level, if the plan has it.
+    fn find(&mut self, k: u32) -> Option<&'a Node> {
+        let nodes = self.nodes;
+        let number = |n: &Node| match n {
+            Node::Leaf(k, _) | Node::Message(k, _) => *k,
+        };
+        if nodes.get(self.j).is_some_and(|n| number(n) > k) {
+            self.j = 0;
+        }
+        while nodes.get(self.j).is_some_and(|n| number(n) < k) {
+            self.j += 1;
+        }
+        nodes.get(self.j).filter(|n| number(n) == k)
+    }
+
+    /// The leaf of field `k` at this level, marked written.
+    fn leaf(&mut self, k: u32) -> Option<usize> {
+        match self.find(k) {
+            Some(Node::Leaf(_, i)) => {
+                let bit = 1u64 << *i;
+                self.twice |= self.seen & bit != 0;
+                self.seen |= bit;
+                Some(*i)
+            }
+            _ => None,
+        }
+    }
+
+    fn put(&mut self, k: u32, v: Wire<'_>) {
+        if let Some(i) = self.leaf(k) {
+            put_leaf(&self.leaves[i], &mut self.cols[i], &mut self.prev[i], Some(v));
+        }
+    }
+}
+
+impl pb::Out for Columns<'_> {
+    fn uint(&mut self, field: u32, v: u64) {
+        if v != 0 {
+            self.put(field, Wire::Varint(v));
+        }
+    }
+    fn float(&mut self, field: u32, v: f32) {
+        if v.to_bits() != 0 {
+            self.put(field, Wire::Fixed32(v.to_bits()));
+        }
+    }
+    fn double(&mut self, field: u32, v: f64) {
+        if v.to_bits() != 0 {
+            self.put(field, Wire::Fixed64(v.to_bits()));
+        }
+    }
+    fn optional_double(&mut self, field: u32, v: Option<f64>) {
+        if let Some(v) = v {
+            self.put(field, Wire::Fixed64(v.to_bits()));
+        }
+    }
+    fn optional_float(&mut self, field: u32, v: Option<f32>) {
+        if let Some(v) = v {
+            self.put(field, Wire::Fixed32(v.to_bits()));
+        }
+    }
+    fn floats(&mut self, field: u32, v: &[f32]) {
+        if v.is_empty() {
+            return;
+        }
+        if let Some(i) = self.leaf(field)
+            && self.leaves[i].col == Col::Floats
+        {
+            let c = &mut self.cols[i];
+            for x in v {
+                c.extend_from_slice(&x.to_le_bytes());
+            }
+        }
+    }
+    fn string(&mut self, field: u32, v: &str) {
+        if !v.is_empty() {
+            self.put(field, Wire::Len(v.as_bytes()));
+        }
+    }
+    fn message(&mut self, field: u32, body: impl FnOnce(&mut Self)) {
+        let (nodes, j) = (self.nodes, self.j);
+        // A nested message the plan does not have: its fields go nowhere.
+        self.nodes = match self.find(field) {
+            Some(Node::Message(_, sub)) => sub,
+            _ => &[],
+        };
+        self.j = 0;
+        body(self);
+        (self.nodes, self.j) = (nodes, j);
     }
 }
 
@@ -601,6 +756,169 @@ mod tests {
         for p in &plans {
             assert!(!p.leaves.is_empty(), "{}", p.batch);
         }
+    }
+
+    /// The records of every batched schema, written straight into the
+    /// columns, make the same batch, byte for byte, as their encoded
+    /// messages pushed one by one (defaults, −0.0, NaN, unset optionals,
+    /// empty and full vectors, nested messages).
+    #[test]
+    fn records_into_the_columns_make_the_batch_their_messages_make() {
+        use crate::backend::{RigEvent, Truth};
+        use crate::recording::record::{ShadowKinematics, ShadowLowest, ShadowRecord};
+        use firmware_protocol::{
+            DriveFeedback, JointCoords, PfLoadSample, Pose, QuadLoadSample, RigidBody, TrackerFrame, VivoState, Wrench,
+        };
+        let f = |k: u64, x: f64| {
+            if k % 3 == 0 {
+                -0.0
+            } else if k == 4 {
+                f32::NAN
+            } else {
+                (x * k as f64) as f32
+            }
+        };
+        let coords = |k: u64| JointCoords {
+            flexion_deg: f(k, 1.5),
+            varus_deg: 0.0,
+            internal_deg: f(k, -0.25),
+            ml_mm: f(k, 2.0),
+            ap_mm: f(k, -3.0),
+            si_mm: f(k, 0.125),
+        };
+        let records = |k: u64| -> Vec<Record> {
+            let t_us = 1000 * k + 7;
+            vec![
+                Record::Rig(
+                    RigEvent::Quad(QuadLoadSample {
+                        seq: k as u32,
+                        t_us,
+                        force_n: f(k, 100.0),
+                    }),
+                    t_us,
+                ),
+                Record::Rig(
+                    RigEvent::Pf(PfLoadSample {
+                        seq: 0,
+                        t_us,
+                        ml_n: f(k, 1.0),
+                        ap_n: f(k, 2.0),
+                        si_n: 0.0,
+                    }),
+                    t_us,
+                ),
+                Record::Rig(
+                    RigEvent::Vivo(VivoState {
+                        seq: k as u32,
+                        t_us,
+                        tibial_load: Wrench {
+                            fx_n: f(k, 1.0),
+                            fz_n: f(k, -200.0),
+                            ..Wrench::default()
+                        },
+                        kinematics: coords(k),
+                    }),
+                    t_us,
+                ),
+                Record::Rig(
+                    RigEvent::Tracker(TrackerFrame {
+                        frame: k as u32,
+                        t_us,
+                        body: RigidBody::ALL[(k % 3) as usize],
+                        visible: k != 2,
+                        pose: Pose {
+                            q_wxyz: [1.0, 0.0, f(k, 0.01), 0.0],
+                            t_mm: [f(k, 10.0), 0.0, -5.0],
+                        },
+                        rms_mm: f(k, 0.05),
+                    }),
+                    t_us,
+                ),
+                Record::Rig(
+                    RigEvent::Drive(DriveFeedback {
+                        t_us,
+                        position_mm: f(k, 3.0),
+                        velocity_mm_s: f(k, -1.0),
+                        torque_nm: 0.0,
+                        statusword: if k == 1 { 0 } else { 0x0637 },
+                    }),
+                    t_us,
+                ),
+                Record::Control(ControlRecord {
+                    t_us,
+                    tick: k,
+                    phase: (k % 2 == 1).then_some(0.1 * k as f64),
+                    setpoint_n: 10.0 - 3.0 * k as f64,
+                    measured_n: if k == 4 { f64::NAN } else { -0.0 },
+                    saturated: k == 2,
+                    enabled: k > 1,
+                    ..ControlRecord::default()
+                }),
+                Record::Truth(Truth {
+                    t_us,
+                    quad_tension_n: 100.0 * k as f64,
+                    pf_force_n: [0.0, -1.0, k as f64],
+                    tf_compression_n: (k % 2 == 0).then_some(200.0),
+                    ..Truth::default()
+                }),
+                Record::Shadow(ShadowRecord::TfKinematics(ShadowKinematics {
+                    t_us,
+                    frame: k as u32,
+                    body: if k == 3 { "" } else { "tibia" },
+                    relative_to: "femur",
+                    coords: coords(k),
+                })),
+                Record::Shadow(ShadowRecord::Lowest(ShadowLowest {
+                    t_us,
+                    frame: k as u32,
+                    medial_mm: [1.0, -0.0, k as f64],
+                    lateral_mm: [0.0; 3],
+                    axial_rotation_deg: -(k as f64),
+                })),
+            ]
+        };
+        let plans = own_plans();
+        let schema = |r: &Record| -> &'static str {
+            match r {
+                Record::Rig(RigEvent::Quad(_), _) => "kneerig.QuadLoadBatch",
+                Record::Rig(RigEvent::Pf(_), _) => "kneerig.PfLoadBatch",
+                Record::Rig(RigEvent::Vivo(_), _) => "kneerig.VivoStateBatch",
+                Record::Rig(RigEvent::Tracker(_), _) => "kneerig.TrackerFrameBatch",
+                Record::Rig(RigEvent::Drive(_), _) => "kneerig.DriveFeedbackBatch",
+                Record::Control(_) => "kneerig.ControlBatch",
+                Record::Truth(_) => "kneerig.SimTruthBatch",
+                Record::Shadow(ShadowRecord::TfKinematics(_)) => "kneerig.JointKinematicsBatch",
+                _ => "kneerig.LowestPointsBatch",
+            }
+        };
+        let mut tested = std::collections::BTreeSet::new();
+        for i in 0..records(0).len() {
+            let name = schema(&records(0)[i]);
+            let plan = plans.iter().find(|p| p.batch == name).unwrap().clone();
+            let (mut direct, mut via_wire) = (Batcher::new(plan.clone()), Batcher::new(plan));
+            for k in 0..7u64 {
+                let r = records(k).swap_remove(i);
+                let mut m = Vec::new();
+                assert!(proto::encode_record(&r, &mut m));
+                via_wire.push(k * 10, k, &m).unwrap();
+                assert!(direct.push_with(k * 10, k, |c| proto::encode_into(&r, c)).unwrap());
+            }
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            assert_eq!(direct.close(&mut a), via_wire.close(&mut b));
+            assert_eq!(a, b, "{name}");
+            tested.insert(name);
+        }
+        assert_eq!(tested.len(), BATCHED.len(), "every batched schema: {tested:?}");
+        // A record without a protobuf form adds nothing.
+        let plan = plans
+            .iter()
+            .find(|p| p.batch == "kneerig.ControlBatch")
+            .unwrap()
+            .clone();
+        let mut b = Batcher::new(plan);
+        let ev = Record::Timing(Default::default());
+        assert!(!b.push_with(0, 0, |c| proto::encode_into(&ev, c)).unwrap());
+        assert!(b.is_empty());
     }
 
     /// Samples through a batch come back byte for byte as their own

@@ -131,6 +131,66 @@ pub fn message(buf: &mut Vec<u8>, field: u32, body: impl FnOnce(&mut Vec<u8>)) {
     }
 }
 
+/// Where a message's fields go: the wire format ([`Vec<u8>`], the free
+/// functions above) or a batch's columns
+/// ([`crate::recording::batch::Columns`], no wire format in between). The
+/// recorder's encoders are written once against this, so both get the
+/// same fields under the same rules (defaults left out, `optional` fields
+/// when set).
+pub trait Out {
+    /// An unsigned integer or enum field.
+    fn uint(&mut self, field: u32, v: u64);
+    /// A `float` field.
+    fn float(&mut self, field: u32, v: f32);
+    /// A `double` field.
+    fn double(&mut self, field: u32, v: f64);
+    /// An `optional double` field.
+    fn optional_double(&mut self, field: u32, v: Option<f64>);
+    /// An `optional float` field.
+    fn optional_float(&mut self, field: u32, v: Option<f32>);
+    /// A packed `repeated float` field.
+    fn floats(&mut self, field: u32, v: &[f32]);
+    /// A `string` field.
+    fn string(&mut self, field: u32, v: &str);
+    /// A nested message field: `body` writes its fields.
+    fn message(&mut self, field: u32, body: impl FnOnce(&mut Self));
+    /// An `int64`/`int32` field.
+    fn int(&mut self, field: u32, v: i64) {
+        self.uint(field, v as u64)
+    }
+    /// A `bool` field.
+    fn boolean(&mut self, field: u32, v: bool) {
+        self.uint(field, u64::from(v))
+    }
+}
+
+impl Out for Vec<u8> {
+    fn uint(&mut self, field: u32, v: u64) {
+        uint(self, field, v)
+    }
+    fn float(&mut self, field: u32, v: f32) {
+        float(self, field, v)
+    }
+    fn double(&mut self, field: u32, v: f64) {
+        double(self, field, v)
+    }
+    fn optional_double(&mut self, field: u32, v: Option<f64>) {
+        optional_double(self, field, v)
+    }
+    fn optional_float(&mut self, field: u32, v: Option<f32>) {
+        optional_float(self, field, v)
+    }
+    fn floats(&mut self, field: u32, v: &[f32]) {
+        floats(self, field, v)
+    }
+    fn string(&mut self, field: u32, v: &str) {
+        string(self, field, v)
+    }
+    fn message(&mut self, field: u32, body: impl FnOnce(&mut Self)) {
+        message(self, field, body)
+    }
+}
+
 /// A payload that is not protobuf wire format.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("malformed protobuf at byte {at}: {what}")]

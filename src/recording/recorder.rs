@@ -363,9 +363,7 @@ pub fn start_with_side(
                     if protobuf[ch] {
                         // A protobuf channel never gets JSON: a record its
                         // encoder does not know is an error, not a fallback.
-                        if proto::encode_record(&r, &mut buf) {
-                            out.write(&mut w, ch, t_us, &buf);
-                        } else {
+                        if !out.write_record(&mut w, ch, t_us, &r, &mut buf) {
                             out.fail(mcap::McapError::Io(std::io::Error::other(format!(
                                 "no protobuf encoder for a record of channel {}",
                                 CHANNELS[ch].0
@@ -461,6 +459,47 @@ struct Out {
 }
 
 impl Out {
+    /// Write record `r` of protobuf channel `ch`: straight into the
+    /// columns of its open batch if the channel is batched (no message in
+    /// between), else encoded into `buf` as its own message; `false`, with
+    /// nothing written, if `r` has no protobuf form.
+    fn write_record<W: std::io::Write>(
+        &mut self,
+        w: &mut ChunkedWriter<W>,
+        ch: usize,
+        t_us: u64,
+        r: &Record,
+        buf: &mut Vec<u8>,
+    ) -> bool {
+        let order = self.order + 1;
+        let pushed = match self.batchers[ch].as_mut() {
+            Some(b) => b
+                .push_with(t_us * 1000, order, |c| proto::encode_into(r, c))
+                .map(|added| (added, b.len() >= batch::BATCH_SAMPLES)),
+            None => {
+                if !proto::encode_record(r, buf) {
+                    return false;
+                }
+                self.write(w, ch, t_us, buf);
+                return true;
+            }
+        };
+        match pushed {
+            Ok((false, _)) => return false,
+            Ok((true, full)) => {
+                self.seq[ch] = self.seq[ch].wrapping_add(1);
+                self.order = order;
+                self.samples[ch] += 1;
+                self.counters.written.fetch_add(1, Ordering::Relaxed);
+                if full {
+                    self.close_batch(w, ch);
+                }
+            }
+            Err(e) => self.fail(mcap::McapError::Io(std::io::Error::other(e))),
+        }
+        true
+    }
+
     fn write<W: std::io::Write>(&mut self, w: &mut ChunkedWriter<W>, ch: usize, t_us: u64, data: &[u8]) {
         self.seq[ch] = self.seq[ch].wrapping_add(1);
         self.order += 1;
