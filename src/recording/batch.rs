@@ -770,7 +770,7 @@ mod tests {
             DriveFeedback, JointCoords, PfLoadSample, Pose, QuadLoadSample, RigidBody, TrackerFrame, VivoState, Wrench,
         };
         let f = |k: u64, x: f64| {
-            if k % 3 == 0 {
+            if k.is_multiple_of(3) {
                 -0.0
             } else if k == 4 {
                 f32::NAN
@@ -858,7 +858,7 @@ mod tests {
                     t_us,
                     quad_tension_n: 100.0 * k as f64,
                     pf_force_n: [0.0, -1.0, k as f64],
-                    tf_compression_n: (k % 2 == 0).then_some(200.0),
+                    tf_compression_n: k.is_multiple_of(2).then_some(200.0),
                     ..Truth::default()
                 }),
                 Record::Shadow(ShadowRecord::TfKinematics(ShadowKinematics {
