@@ -254,13 +254,9 @@ fn mesh_contact_matches_the_analytic_foundation_solution() {
     }
 }
 
-/// An update with the same active vertices in the same order (rebuilt in
-/// place) gives the same models as the general path (the vertices
-/// re-slotted through the scratch map): stale ones rebuilt at the new pose,
-/// the others kept. Checked by breaking the in-place path (rebuilding none,
-/// or every one): both fail here.
-#[test]
-fn local_models_updated_in_place_equal_the_general_update() {
+/// A 20 mm ball's distance field and a 19 mm dome (the button's shape),
+/// for the local-model and evaluation tests.
+fn ball_and_dome() -> (SignedDistanceField, sim_backend::mesh::PatellaDims) {
     let ball = sphere(20.0, Vector3::zeros(), 24);
     let sdf = SignedDistanceField::from_mesh(&ball, 0.5, 2.0).expect("sdf");
     let dims = sim_backend::mesh::PatellaDims {
@@ -268,6 +264,17 @@ fn local_models_updated_in_place_equal_the_general_update() {
         dome_height: 9.4,
         medialisation: 0.0,
     };
+    (sdf, dims)
+}
+
+/// An update with the same active vertices in the same order (rebuilt in
+/// place) gives the same models as the general path (the vertices
+/// re-slotted through the scratch map): stale ones rebuilt at the new pose,
+/// the others kept. Checked by breaking the in-place path (rebuilding none,
+/// or every one): both fail here.
+#[test]
+fn local_models_updated_in_place_equal_the_general_update() {
+    let (sdf, dims) = ball_and_dome();
     let surf = ContactSurface::from_mesh(&dims.mesh(0.0, 1.0), f64::NEG_INFINITY);
     let rot = Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
     // the dome's apex (its frame's origin) just above the ball's top
@@ -307,13 +314,7 @@ fn local_models_updated_in_place_equal_the_general_update() {
 /// evaluation without the tangent): fails here.
 #[test]
 fn an_evaluation_without_the_tangent_gives_the_same_loads() {
-    let ball = sphere(20.0, Vector3::zeros(), 24);
-    let sdf = SignedDistanceField::from_mesh(&ball, 0.5, 2.0).expect("sdf");
-    let dims = sim_backend::mesh::PatellaDims {
-        r_dome: 19.0,
-        dome_height: 9.4,
-        medialisation: 0.0,
-    };
+    let (sdf, dims) = ball_and_dome();
     let surf = ContactSurface::from_mesh(&dims.mesh(0.0, 1.0), 0.0);
     let rot = Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
     // the dome pressed 0.6 mm into the ball's top, sliding and turning
