@@ -277,10 +277,22 @@ fn a_run_killed_with_sigkill_is_recovered_to_its_last_chunk() {
     // Every message recovered is intact (protobuf, decoded with the
     // schema the recovered file carries).
     let intact = kneerig::recording::decode::json_messages(&rec, |t| t == "/control").unwrap();
-    // (A protobuf message of /control is a batch of several samples.)
+    // (A protobuf message of /control is a batch of several samples:
+    // every sample the recovered batches hold is read back.)
+    let in_batches: u64 = ctl
+        .iter()
+        .map(|m| kneerig::recording::batch::times(&m.data).expect("a /control batch").0)
+        .sum();
+    assert_eq!(
+        intact.len() as u64,
+        in_batches,
+        "{} samples read from {} batches",
+        intact.len(),
+        ctl.len()
+    );
     assert!(
-        intact.len() >= ctl.len(),
-        "{} samples in {} messages",
+        intact.len() > ctl.len(),
+        "{} samples in {} batches",
         intact.len(),
         ctl.len()
     );
