@@ -211,28 +211,6 @@ fn unzigzag(v: u64) -> i64 {
     ((v >> 1) as i64) ^ -((v & 1) as i64)
 }
 
-/// The next varint of `b` from `*at`.
-fn read_varint(b: &[u8], at: &mut usize) -> Result<u64, WireError> {
-    let mut v = 0u64;
-    for shift in (0..64).step_by(7) {
-        let Some(&x) = b.get(*at) else {
-            return Err(WireError {
-                at: *at,
-                what: "a packed varint cut short",
-            });
-        };
-        *at += 1;
-        v |= u64::from(x & 0x7f) << shift;
-        if x < 0x80 {
-            return Ok(v);
-        }
-    }
-    Err(WireError {
-        at: *at,
-        what: "a varint longer than ten bytes",
-    })
-}
-
 /// Builds one channel's batch from its samples' protobuf encoding; reused
 /// batch after batch, so it allocates nothing once its columns have grown.
 #[derive(Debug, Clone)]
@@ -278,19 +256,12 @@ impl Batcher {
     /// Add one sample (`sample`: its protobuf message) logged at `log_ns`,
     /// the recording's `order`-th message.
     pub fn push(&mut self, log_ns: u64, order: u64, sample: &[u8]) -> Result<(), WireError> {
-        // One pass: each field goes straight into its column as it is
-        // read; the leaves the sample leaves out (default values) get
-        // their default after it.
-        let Batcher { plan, cols, prev, .. } = self;
-        let mut seen = 0u64;
-        put(&plan.nodes, &plan.leaves, cols, prev, sample, &mut seen)?;
-        for (i, leaf) in plan.leaves.iter().enumerate() {
-            if seen & (1 << i) == 0 {
-                put_leaf(leaf, &mut cols[i], &mut prev[i], None);
-            }
-        }
-        self.end_sample(log_ns, order);
-        Ok(())
+        let mut read = Ok(());
+        self.push_with(log_ns, order, |c| {
+            read = c.replay(sample);
+            true
+        })?;
+        read
     }
 
     /// Add one record's sample straight into the columns: `encode` writes
@@ -349,13 +320,13 @@ impl Batcher {
     pub fn close(&mut self, out: &mut Vec<u8>) -> Option<(u64, u64)> {
         let first = self.first.take()?;
         out.clear();
-        packed(out, LOG_TIME, &self.times);
-        packed(out, ORDER, &self.orders);
+        pb::bytes(out, LOG_TIME, &self.times);
+        pb::bytes(out, ORDER, &self.orders);
         for (leaf, c) in self.plan.leaves.iter().zip(&mut self.cols) {
             if leaf.col == Col::Str {
                 out.extend_from_slice(c);
             } else {
-                packed(out, leaf.column, c);
+                pb::bytes(out, leaf.column, c);
             }
             c.clear();
         }
@@ -364,23 +335,6 @@ impl Batcher {
         self.prev.iter_mut().for_each(|p| *p = 0);
         (self.prev_time, self.prev_order, self.n) = (0, 0, 0);
         Some(first)
-    }
-}
-
-/// A length-delimited value's bytes, borrowed from the message (empty for
-/// a scalar).
-fn len_bytes(v: Wire<'_>) -> &[u8] {
-    match v {
-        Wire::Len(b) => b,
-        _ => &[],
-    }
-}
-
-fn packed(out: &mut Vec<u8>, field: u32, body: &[u8]) {
-    if !body.is_empty() {
-        pb::varint(out, u64::from(field << 3 | 2));
-        pb::varint(out, body.len() as u64);
-        out.extend_from_slice(body);
     }
 }
 
@@ -435,6 +389,34 @@ impl<'a> Columns<'a> {
             put_leaf(&self.leaves[i], &mut self.cols[i], &mut self.prev[i], Some(v));
         }
     }
+
+    /// `body` on the nested message of field `k` (a message the plan does
+    /// not have: its fields go nowhere).
+    fn within<R>(&mut self, k: u32, body: impl FnOnce(&mut Self) -> R) -> R {
+        let (nodes, j) = (self.nodes, self.j);
+        self.nodes = match self.find(k) {
+            Some(Node::Message(_, sub)) => sub,
+            _ => &[],
+        };
+        self.j = 0;
+        let r = body(self);
+        (self.nodes, self.j) = (nodes, j);
+        r
+    }
+
+    /// A sample's protobuf message `data` into the columns, field by field
+    /// as its encoder wrote it.
+    fn replay(&mut self, data: &[u8]) -> Result<(), WireError> {
+        for f in pb::fields(data) {
+            let (k, v) = f?;
+            match (self.find(k), v) {
+                (Some(Node::Message(..)), Wire::Len(b)) => self.within(k, |c| c.replay(b))?,
+                (Some(Node::Leaf(..)), v) => self.put(k, v),
+                _ => {}
+            }
+        }
+        Ok(())
+    }
 }
 
 impl pb::Out for Columns<'_> {
@@ -482,60 +464,8 @@ impl pb::Out for Columns<'_> {
         }
     }
     fn message(&mut self, field: u32, body: impl FnOnce(&mut Self)) {
-        let (nodes, j) = (self.nodes, self.j);
-        // A nested message the plan does not have: its fields go nowhere.
-        self.nodes = match self.find(field) {
-            Some(Node::Message(_, sub)) => sub,
-            _ => &[],
-        };
-        self.j = 0;
-        body(self);
-        (self.nodes, self.j) = (nodes, j);
+        self.within(field, body)
     }
-}
-
-/// The fields of `data` into their columns, through nested messages;
-/// `seen` marks the leaves written (a leaf twice in one sample is an
-/// error: the recorder's encoders write each field once).
-fn put(
-    nodes: &[Node],
-    leaves: &[Leaf],
-    cols: &mut [Vec<u8>],
-    prev: &mut [i64],
-    data: &[u8],
-    seen: &mut u64,
-) -> Result<(), WireError> {
-    let number = |n: &Node| match n {
-        Node::Leaf(k, _) | Node::Message(k, _) => *k,
-    };
-    // Fields come in field order from the recorder's encoders: one pass
-    // over the nodes (any other order is found from the start).
-    let mut j = 0;
-    for f in pb::fields(data) {
-        let (k, v) = f?;
-        if nodes.get(j).is_some_and(|n| number(n) > k) {
-            j = 0;
-        }
-        while nodes.get(j).is_some_and(|n| number(n) < k) {
-            j += 1;
-        }
-        match nodes.get(j) {
-            Some(Node::Leaf(num, i)) if *num == k => {
-                let bit = 1u64 << *i;
-                if *seen & bit != 0 {
-                    return Err(WireError {
-                        at: 0,
-                        what: "each field once in a sample (the recorder's encoders write a field once)",
-                    });
-                }
-                *seen |= bit;
-                put_leaf(&leaves[*i], &mut cols[*i], &mut prev[*i], Some(v));
-            }
-            Some(Node::Message(num, sub)) if *num == k => put(sub, leaves, cols, prev, len_bytes(v), seen)?,
-            _ => {}
-        }
-    }
-    Ok(())
 }
 
 /// One sample's value of `leaf` (`None`: the field left out, its default)
@@ -571,10 +501,7 @@ fn put_leaf(leaf: &Leaf, c: &mut Vec<u8>, prev: &mut i64, v: Option<Wire<'_>>) {
             }
         }
         Col::Str => {
-            let s = v.map_or(&[][..], |w| match w {
-                Wire::Len(b) => b,
-                _ => &[],
-            });
+            let s = v.map_or(&[][..], Wire::bytes);
             pb::varint(c, u64::from(leaf.column << 3 | 2));
             pb::varint(c, s.len() as u64);
             c.extend_from_slice(s);
@@ -609,14 +536,14 @@ pub fn expand(
     for field in pb::fields(batch) {
         let (k, v) = field?;
         match k {
-            LOG_TIME => times = len_bytes(v),
-            ORDER => orders = len_bytes(v),
+            LOG_TIME => times = v.bytes(),
+            ORDER => orders = v.bytes(),
             _ => {
                 if let Some(i) = plan.leaves.iter().position(|l| l.column == k) {
                     if plan.leaves[i].col == Col::Str {
-                        strings[i].push(len_bytes(v));
+                        strings[i].push(v.bytes());
                     } else {
-                        cols[i].bytes = len_bytes(v);
+                        cols[i].bytes = v.bytes();
                     }
                 }
             }
@@ -625,7 +552,7 @@ pub fn expand(
     let mut log = Vec::with_capacity(BATCH_SAMPLES);
     let (mut at, mut prev) = (0, 0i64);
     while at < times.len() {
-        prev = prev.wrapping_add(unzigzag(read_varint(times, &mut at)?));
+        prev = prev.wrapping_add(unzigzag(pb::read_varint(times, &mut at)?));
         log.push(prev as u64);
     }
     let n = log.len();
@@ -643,7 +570,7 @@ pub fn expand(
     }
     let (mut at, mut order) = (0, 0i64);
     for (k, &t) in log.iter().enumerate() {
-        order = order.wrapping_add(unzigzag(read_varint(orders, &mut at)?));
+        order = order.wrapping_add(unzigzag(pb::read_varint(orders, &mut at)?));
         buf.clear();
         write_sample(&plan.nodes, &plan.leaves, &mut cols, &strings, k, buf)?;
         f(t, order as u64, buf);
@@ -678,10 +605,10 @@ fn write_sample(
                 let (l, c) = (&leaves[*i], &mut cols[*i]);
                 match l.col {
                     Col::Delta => {
-                        c.prev = c.prev.wrapping_add(unzigzag(read_varint(c.bytes, &mut c.at)?));
+                        c.prev = c.prev.wrapping_add(unzigzag(pb::read_varint(c.bytes, &mut c.at)?));
                         pb::uint(b, *num, c.prev as u64);
                     }
-                    Col::Varint => pb::uint(b, *num, read_varint(c.bytes, &mut c.at)?),
+                    Col::Varint => pb::uint(b, *num, pb::read_varint(c.bytes, &mut c.at)?),
                     Col::Float => {
                         let v = f32::from_le_bytes(fixed(c).try_into().expect("4 bytes"));
                         if l.presence {
@@ -699,23 +626,14 @@ fn write_sample(
                         }
                     }
                     Col::Floats => {
-                        let s = fixed(c);
-                        if !s.is_empty() {
-                            pb::varint(b, u64::from(*num << 3 | 2));
-                            pb::varint(b, s.len() as u64);
-                            b.extend_from_slice(s);
-                        }
+                        pb::bytes(b, *num, fixed(c));
                     }
                     Col::Str => {
                         let s = strings[*i].get(k).ok_or(WireError {
                             at: 0,
                             what: "a string column shorter than the batch",
                         })?;
-                        if !s.is_empty() {
-                            pb::varint(b, u64::from(*num << 3 | 2));
-                            pb::varint(b, s.len() as u64);
-                            b.extend_from_slice(s);
-                        }
+                        pb::bytes(b, *num, s);
                     }
                 }
             }
@@ -730,10 +648,10 @@ pub fn times(batch: &[u8]) -> Result<(u64, u64, u64), WireError> {
     for field in pb::fields(batch) {
         let (k, v) = field?;
         if k == LOG_TIME {
-            let b = len_bytes(v);
+            let b = v.bytes();
             let (mut at, mut t, mut n, mut first) = (0, 0i64, 0u64, None);
             while at < b.len() {
-                t = t.wrapping_add(unzigzag(read_varint(b, &mut at)?));
+                t = t.wrapping_add(unzigzag(pb::read_varint(b, &mut at)?));
                 first.get_or_insert(t as u64);
                 n += 1;
             }

@@ -98,10 +98,16 @@ pub fn doubles(buf: &mut Vec<u8>, field: u32, v: &[f64]) {
 
 /// A `string` field.
 pub fn string(buf: &mut Vec<u8>, field: u32, v: &str) {
+    bytes(buf, field, v.as_bytes())
+}
+
+/// A length-delimited field of `v` as it is (a string's bytes, a packed
+/// field's body); left out when empty.
+pub fn bytes(buf: &mut Vec<u8>, field: u32, v: &[u8]) {
     if !v.is_empty() {
         key(buf, field, LEN);
         varint(buf, v.len() as u64);
-        buf.extend_from_slice(v.as_bytes());
+        buf.extend_from_slice(v);
     }
 }
 
@@ -214,7 +220,7 @@ pub enum Wire<'a> {
     Len(&'a [u8]),
 }
 
-impl Wire<'_> {
+impl<'a> Wire<'a> {
     /// The value as a number: a `double`, a `float` or an integer (so a
     /// field read as `f64` survives a schema moving it between `float` and
     /// `double`); NaN for a length-delimited value.
@@ -235,13 +241,36 @@ impl Wire<'_> {
         }
     }
 
-    /// A nested message's bytes (empty for a scalar).
-    pub fn bytes(&self) -> &[u8] {
+    /// A length-delimited value's bytes, borrowed from the message (empty
+    /// for a scalar).
+    pub fn bytes(self) -> &'a [u8] {
         match self {
             Wire::Len(b) => b,
             _ => &[],
         }
     }
+}
+
+/// The base-128 varint of `b` at `*at`, `*at` moved past it.
+pub fn read_varint(b: &[u8], at: &mut usize) -> Result<u64, WireError> {
+    let mut v = 0u64;
+    for shift in (0..64).step_by(7) {
+        let Some(&x) = b.get(*at) else {
+            return Err(WireError {
+                at: *at,
+                what: "a varint cut short",
+            });
+        };
+        *at += 1;
+        v |= u64::from(x & 0x7f) << shift;
+        if x < 0x80 {
+            return Ok(v);
+        }
+    }
+    Err(WireError {
+        at: *at,
+        what: "a varint longer than ten bytes",
+    })
 }
 
 /// The fields of one message, in wire order: `(field number, value)`. The
@@ -260,24 +289,7 @@ pub fn fields(buf: &[u8]) -> Fields<'_> {
 
 impl Fields<'_> {
     fn varint(&mut self) -> Result<u64, WireError> {
-        let mut v = 0u64;
-        for shift in (0..64).step_by(7) {
-            let Some(&b) = self.buf.get(self.at) else {
-                return Err(WireError {
-                    at: self.at,
-                    what: "a varint cut short",
-                });
-            };
-            self.at += 1;
-            v |= u64::from(b & 0x7f) << shift;
-            if b < 0x80 {
-                return Ok(v);
-            }
-        }
-        Err(WireError {
-            at: self.at,
-            what: "a varint longer than ten bytes",
-        })
+        read_varint(self.buf, &mut self.at)
     }
 
     fn take(&mut self, n: usize) -> Result<&[u8], WireError> {
