@@ -246,7 +246,7 @@ pub fn step(p: &DriveParams, s: &mut DriveState, input: DriveInput, load_n: f64,
     // Load and end stops referred to the motor. The screw's efficiency loss
     // makes the load look heavier when driving against it.
     let load_t = -load_n * r_m / p.efficiency + stop_n * r_m;
-    let friction = -(p.coulomb_friction_nm * (s.speed_rad_s / p.friction_smoothing_rad_s).tanh()
+    let friction = -(p.coulomb_friction_nm * crate::exact::tanh(s.speed_rad_s / p.friction_smoothing_rad_s)
         + p.viscous_friction_nm_s * s.speed_rad_s);
     let accel = (torque + load_t + friction) / j;
     s.speed_rad_s += accel * dt_s;

@@ -11,6 +11,7 @@ pub mod chain;
 pub mod delay;
 pub mod drive;
 pub mod error;
+pub mod exact;
 pub mod faults;
 pub mod knee;
 pub mod mesh;

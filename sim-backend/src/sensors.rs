@@ -78,7 +78,7 @@ impl LoadCell {
         let p = &self.params;
         let raw = self.filtered + p.offset_n + self.noise.sample(p.noise_rms_n);
         let q = if p.resolution_n > 0.0 {
-            (raw / p.resolution_n).round() * p.resolution_n
+            crate::exact::round(raw / p.resolution_n) * p.resolution_n
         } else {
             raw
         };

@@ -74,8 +74,8 @@ impl ForceEstimator {
         let t = &self.train;
         let w = velocity_mm_s / self.mm_per_rad();
         let dw = accel_mm_s2 / self.mm_per_rad();
-        let friction =
-            t.coulomb_friction_nm * (velocity_mm_s / t.friction_smoothing_mm_s).tanh() + self.viscous_nm_s * w;
+        let friction = t.coulomb_friction_nm * sim_backend::exact::tanh(velocity_mm_s / t.friction_smoothing_mm_s)
+            + self.viscous_nm_s * w;
         (torque_nm - friction - self.inertia_kgm2 * dw) / t.nm_per_n()
     }
 }
