@@ -39,7 +39,7 @@ fn main() {
         }
         o.quad_path_mm.to_bits().hash(&mut h);
         o.wrap_force_n.to_bits().hash(&mut h);
-        for pose in &o.poses {
+        for pose in &k.poses() {
             for v in pose.translation.vector.iter().chain(pose.rotation.coords.iter()) {
                 v.to_bits().hash(&mut h);
             }

@@ -33,7 +33,7 @@ fn heights(h: PatellaHeight) -> ([f64; 4], f64) {
         let flex = 60.0 * (1.0 - (std::f64::consts::TAU * 0.015 * i as f64 * dt).cos());
         let o = k.step(&VivoTargets::study(flex, 200.0, true), 500.0, dt);
         if next < ANGLES.len() && flex + 1e-9 >= ANGLES[next] {
-            let [_, tibia, patella] = o.poses;
+            let [_, tibia, patella] = k.poses();
             // The button's base circle, patella frame (z superior, y
             // anterior from the dome apex): its inferior and superior edge.
             let pole = tibia.inverse() * (patella * Point3::new(0.0, dome, -r));

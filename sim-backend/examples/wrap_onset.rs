@@ -52,7 +52,7 @@ fn run_on(mut k: FullKnee) -> Vec<Row> {
         if flex + 1e-9 < next {
             continue;
         }
-        let pose = o.poses[2];
+        let pose = k.poses()[2];
         let c = w.clearance(&pose, 500.0, o.quad_path_mm - p0);
         let h = w.hinge(&pose);
         rows.push(Row {

@@ -112,6 +112,13 @@ impl KneeModel for RigKnee {
         }
     }
 
+    fn poses(&self) -> [Isometry3<f64>; 3] {
+        match self {
+            RigKnee::Any(k) => k.poses(),
+            RigKnee::Full(k) => k.poses(),
+        }
+    }
+
     fn equilibrium_lost(&self) -> bool {
         match self {
             RigKnee::Any(k) => k.equilibrium_lost(),
@@ -519,16 +526,18 @@ impl SimRig {
             dt,
         );
 
-        let k = *self.knee.outputs();
+        let (mut pf, tibial) = {
+            let k = self.knee.outputs();
+            (k.pf_force_n, k.tibial_load)
+        };
         self.quad_cell.update(self.tension_n, dt);
-        let mut pf = k.pf_force_n;
         if let Some(s) = self.faults.active(FaultKind::PfOverload, now) {
             pf[1] += s.magnitude();
         }
         for (c, v) in self.pf_cells.iter_mut().zip(pf) {
             c.update(v, dt);
         }
-        for (c, v) in self.tibial_cells.iter_mut().zip(k.tibial_load) {
+        for (c, v) in self.tibial_cells.iter_mut().zip(tibial) {
             c.update(v, dt);
         }
         self.t_us += dt_us;
@@ -611,7 +620,7 @@ impl SimRig {
         }
         while self.tracker_clock.due(t) {
             let frame = self.tracker_clock.k as u32;
-            let poses = self.knee.outputs().poses;
+            let poses = self.knee.poses();
             let occluded = self.faults.active(FaultKind::TrackerOcclusion, t).is_some();
             let dropout = self.faults.active(FaultKind::TrackerDropout, t).is_some();
             for body in RigidBody::ALL {

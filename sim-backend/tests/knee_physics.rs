@@ -352,13 +352,10 @@ fn a_diverging_first_solve_is_retried_from_another_flexion() {
     let mut knee = FullKnee::with_geometry(p, geometry()).expect("model");
     for k in 0..=2000 {
         let flex = 20.0 * k as f64 / 2000.0;
-        let o = knee.step(&VivoTargets::study(flex, 200.0, true), 500.0, 0.001);
+        knee.step(&VivoTargets::study(flex, 200.0, true), 500.0, 0.001);
         let d = knee.details();
-        assert!(
-            o.poses[2].translation.vector.norm() < 150.0,
-            "patella at {:?} ({flex:.2}°)",
-            o.poses[2].translation.vector
-        );
+        let patella = knee.poses()[2].translation.vector;
+        assert!(patella.norm() < 150.0, "patella at {patella:?} ({flex:.2}°)");
         if k % 20 == 0 {
             assert!(
                 d.patella_residual_n < 2.0,

@@ -98,7 +98,7 @@ impl ShadowModel {
     /// What the model predicts now.
     pub fn predict(&self) -> Prediction {
         let o = self.knee.outputs();
-        let [femur, tibia, patella] = o.poses;
+        let [femur, tibia, patella] = self.knee.poses();
         let lowest_mm = lowest_points(&femur, &tibia, &self.condyles);
         Prediction {
             t_us: self.last_t_us.unwrap_or(0),

@@ -94,9 +94,6 @@ pub struct KneeOutputs {
     pub tf_kinematics: [f64; 6],
     /// Patella relative to femur, Grood–Suntay order of [`dof`].
     pub pf_kinematics: [f64; 6],
-    /// Poses of the femur, tibia and patella fixtures in the lab frame
-    /// (translations in mm), ordered as `firmware_protocol::RigidBody::ALL`.
-    pub poses: [Isometry3<f64>; 3],
     /// Patellar tendon tension.
     pub patellar_tendon_n: f64,
     /// Contact force between the quadriceps strap and the femur where it
@@ -117,7 +114,6 @@ impl Default for KneeOutputs {
             tibial_load: [0.0; 6],
             tf_kinematics: [0.0; 6],
             pf_kinematics: [0.0; 6],
-            poses: [Isometry3::identity(); 3],
             patellar_tendon_n: 0.0,
             wrap_force_n: 0.0,
             tf_contact_n: [0.0; 2],
@@ -162,6 +158,12 @@ pub trait KneeModel: Send {
 
     /// The outputs of the last step (or of the initial state).
     fn outputs(&self) -> &KneeOutputs;
+
+    /// Poses of the femur, tibia and patella fixtures in the lab frame
+    /// (translations in mm), ordered as `firmware_protocol::RigidBody::ALL`,
+    /// at the last step. Built when asked (the tracker asks at its own rate,
+    /// a tenth of the loop's), not on every step.
+    fn poses(&self) -> [Isometry3<f64>; 3];
 
     /// Whether the model has lost its equilibrium: its outputs are no
     /// longer physics (a quasi-static model whose solves keep failing with

@@ -271,8 +271,6 @@ impl ReducedKnee {
         // F-E axis is what the displacement-controlled F-E stage reacts.
         let pull = -g.tendon_dir * tendon_n;
         let moment_nmm = g.tuberosity.x * pull.y - g.tuberosity.y * pull.x;
-        let flex = self.flexion_deg.to_radians();
-        let rot_x = |angle: f64| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), angle);
         let c = g.patella_centre;
         self.out = KneeOutputs {
             quad_path_mm: g.quad_path_mm,
@@ -280,11 +278,6 @@ impl ReducedKnee {
             tibial_load: [0.0, 0.0, -self.compression_n, moment_nmm * 1e-3, 0.0, 0.0],
             tf_kinematics: [self.flexion_deg, 0.0, 0.0, 0.0, 0.0, 0.0],
             pf_kinematics: [self.alpha.to_degrees(), 0.0, 0.0, 0.0, c.x, c.y],
-            poses: [
-                Isometry3::identity(),
-                Isometry3::from_parts(Translation3::identity(), rot_x(-flex)),
-                Isometry3::from_parts(Translation3::new(0.0, c.x, c.y), rot_x(-self.alpha)),
-            ],
             patellar_tendon_n: tendon_n,
             wrap_force_n: wrap_n,
             tf_contact_n: [0.5 * self.compression_n; 2],
@@ -315,6 +308,18 @@ impl KneeModel for ReducedKnee {
 
     fn outputs(&self) -> &KneeOutputs {
         &self.out
+    }
+
+    fn poses(&self) -> [Isometry3<f64>; 3] {
+        // The state the last solve used: the flexion, the patella's angle
+        // and its centre (the last two P-F outputs).
+        let rot_x = |angle: f64| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), angle);
+        let [.., cx, cy] = self.out.pf_kinematics;
+        [
+            Isometry3::identity(),
+            Isometry3::from_parts(Translation3::identity(), rot_x(-self.flexion_deg.to_radians())),
+            Isometry3::from_parts(Translation3::new(0.0, cx, cy), rot_x(-self.alpha)),
+        ]
     }
 }
 

@@ -406,19 +406,6 @@ impl FullKnee {
         o.wrap_force_n = y[23];
         o.tf_contact_n = [y[24], y[25]];
         o.lowest_points_mm = [[y[26], y[27], y[28]], [y[29], y[30], y[31]]];
-        let pose_of = |k: &[f64]| {
-            let q = [
-                k[0].to_radians(),
-                k[1].to_radians(),
-                k[2].to_radians(),
-                k[3],
-                k[4],
-                k[5],
-            ];
-            let (r, t) = gs::pose(&q);
-            Isometry3::from_parts(Translation3::from(t), UnitQuaternion::from_rotation_matrix(&r))
-        };
-        o.poses = [Isometry3::identity(), pose_of(&y[10..16]), pose_of(&y[16..22])];
     }
 
     fn update_vivo(&mut self, targets: &VivoTargets, dt: f64) {
@@ -599,6 +586,26 @@ impl KneeModel for FullKnee {
 
     fn outputs(&self) -> &KneeOutputs {
         &self.out
+    }
+
+    fn poses(&self) -> [Isometry3<f64>; 3] {
+        let pose_of = |k: &[f64; 6]| {
+            let q = [
+                k[0].to_radians(),
+                k[1].to_radians(),
+                k[2].to_radians(),
+                k[3],
+                k[4],
+                k[5],
+            ];
+            let (r, t) = gs::pose(&q);
+            Isometry3::from_parts(Translation3::from(t), UnitQuaternion::from_rotation_matrix(&r))
+        };
+        [
+            Isometry3::identity(),
+            pose_of(&self.out.tf_kinematics),
+            pose_of(&self.out.pf_kinematics),
+        ]
     }
 
     fn equilibrium_lost(&self) -> bool {
