@@ -132,19 +132,27 @@ impl KneeModel for RigKnee {
 struct SampleClock {
     rate_hz: f64,
     k: u64,
+    /// When sample `k` is due (µs), kept: `due` is asked every substep.
+    next_us: u64,
 }
 
 impl SampleClock {
     fn new(rate_hz: f64) -> Self {
-        SampleClock { rate_hz, k: 0 }
+        SampleClock {
+            rate_hz,
+            k: 0,
+            next_us: Self::at(rate_hz, 0),
+        }
     }
-    fn next_us(&self) -> u64 {
-        (self.k as f64 * 1e6 / self.rate_hz).round() as u64
+    /// When sample `k` is due at `rate_hz` (µs).
+    fn at(rate_hz: f64, k: u64) -> u64 {
+        crate::exact::round(k as f64 * 1e6 / rate_hz) as u64
     }
     /// Whether a sample is due at or before `t_us`; advances if so.
     fn due(&mut self, t_us: u64) -> bool {
-        if self.next_us() <= t_us {
+        if self.next_us <= t_us {
             self.k += 1;
+            self.next_us = Self::at(self.rate_hz, self.k);
             true
         } else {
             false
