@@ -160,9 +160,179 @@ fn candidates() {
     }
 }
 
+/// A set of the extensor dimensions the calibrator searches, by key.
+fn set_key(p: &mut FullKneeParams, key: &str, v: f64) -> bool {
+    let f = match key {
+        "tuberosity_ap_mm" => &mut p.tuberosity_ap_mm,
+        "tuberosity_si_mm" => &mut p.tuberosity_si_mm,
+        "quad_sagittal_deg" => &mut p.quad_sagittal_deg,
+        "quad_attach_height_mm" => &mut p.quad_attach_height_mm,
+        "quad_attach_si_mm" => &mut p.quad_attach_si_mm,
+        "pt_attach_height_mm" => &mut p.pt_attach_height_mm,
+        "pt_attach_si_mm" => &mut p.pt_attach_si_mm,
+        _ => return false,
+    };
+    *f = v;
+    true
+}
+
+/// The neutral calibration figures of the tests (`knee_calibration`: three
+/// 10 s isolated cycles per angle, one DKB cycle to 80° at 1 ms).
+fn neutral_targets(p: &FullKneeParams, geo: &std::sync::Arc<sim_backend::knee::full::KneeGeometry>) -> String {
+    use sim_backend::knee::full::protocols::{DkbConfig, IsolatedConfig, Phase, deep_knee_bend, isolated_loading};
+    let iso = match isolated_loading(p, Some(geo.clone()), &IsolatedConfig::default()) {
+        Ok(r) => r,
+        Err(e) => return format!("isolated: {e}"),
+    };
+    let other = iso
+        .iter()
+        .map(|r| r.pf_force_n[0].abs().max(r.pf_force_n[2].abs()))
+        .fold(0.0, f64::max);
+    let dkb = match deep_knee_bend(
+        p,
+        Some(geo.clone()),
+        &DkbConfig {
+            cycles: 1,
+            ..DkbConfig::default()
+        },
+    ) {
+        Ok(s) => s,
+        Err(e) => return format!("dkb: {e}"),
+    };
+    let at = |ph: Phase, d: f64| dkb.iter().find(|s| s.phase == ph && s.flexion_deg == d).copied();
+    let (Some(f0), Some(f80), Some(e80)) = (
+        at(Phase::Flexing, 0.0),
+        at(Phase::Flexing, 80.0),
+        at(Phase::Extending, 80.0),
+    ) else {
+        return "dkb: no 0°/80° samples".into();
+    };
+    let peak = f80.pf_resultant_n.max(e80.pf_resultant_n);
+    format!(
+        "isolated A-P 15/30/45/60° {:.1} / {:.1} / {:.1} / {:.1} N ({:+.1} % / {:+.1} %), other <= {:.1} N; DKB 80° {:.1} N ({:.1} %); lowest points {:+.2} / {:+.2} mm",
+        iso[0].pf_force_n[1],
+        iso[1].pf_force_n[1],
+        iso[2].pf_force_n[1],
+        iso[3].pf_force_n[1],
+        100.0 * (iso[0].pf_force_n[1] - 127.2) / 127.2,
+        100.0 * (iso[3].pf_force_n[1] - 963.5) / 963.5,
+        other,
+        peak,
+        peak / 5.0,
+        f80.lowest_points_mm[0][1] - f0.lowest_points_mm[0][1],
+        f80.lowest_points_mm[1][1] - f0.lowest_points_mm[1][1],
+    )
+}
+
+/// The fifth pass (issue 21): each set with the baja and alta tendons as
+/// RIG.md lists them and as its Blackburne–Peel ratios give them
+/// (`protocols_height`). `sets`: label and key=value overrides.
+fn heights(sets: &[(String, Vec<(String, f64)>)], with_neutral: bool) {
+    use sim_backend::knee::full::protocols::{IsolatedConfig, isolated_loading};
+    use sim_backend::knee::full::protocols_height::{pole_height_mm, tendon_mm};
+    use sim_backend::knee::full::{HeightRule, KneeGeometry};
+    use std::sync::Arc;
+    let geo = Arc::new(KneeGeometry::parametric(&FullKneeParams::default()).expect("geometry"));
+    for (label, keys) in sets {
+        let mut base = FullKneeParams::default();
+        for (k, v) in keys {
+            assert!(set_key(&mut base, k, *v), "unknown key {k}");
+        }
+        println!("# {label} {keys:?}");
+        if with_neutral {
+            println!("  neutral: {}", neutral_targets(&base, &geo));
+        }
+        for rule in [HeightRule::TendonLengths, HeightRule::BlackburnePeel] {
+            let rp = FullKneeParams {
+                patella_heights: rule,
+                ..base.clone()
+            };
+            println!("  {rule:?}:");
+            for h in [PatellaHeight::Baja, PatellaHeight::Neutral, PatellaHeight::Alta] {
+                let tendon = match tendon_mm(&rp, Some(geo.clone()), h) {
+                    Ok(t) => t,
+                    Err(e) => {
+                        println!("    {h:?}: {e}");
+                        continue;
+                    }
+                };
+                let p = FullKneeParams {
+                    patellar_tendon_mm: tendon,
+                    ..rp.clone()
+                };
+                let pole = pole_height_mm(&p, Some(geo.clone())).unwrap_or(f64::NAN);
+                let ap15 = isolated_loading(
+                    &p,
+                    Some(geo.clone()),
+                    &IsolatedConfig {
+                        flexions_deg: vec![15.0],
+                        ..IsolatedConfig::default()
+                    },
+                )
+                .map(|r| r[0].pf_force_n[1])
+                .unwrap_or(f64::NAN);
+                let rows = run_on(FullKnee::with_geometry(p, geo.clone()).expect("model"));
+                let pct = |d: f64| 100.0 * at(&rows, d).wrap_n / 500.0;
+                let growing = (60..=80)
+                    .step_by(5)
+                    .map(|d| at(&rows, d as f64).wrap_n)
+                    .collect::<Vec<_>>()
+                    .windows(2)
+                    .all(|w| w[1] > w[0]);
+                println!(
+                    "    {:8} tendon {tendon:5.1} mm pole(30°) {pole:5.1} mm  onset {:>5} (>5 %: {:>5})  wrap 60/65/70/80° {:5.1} / {:5.1} / {:5.1} / {:5.1} % (growing 60-80: {growing})  |P-F|/quad 80° {:5.1} %  isolated 15° A-P {ap15:6.1} N",
+                    format!("{h:?}"),
+                    onset(&rows, |r| -r.wrap_n),
+                    onset(&rows, |r| 0.05 * 500.0 - r.wrap_n),
+                    pct(60.0),
+                    pct(65.0),
+                    pct(70.0),
+                    pct(80.0),
+                    at(&rows, 80.0).pf_n / 5.0,
+                );
+            }
+        }
+    }
+}
+
 fn main() {
     if std::env::args().any(|a| a == "candidates") {
         candidates();
+        return;
+    }
+    if std::env::args().nth(1).as_deref() == Some("heights") {
+        let custom: Vec<(String, f64)> = std::env::args()
+            .skip(2)
+            .filter_map(|a| {
+                let (k, v) = a.split_once('=')?;
+                Some((k.to_string(), v.parse().ok()?))
+            })
+            .collect();
+        let kv = |v: [f64; 7]| {
+            [
+                "tuberosity_ap_mm",
+                "tuberosity_si_mm",
+                "quad_sagittal_deg",
+                "quad_attach_height_mm",
+                "quad_attach_si_mm",
+                "pt_attach_height_mm",
+                "pt_attach_si_mm",
+            ]
+            .iter()
+            .zip(v)
+            .map(|(k, v)| (k.to_string(), v))
+            .collect::<Vec<_>>()
+        };
+        let sets = if custom.is_empty() {
+            vec![
+                ("today (calibrated)".to_string(), vec![]),
+                ("search A".to_string(), kv([78.8, -38.6, -15.3, 12.5, 19.2, 10.4, 26.3])),
+                ("search B".to_string(), kv([79.9, -38.9, -16.1, 12.7, 19.0, 7.9, 28.7])),
+            ]
+        } else {
+            vec![("custom".to_string(), custom)]
+        };
+        heights(&sets, !std::env::args().any(|a| a == "--no-neutral"));
         return;
     }
     let csv_dir = std::env::args().skip_while(|a| a != "csv").nth(1);

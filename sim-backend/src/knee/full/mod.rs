@@ -15,10 +15,11 @@ mod init;
 pub mod model;
 pub mod params;
 pub mod protocols;
+pub mod protocols_height;
 pub mod straps;
 pub mod wrap_onset;
 pub mod wrap_path;
 
 pub use geometry::{GeometryError, KneeGeometry, StlSet, place_stl_set};
 pub use model::{FullKnee, FullKneeDetails};
-pub use params::{FullKneeParams, ParamError, PatellaHeight};
+pub use params::{FullKneeParams, HeightRule, ParamError, PatellaHeight};

@@ -44,6 +44,30 @@ impl PatellaHeight {
             PatellaHeight::Alta => 80.0,
         }
     }
+
+    /// The Blackburne–Peel ratio RIG.md gives the condition.
+    pub fn blackburne_peel(self) -> f64 {
+        match self {
+            PatellaHeight::Baja => 0.5,
+            PatellaHeight::Neutral => 0.8,
+            PatellaHeight::Alta => 1.0,
+        }
+    }
+}
+
+/// Which of RIG.md's two statements of the patella heights sets the baja
+/// and alta tendons (neutral is 60 mm under both; `protocols_height`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HeightRule {
+    /// The tendon lengths as listed: 40 / 60 / 80 mm.
+    #[default]
+    TendonLengths,
+    /// The Blackburne–Peel ratios 0.5 / 0.8 / 1.0: the baja and alta
+    /// tendons put the button's inferior articular pole (BP − 0.8) × its
+    /// articular length from neutral's, read on the model at 30° of the
+    /// flexing DKB.
+    BlackburnePeel,
 }
 
 /// Parameters of [`super::FullKnee`]. Lengths mm, angles degrees, forces N,
@@ -118,6 +142,10 @@ pub struct FullKneeParams {
     /// turns anteriorly by the flexion about the femoral M-L axis through
     /// the origin). Issue 21 candidate.
     pub quad_line_flexion_ratio: f64,
+    /// How the study's baja and alta presets set the tendon
+    /// (`protocols_height::tendon_mm`); the knee itself runs on
+    /// `patellar_tendon_mm` and ignores this.
+    pub patella_heights: HeightRule,
     /// Distance of the patellar tendon hinge below the patella centre.
     pub pt_attach_si_mm: f64,
     /// Height of the patellar tendon hinge above the dome apex.
@@ -213,6 +241,7 @@ impl Default for FullKneeParams {
             quad_attach_height_mm: 14.5,
             quad_hinge_posterior_face: false,
             quad_line_flexion_ratio: 0.0,
+            patella_heights: HeightRule::TendonLengths,
             pt_attach_si_mm: 27.5,
             pt_attach_height_mm: 9.0,
             strap_modulus_gpa: 40.0,
@@ -241,7 +270,9 @@ impl Default for FullKneeParams {
 }
 
 impl FullKneeParams {
-    /// The defaults with a patella-height preset.
+    /// The defaults with a patella-height preset's listed tendon length
+    /// (RIG.md's 40 / 60 / 80 mm, whatever the height rule;
+    /// `protocols_height::params_for` applies the rule).
     pub fn with_height(h: PatellaHeight) -> Self {
         FullKneeParams {
             patellar_tendon_mm: h.tendon_mm(),
