@@ -1,18 +1,20 @@
 //! The quadriceps strap's wrap on the full knee through the daemon's loop
 //! (issue 21): `kneerig sim dkb` on the lockstep clock, one cycle to 110°
-//! for each patella height. The strap wraps the femur (arc, straight groove
-//! and cortex above it) in baja before neutral, alta least; the wrap force
-//! grows with flexion once it wraps. The study's onset (≈ 60° in neutral)
-//! is not reproduced (docs/knee-model.md §4), so the assertions are the
-//! orderings and the onsets the model has. The full knee is slow in the
-//! dev profile: a coarse mesh, 0.05 Hz (20 s of rig time per height).
+//! for each patella height, with the calibrated set (its baja and alta
+//! tendons where RIG.md's Blackburne–Peel ratios put the patella,
+//! docs/knee-model.md §4 "Fifth pass"). What the rig showed: neutral and
+//! baja wrapping the femur by ≈ 60–65° and more with flexion, alta less.
+//! The calibrated mesh (the dev profile builds the knee optimised), at
+//! 0.05 Hz (20 s of rig time per height).
 
 use kneerig::study::dkb::{Direction, DkbOptions, DkbReport, run_dkb};
 use kneerig::study::execute::RunContext;
 use kneerig::study::{Patella, StudyRig};
 
-/// Coarse geometry as in `tests/study.rs` (P-F within 0.5 % of the
-/// calibrated mesh), plus `extra` `[sim.full_knee]` lines.
+/// The built-in study rig plus `extra` `[sim.full_knee]` lines. (The
+/// coarse mesh of `tests/study.rs` faults the neutral run on `quad_rate`
+/// while extending through ≈ 100° at this speed: a 67 kN/s step of the
+/// strap force there.)
 fn rig(dir: &std::path::Path, extra: &str) -> StudyRig {
     let text = kneerig::study::setup::BUILTIN_TEXT;
     assert!(
@@ -20,11 +22,7 @@ fn rig(dir: &std::path::Path, extra: &str) -> StudyRig {
         "the built-in config changed its last table"
     );
     let p = dir.join("study.toml");
-    std::fs::write(
-        &p,
-        format!("{}\nmesh_edge_mm = 1.5\nsdf_spacing_mm = 1.0\n{extra}", text.trim_end()),
-    )
-    .unwrap();
+    std::fs::write(&p, format!("{}\n{extra}", text.trim_end())).unwrap();
     StudyRig::load(&p).unwrap()
 }
 
@@ -65,32 +63,42 @@ fn onset(r: &DkbReport) -> Option<f64> {
 }
 
 #[test]
-fn the_strap_wraps_earliest_in_baja_and_least_in_alta() {
+fn neutral_and_baja_wrap_by_65_degrees_and_alta_less_than_neutral() {
     let [baja, neutral, alta] = [Patella::Baja, Patella::Neutral, Patella::Alta].map(|p| dkb(p, ""));
     let onsets = [onset(&baja), onset(&neutral), onset(&alta)];
     println!("wrap onsets (> 5 % of the quadriceps load), baja / neutral / alta: {onsets:?}");
-    for d in (50..=110).step_by(5) {
+    for d in (0..=110).step_by(5) {
         let d = d as f64;
-        let (b, n, a) = (at(&baja, d).0, at(&neutral, d).0, at(&alta, d).0);
-        println!("{d:5}°  wrap {b:7.1} {n:7.1} {a:7.1} N");
-        // a lower patella wraps more at every angle; alta least
-        assert!(b + 1.0 >= n && n + 1.0 >= a, "at {d}°: {b:.1} / {n:.1} / {a:.1} N");
+        let (b, n, a) = (at(&baja, d), at(&neutral, d), at(&alta, d));
+        println!(
+            "{d:5}°  wrap {:7.1} {:7.1} {:7.1} N   |P-F| / quad {:5.1} {:5.1} {:5.1} %",
+            b.0,
+            n.0,
+            a.0,
+            b.1 / 5.0,
+            n.1 / 5.0,
+            a.1 / 5.0
+        );
     }
-    // baja: above 5 % by 80° (the study: by ≈ 60°), growing with flexion
-    let b = onsets[0].expect("baja wraps");
-    assert!(b <= 80.0, "baja onset {b}°");
-    let mut last = 0.0;
-    for d in (b as usize..=110).step_by(5) {
-        let w = at(&baja, d as f64).0;
-        assert!(w > last, "baja wrap at {d}°: {w:.1} N after {last:.1} N");
-        last = w;
+    // the rig: neutral and baja wrap beyond about 60°, carrying part of
+    // the quadriceps load into the femur, more with flexion (baja touches
+    // the cortex above the groove from early flexion, docs/knee-model.md
+    // §5: growing from 60° or its onset, whichever comes later)
+    for (name, r, o) in [("baja", &baja, onsets[0]), ("neutral", &neutral, onsets[1])] {
+        let o = o.unwrap_or_else(|| panic!("{name} wraps"));
+        assert!(o <= 65.0, "{name}: wrap above 5 % of the quadriceps load from {o}°");
+        let mut last = 0.0;
+        for d in (o.max(60.0) as usize..=110).step_by(5) {
+            let w = at(r, d as f64).0;
+            assert!(w > last, "{name} wrap at {d}°: {w:.1} N after {last:.1} N");
+            last = w;
+        }
     }
-    // neutral: by 110° (the study: by ≈ 60°), after baja
-    let n = onsets[1].expect("neutral wraps by 110°");
-    assert!(n > b && n <= 110.0, "neutral onset {n}°");
-    assert!(at(&neutral, 110.0).0 > at(&neutral, n).0);
-    // alta: no wrap up to 80°, and never more than neutral
-    assert!(at(&alta, 80.0).0 < 1.0);
+    // alta wraps less than neutral at every degree up to 80°
+    for d in 0..=80 {
+        let (a, n) = (at(&alta, d as f64).0, at(&neutral, d as f64).0);
+        assert!(a <= n && (n < 1.0 || a < n), "at {d}°: alta {a:.1} N, neutral {n:.1} N");
+    }
     // the neutral calibration's 80° P-F resultant stays within 110 % ± 15 %
     let pf80 = at(&neutral, 80.0).1 / 500.0;
     assert!(

@@ -15,20 +15,20 @@ use kneerig::study::isolated::{IsolatedOptions, run_isolated};
 use kneerig::study::{Patella, StudyRig};
 use serde_json::Value;
 
-/// Coarser meshes and distance fields than the calibrated default (the
-/// convergence table of docs/knee-model.md: P-F within 0.5 %): the
-/// geometry build dominates a short run in the unoptimised dev profile.
-const COARSE: &str = "mesh_edge_mm = 1.5\nsdf_spacing_mm = 1.0\n";
-
-/// The built-in config (which ends with its `[sim.full_knee]` table) with
-/// the coarse geometry.
+/// The built-in config (which ends with its `[sim.full_knee]` table) on
+/// its calibrated geometry. (These tests ran on a coarser one, 1.5 mm
+/// edges and a 1 mm field, while the knee was slow in the dev profile; the
+/// dev profile now builds it optimised, and with the calibrated set of
+/// issue 21's fifth pass the coarse facets snap the patella's seat at the
+/// start of isolated loading at 15°: an 84 kN/s step of the strap force,
+/// a `quad_rate` fault at 0.25 s.)
 fn config_text() -> String {
     let text = kneerig::study::setup::BUILTIN_TEXT;
     assert!(
         text.trim_end().ends_with("[sim.full_knee]"),
         "the built-in config changed its last table"
     );
-    format!("{}\n{COARSE}", text.trim_end())
+    format!("{}\n", text.trim_end())
 }
 
 fn rig(dir: &std::path::Path) -> StudyRig {
@@ -124,16 +124,16 @@ fn a_short_dkb_bins_every_degree_in_both_directions_with_sane_signs() {
             assert!(s.tf_compression_n > 150.0 && s.patellar_tendon_n > 0.0, "{s:?}");
         }
         // The P-F force grows with flexion and points anteriorly; the
-        // patella flexes with the knee, less than it.
-        let (a, b) = (at(d, 20.0), at(d, 40.0));
+        // patella flexes with the knee, less than it (from its pose at 0°:
+        // the fixture's zero is where the strap hinges hang it, −23° with
+        // the calibrated set, docs/knee-model.md §4 "Fifth pass").
+        let (z, a, b) = (at(d, 0.0), at(d, 20.0), at(d, 40.0));
         assert!(
             a.pf_force_n.ap > 20.0 && b.pf_force_n.ap > a.pf_force_n.ap,
             "{a:?} {b:?}"
         );
-        assert!(
-            b.pf_kinematics.flexion_deg > 0.0 && b.pf_kinematics.flexion_deg < 40.0,
-            "{b:?}"
-        );
+        let gain = b.pf_kinematics.flexion_deg - z.pf_kinematics.flexion_deg;
+        assert!(gain > 0.0 && gain < 40.0, "{z:?} {b:?}");
     }
     // Friction on the patella opposes its sliding: superior while the knee
     // flexes (the patella slides distally), less so while it extends.

@@ -15,18 +15,25 @@
 //! * optionally (`--wrap`, issue 21) the rig's neutral wrap: the wrap
 //!   contact force above 5 % of the quadriceps load by 65° of the DKB and
 //!   growing with flexion to 80° (walled at 5.5 %, with the onset's
-//!   distance from 60° as the gradient while it does not wrap);
+//!   distance from 60° as the gradient while it does not wrap), and with
+//!   `--onset-from=DEG` not touching the femur before DEG (the rig wrapped
+//!   "beyond about 60°": a wall on the neutral onset);
 //! * constraints: each hinge at least 1 mm clear of the button and below
 //!   16 mm (3 mm behind the dome's sphere centre, the stability bound), the
 //!   S-I component flipping sign with the direction of motion, and the baja
-//!   and alta tendons running a DKB at the 1 ms tick (without `--wrap` baja
+//!   and alta conditions running a DKB at the 1 ms tick (without `--wrap` baja
 //!   must also wrap by 75°; with it nothing about baja or alta but that they
 //!   run is scored, so their predictions stay unfitted).
 //!
 //! ```text
 //! cargo run --release -p sim-backend --example calibrate -- eval [key=value ...]
-//! cargo run --release -p sim-backend --example calibrate -- search [--wrap] [--no-heights | --heights-4ms] [--iterations=N] [key=value ...]
+//! cargo run --release -p sim-backend --example calibrate -- search [--wrap [--onset-from=DEG]] [--bp-heights | --tendon-heights] [--no-heights | --heights-4ms] [--iterations=N] [key=value ...]
 //! ```
+//!
+//! The baja and alta runs take their tendons from the height rule of the
+//! set (`FullKneeParams::patella_heights`, `protocols_height`):
+//! `--bp-heights` puts them where RIG.md's Blackburne–Peel ratios put the
+//! patella, `--tendon-heights` at RIG.md's 40 / 80 mm.
 //!
 //! Keys are the `FullKneeParams` field names; unset ones keep their
 //! defaults, and `search` starts from them.
@@ -34,7 +41,8 @@
 use sim_backend::knee::full::protocols::{
     DkbConfig, DkbSample, IsolatedConfig, Phase, deep_knee_bend, isolated_loading,
 };
-use sim_backend::knee::full::{FullKneeParams, KneeGeometry};
+use sim_backend::knee::full::protocols_height::params_for;
+use sim_backend::knee::full::{FullKneeParams, HeightRule, KneeGeometry, PatellaHeight};
 use std::sync::Arc;
 
 /// The searched parameters with their bounds (mm or degrees).
@@ -150,6 +158,11 @@ fn banded(rel: f64, tol: f64) -> f64 {
     0.2 * x * x + if x > 1.0 { 50.0 * (x - 1.0) * (x - 1.0) } else { 0.0 }
 }
 
+/// With `--onset-from=DEG` (and `--wrap`): the neutral strap must not
+/// touch the femur (wrap > 1 N) before DEG of the DKB (RIG.md's rig wrapped
+/// "beyond about 60°"); 0 = no such wall.
+static ONSET_FROM_DEG: std::sync::OnceLock<f64> = std::sync::OnceLock::new();
+
 fn objective(m: &Metrics, wrap: bool) -> f64 {
     let mut f = banded((m.ap15 - 127.2) / 127.2, 0.12)
         + banded((m.ap60 - 963.5) / 963.5, 0.12)
@@ -168,6 +181,8 @@ fn objective(m: &Metrics, wrap: bool) -> f64 {
         f += 50.0 * ((0.055 - m.wrap65).max(0.0) / 0.02).powi(2)
             + ((m.wrap_onset.min(85.0) - 60.0).max(0.0) / 5.0).powi(2)
             + 5.0 * m.wrap_not_growing as f64;
+        let from = ONSET_FROM_DEG.get().copied().unwrap_or(0.0);
+        f += 10.0 * ((from - m.wrap_onset).max(0.0) / 5.0).powi(2);
     }
     f
 }
@@ -195,10 +210,10 @@ fn heights_penalty(p: &FullKneeParams, geo: &Arc<KneeGeometry>, wrap: bool) -> f
 fn heights_penalty_at(p: &FullKneeParams, geo: &Arc<KneeGeometry>, wrap: bool, dt: f64) -> f64 {
     let mut f = 0.0;
     let baja_by = if wrap { f64::INFINITY } else { 75.0 };
-    for (tendon, wrap_by) in [(40.0, baja_by), (80.0, f64::INFINITY)] {
-        let q = FullKneeParams {
-            patellar_tendon_mm: tendon,
-            ..p.clone()
+    for (height, wrap_by) in [(PatellaHeight::Baja, baja_by), (PatellaHeight::Alta, f64::INFINITY)] {
+        let Ok(q) = params_for(p, Some(geo.clone()), height) else {
+            f += 100.0;
+            continue;
         };
         match metrics(&q, geo, dt, 80.0) {
             Some(h) if h.wrap_onset > wrap_by => f += ((h.wrap_onset.min(100.0) - wrap_by) / 5.0).powi(2),
@@ -366,6 +381,22 @@ fn main() {
             heights_dt = 0.004;
             continue;
         }
+        if let Some(n) = a.strip_prefix("--onset-from=") {
+            let deg = n.parse().unwrap_or_else(|_| {
+                eprintln!("--onset-from: `{n}` is not an angle");
+                std::process::exit(2)
+            });
+            let _ = ONSET_FROM_DEG.set(deg);
+            continue;
+        }
+        if a == "--bp-heights" {
+            base.patella_heights = HeightRule::BlackburnePeel;
+            continue;
+        }
+        if a == "--tendon-heights" {
+            base.patella_heights = HeightRule::TendonLengths;
+            continue;
+        }
         if a == "--no-heights" {
             heights = false;
             continue;
@@ -396,14 +427,18 @@ fn main() {
             let m = metrics(&base, &geo, 0.004, 80.0);
             print("candidate", &base, m, wrap);
             println!("  baja/alta penalty {:.3}", heights_penalty(&base, &geo, wrap));
-            for tendon in [40.0, 80.0] {
-                let q = FullKneeParams {
-                    patellar_tendon_mm: tendon,
-                    ..base.clone()
+            for height in [PatellaHeight::Baja, PatellaHeight::Alta] {
+                let q = match params_for(&base, Some(geo.clone()), height) {
+                    Ok(q) => q,
+                    Err(e) => {
+                        println!("  {height:?}: {e}");
+                        continue;
+                    }
                 };
+                let tendon = q.patellar_tendon_mm;
                 match metrics(&q, &geo, 0.001, 80.0) {
-                    Some(h) => println!("  {tendon} mm tendon: {h:?}"),
-                    None => println!("  {tendon} mm tendon: no finite, physical run at the 1 ms tick"),
+                    Some(h) => println!("  {height:?}, {tendon:.2} mm tendon: {h:?}"),
+                    None => println!("  {height:?}, {tendon:.2} mm tendon: no finite, physical run at the 1 ms tick"),
                 }
             }
         }

@@ -3,17 +3,27 @@
 //! patella height, with the strap clearances of
 //! `sim_backend::knee::full::wrap_onset` at every degree: where each
 //! mechanism would make the strap touch the femur, the model's wrap force
-//! against flexion with and without the band on the flanks, and how the
-//! onset moves with the fixture's dimensions.
+//! against flexion with the calibrated set and its height rule against the
+//! set before issue 21's fifth pass with RIG.md's tendon lengths (the
+//! figures of `docs/wrap-onset/`), and how the onset moves with the
+//! fixture's dimensions.
 //!
 //! `cargo run --release -p sim-backend --example wrap_onset [-- csv DIR]`
+//!
+//! `… -- heights [key=value …] [--no-neutral]` (the fifth pass) runs each
+//! set (by default the previous calibration and the second pass's searches
+//! A and B; or the one given) with the baja and alta tendons as RIG.md lists
+//! them and as its Blackburne–Peel ratios give them: tendon, pole height,
+//! onsets, wrap at 60/65/70/80°, |P-F| at 80° and the isolated 15° A-P per
+//! height, and the neutral calibration figures of the tests.
 //!
 //! `… --example wrap_onset -- candidates` runs the third pass's candidates
 //! instead (the hinge on the fixture's posterior face, the actuator's line
 //! turning with flexion, both, the posterior face without the strap's half
 //! thickness): per height the onset (wrap force > 0), the wrap force at
 //! 60/65/70/80° over the quadriceps load, |P-F| over it at 80°, and the
-//! neutral isolated A-P at 15° and 60° (one 4 s cycle to 1000 N).
+//! neutral isolated A-P at 15° and 60° (one 4 s cycle to 1000 N), on the
+//! set they were measured on (before the fifth pass).
 
 use sim_backend::knee::full::wrap_onset::{MECHANISMS, WrapOnset};
 use sim_backend::knee::full::{FullKnee, FullKneeParams, PatellaHeight};
@@ -81,6 +91,31 @@ fn at(rows: &[Row], deg: f64) -> &Row {
         .expect("rows")
 }
 
+/// The calibrated set (the defaults) with the tendon of `h` under its
+/// height rule (`protocols_height`).
+fn preset(h: PatellaHeight) -> FullKneeParams {
+    sim_backend::knee::full::protocols_height::params_for(&FullKneeParams::default(), None, h)
+        .expect("the calibrated set's patella height")
+}
+
+/// The calibrated set before issue 21's fifth pass (slot A-P 61 / S-I
+/// −42.5 mm, sagittal angle −5°, hinges 14.5 mm / 20 mm and 9 mm / 27.5 mm,
+/// a solve on a 10 N change of tension) with RIG.md's listed tendon lengths.
+fn previous(h: PatellaHeight) -> FullKneeParams {
+    FullKneeParams {
+        tuberosity_ap_mm: 61.0,
+        tuberosity_si_mm: -42.5,
+        quad_sagittal_deg: -5.0,
+        quad_attach_height_mm: 14.5,
+        quad_attach_si_mm: 20.0,
+        pt_attach_height_mm: 9.0,
+        pt_attach_si_mm: 27.5,
+        patella_heights: sim_backend::knee::full::HeightRule::TendonLengths,
+        resolve_tension_n: 10.0,
+        ..FullKneeParams::with_height(h)
+    }
+}
+
 /// The third pass's candidates (module doc), each on the three heights.
 fn candidates() {
     use sim_backend::knee::full::KneeGeometry;
@@ -121,7 +156,7 @@ fn candidates() {
     ];
     for (label, set) in sets {
         println!("# {label}");
-        let mut neutral = FullKneeParams::default();
+        let mut neutral = previous(PatellaHeight::Neutral);
         set(&mut neutral);
         let icfg = IsolatedConfig {
             flexions_deg: vec![15.0, 60.0],
@@ -141,7 +176,7 @@ fn candidates() {
             Err(e) => println!("  neutral isolated: {e}"),
         }
         for (name, h) in heights {
-            let mut p = FullKneeParams::with_height(h);
+            let mut p = previous(h);
             set(&mut p);
             let rows = run_on(FullKnee::with_geometry(p, geo.clone()).expect("model"));
             let pct = |d: f64| 100.0 * at(&rows, d).wrap_n / 500.0;
@@ -325,7 +360,11 @@ fn main() {
         };
         let sets = if custom.is_empty() {
             vec![
-                ("today (calibrated)".to_string(), vec![]),
+                (
+                    "previous calibration".to_string(),
+                    kv([61.0, -42.5, -5.0, 14.5, 20.0, 9.0, 27.5]),
+                ),
+                ("the calibrated set (defaults)".to_string(), vec![]),
                 ("search A".to_string(), kv([78.8, -38.6, -15.3, 12.5, 19.2, 10.4, 26.3])),
                 ("search B".to_string(), kv([79.9, -38.9, -16.1, 12.7, 19.0, 7.9, 28.7])),
             ]
@@ -343,7 +382,7 @@ fn main() {
     ];
     println!("# wrap onset per mechanism (flexing, 500 N), and the clearance at 60° (mm)");
     for (name, h) in heights {
-        let rows = run(FullKneeParams::with_height(h));
+        let rows = run(preset(h));
         let r60 = at(&rows, 60.0);
         let mut line = format!("{name:8}");
         for (k, m) in MECHANISMS.iter().enumerate() {
@@ -359,30 +398,33 @@ fn main() {
         println!("{line}");
     }
     println!(
-        "\n# wrap force (N) and |P-F| (N) against flexion: adopted (band on the flanks, proximal surface) / before (line over the arc)"
+        "\n# wrap force (N) and |P-F| (N) against flexion: after (the calibrated set, its height rule) / before (issue 21's fifth pass: the previous set, RIG.md's tendon lengths)"
     );
     let mut tables = Vec::new();
     for (name, h) in heights {
-        let after = run(FullKneeParams::with_height(h));
-        let before = run(FullKneeParams {
-            wrap_band_flanks: false,
-            wrap_proximal_surface: false,
-            ..FullKneeParams::with_height(h)
-        });
+        let after = run(preset(h));
+        let before = run(previous(h));
         let a80 = at(&after, 80.0);
         let b80 = at(&before, 80.0);
         println!(
-            "{name:8} P-F/quad at 80°: {:.1} % after, {:.1} % before; onset {} after, {} before",
+            "{name:8} P-F/quad at 80°: {:.1} % after, {:.1} % before; onset {} after, {} before; tendon {:.2} / {:.2} mm",
             a80.pf_n / 5.0,
             b80.pf_n / 5.0,
             onset(&after, |r| -r.wrap_n),
-            onset(&before, |r| -r.wrap_n)
+            onset(&before, |r| -r.wrap_n),
+            preset(h).patellar_tendon_mm,
+            previous(h).patellar_tendon_mm,
         );
-        for d in (60..=120).step_by(10) {
+        for d in [50, 55, 60, 65, 70, 80, 90, 100, 110, 120] {
             let (a, b) = (at(&after, d as f64), at(&before, d as f64));
             println!(
-                "  {d:3}°  wrap {:6.1} / {:6.1} N   |P-F| {:6.1} / {:6.1} N",
-                a.wrap_n, b.wrap_n, a.pf_n, b.pf_n
+                "  {d:3}°  wrap {:6.1} / {:6.1} N ({:5.1} / {:5.1} %)   |P-F| {:6.1} / {:6.1} N",
+                a.wrap_n,
+                b.wrap_n,
+                a.wrap_n / 5.0,
+                b.wrap_n / 5.0,
+                a.pf_n,
+                b.pf_n
             );
         }
         tables.push((name, after, before));

@@ -124,8 +124,16 @@ fn full_knee_runs_contact_on_the_tka_dm_surfaces() {
 /// rounding, docs/knee-model.md §4): the set on which the DM runs with free
 /// rotations were found to stall.
 fn search_rounding() -> FullKneeParams {
+    // the extensor set before issue 21's fifth pass, where this was found
     FullKneeParams {
+        tuberosity_ap_mm: 61.0,
+        tuberosity_si_mm: -42.5,
+        quad_sagittal_deg: -5.0,
+        quad_attach_height_mm: 14.5,
+        quad_attach_si_mm: 20.0,
+        pt_attach_si_mm: 27.5,
         pt_attach_height_mm: 9.5,
+        resolve_tension_n: 10.0,
         ..FullKneeParams::default()
     }
 }

@@ -35,16 +35,17 @@ pub const DKB_QUAD_N: f64 = 500.0;
 /// DKB: flexion frequency (Hz; one cycle ≈ 66.7 s).
 pub const DKB_FREQUENCY_HZ: f64 = 0.015;
 
-/// Patella height, set by the patellar tendon's length.
+/// Patella height, set by the patellar tendon's length (the config's
+/// `sim.full_knee.patella_heights` says from which of RIG.md's statements).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum Patella {
-    /// 40 mm tendon (Blackburne–Peel 0.5).
+    /// Blackburne–Peel 0.5 (≈ 49 mm tendon; 40 mm with `patella_heights = "tendon_lengths"`).
     Baja,
-    /// 60 mm tendon (Blackburne–Peel 0.8).
+    /// Blackburne–Peel 0.8, 60 mm tendon.
     #[default]
     Neutral,
-    /// 80 mm tendon (Blackburne–Peel 1.0).
+    /// Blackburne–Peel 1.0 (≈ 67 mm tendon; 80 mm with `patella_heights = "tendon_lengths"`).
     Alta,
 }
 
@@ -139,7 +140,7 @@ impl StudyRig {
     /// its implant's geometry.
     pub fn config_for(&self, patella: Patella) -> Result<LoadedConfig, StudyError> {
         let mut cfg = self.base.clone();
-        let mm = patella.height().tendon_mm();
+        let mm = self.tendon_mm(patella)?;
         cfg.config.sim.full_knee.patellar_tendon_mm = mm;
         cfg.config.loop_.clock = ClockMode::Lockstep;
         cfg.text.push_str(&format!(
@@ -148,6 +149,26 @@ impl StudyRig {
         ));
         cfg.validate()?;
         Ok(cfg)
+    }
+
+    /// The patellar tendon (mm) of `patella` under the base config's
+    /// `sim.full_knee.patella_heights` (`protocols_height::tendon_mm`: the
+    /// listed 40 / 60 / 80 mm, or the lengths that put the patella where
+    /// RIG.md's Blackburne–Peel ratios do, read on the base knee).
+    pub fn tendon_mm(&self, patella: Patella) -> Result<f64, StudyError> {
+        let p = &self.base.config.sim.full_knee;
+        if p.patella_heights == sim_backend::knee::full::HeightRule::TendonLengths {
+            return Ok(patella.height().tendon_mm());
+        }
+        let geo = self.geometry_for(&self.base)?;
+        sim_backend::knee::full::protocols_height::tendon_mm(p, Some(geo), patella.height()).map_err(|e| {
+            StudyError::Rig {
+                file: self.base.path.clone(),
+                key: "sim.full_knee.patella_heights",
+                value: e.to_string(),
+                reason: "the patella height could not be set from the Blackburne–Peel ratio",
+            }
+        })
     }
 
     /// The knee geometry of `cfg` (a config from [`StudyRig::config_for`]),

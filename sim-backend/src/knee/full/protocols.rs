@@ -261,20 +261,23 @@ pub fn deep_knee_bend(
 }
 
 /// P-F force, T-F compressive load and wrap contact over flexion for a
-/// patella height, predicted with the neutral-calibrated parameters: one
-/// DKB with `cycles` cycles. Returns the samples.
+/// patella height, predicted with the neutral-calibrated parameters (the
+/// tendon from their height rule, `protocols_height::tendon_mm`): one DKB
+/// with `cycles` cycles. Returns the tendon length (mm) and the samples.
 pub fn predict_height(
     height: super::params::PatellaHeight,
     cycles: usize,
     max_flexion_deg: f64,
-) -> Result<Vec<DkbSample>, GeometryError> {
-    let params = FullKneeParams::with_height(height);
+) -> Result<(f64, Vec<DkbSample>), super::protocols_height::HeightError> {
+    let base = FullKneeParams::default();
+    let geo = Arc::new(KneeGeometry::parametric(&base)?);
+    let params = super::protocols_height::params_for(&base, Some(geo.clone()), height)?;
     let cfg = DkbConfig {
         cycles,
         max_flexion_deg,
         ..DkbConfig::default()
     };
-    deep_knee_bend(&params, None, &cfg)
+    Ok((params.patellar_tendon_mm, deep_knee_bend(&params, Some(geo), &cfg)?))
 }
 
 /// Quadriceps moment arm (mm) at `flexion_deg` in one direction of a DKB,
