@@ -277,7 +277,7 @@ pub struct SimIsolatedArgs {
     /// Flexions held in turn (degrees, comma-separated).
     #[arg(long, value_delimiter = ',', default_value = "15,30,45,60")]
     pub flexions: Vec<f64>,
-    /// Patella height (patellar tendon 40 / 60 / 80 mm).
+    /// Patella height (Blackburne–Peel 0.5 / 0.8 / 1.0; the tendon from `sim.full_knee.patella_heights`).
     #[arg(long, value_enum, default_value = "neutral")]
     pub patella: crate::study::Patella,
     /// Quadriceps cycles per flexion.
@@ -301,7 +301,7 @@ pub struct SimIsolatedArgs {
 /// `kneerig sim dkb`
 #[derive(Debug, Args)]
 pub struct SimDkbArgs {
-    /// Patella height (patellar tendon 40 / 60 / 80 mm).
+    /// Patella height (Blackburne–Peel 0.5 / 0.8 / 1.0; the tendon from `sim.full_knee.patella_heights`).
     #[arg(long, value_enum)]
     pub patella: crate::study::Patella,
     /// Peak flexion (degrees): 80 in the study, 120 in the sensitivity runs.

@@ -23,20 +23,22 @@ pub enum ParamError {
     },
 }
 
-/// Patella height presets of the study (patellar tendon length).
+/// Patella height presets of the study, as RIG.md states them twice: a
+/// patellar tendon length and a Blackburne–Peel ratio ([`HeightRule`]
+/// says which sets the tendon).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum PatellaHeight {
-    /// 40 mm tendon (Blackburne–Peel 0.5).
+    /// 40 mm tendon listed, Blackburne–Peel 0.5.
     Baja,
-    /// 60 mm tendon (Blackburne–Peel 0.8).
+    /// 60 mm tendon, Blackburne–Peel 0.8.
     Neutral,
-    /// 80 mm tendon (Blackburne–Peel 1.0).
+    /// 80 mm tendon listed, Blackburne–Peel 1.0.
     Alta,
 }
 
 impl PatellaHeight {
-    /// Patellar tendon length in mm.
+    /// The patellar tendon length RIG.md lists (mm).
     pub fn tendon_mm(self) -> f64 {
         match self {
             PatellaHeight::Baja => 40.0,
@@ -105,7 +107,8 @@ pub struct FullKneeParams {
     pub tuberosity_si_mm: f64,
     /// M-L position of the tuberosity slot (tibial frame, + lateral).
     pub tuberosity_ml_mm: f64,
-    /// Sensitivity 2: patellar tendon length (40 / 60 / 80 = baja / neutral / alta).
+    /// Sensitivity 2: patellar tendon length (60 = neutral; the study presets
+    /// set baja and alta by `patella_heights`).
     pub patellar_tendon_mm: f64,
     /// Sensitivity 3: patella composite thickness (anterior face to dome apex).
     pub patella_composite_mm: f64,
