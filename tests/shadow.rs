@@ -133,8 +133,12 @@ fn same_knee_stays_within_bounds_through_a_dkb_and_compares_from_one_file() {
 #[test]
 fn a_different_knee_warns_within_the_first_cycle_naming_a_patellofemoral_channel() {
     let dir = tempfile::tempdir().unwrap();
-    // The emulator's knee: patella alta (80 mm); the shadow's: neutral.
-    let cfg = config(dir.path(), 80.0);
+    // The emulator's knee: patella alta (at RIG.md's Blackburne–Peel
+    // height, the calibrated set's 67.4 mm tendon: docs/knee-model.md §4
+    // "Fifth pass"; with the listed 80 mm that set faults the supervisor's
+    // force-rate limit as the strap takes up its slack, 134 kN/s at
+    // 0.96 s); the shadow's: neutral.
+    let cfg = config(dir.path(), 67.4);
     let s = run(cfg, &[]);
     let sh = s.shadow.as_ref().expect("a shadow report");
     let first = sh

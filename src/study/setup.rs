@@ -287,9 +287,18 @@ mod tests {
         let rig = StudyRig::builtin().unwrap();
         let cfg = rig.config_for(Patella::Baja).unwrap();
         assert_eq!(cfg.config.sim.knee_model, KneeKind::Full);
-        assert_eq!(cfg.config.sim.full_knee.patellar_tendon_mm, 40.0);
+        // baja at RIG.md's Blackburne–Peel height (the calibrated set's
+        // rule): a tendon between the listed 40 mm and neutral's 60 mm
+        let mm = cfg.config.sim.full_knee.patellar_tendon_mm;
+        assert!(mm > 45.0 && mm < 55.0, "{mm}");
         assert_eq!(cfg.config.loop_.clock, ClockMode::Lockstep);
-        assert!(cfg.text.contains("patellar_tendon_mm = 40"));
+        assert!(cfg.text.contains(&format!("patellar_tendon_mm = {mm}")));
+        // the listed lengths when the config says so
+        let mut listed = rig.base.clone();
+        listed.config.sim.full_knee.patella_heights = sim_backend::knee::full::HeightRule::TendonLengths;
+        let listed = StudyRig::from_loaded(listed).unwrap();
+        assert_eq!(listed.tendon_mm(Patella::Baja).unwrap(), 40.0);
+        assert_eq!(listed.tendon_mm(Patella::Alta).unwrap(), 80.0);
         // the tracker's lowest points use the simulated implant's J-curves
         let f = &cfg.config.sim.full_knee.implant.femur;
         assert_eq!(cfg.config.condyles(), CondyleParams::from_parametric(f));

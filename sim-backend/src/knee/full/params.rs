@@ -63,12 +63,13 @@ impl PatellaHeight {
 #[serde(rename_all = "snake_case")]
 pub enum HeightRule {
     /// The tendon lengths as listed: 40 / 60 / 80 mm.
-    #[default]
     TendonLengths,
     /// The Blackburne–Peel ratios 0.5 / 0.8 / 1.0: the baja and alta
     /// tendons put the button's inferior articular pole (BP − 0.8) × its
     /// articular length from neutral's, read on the model at 30° of the
-    /// flexing DKB.
+    /// flexing DKB (the calibrated set's rule, docs/knee-model.md §4
+    /// "Fifth pass").
+    #[default]
     BlackburnePeel,
 }
 
