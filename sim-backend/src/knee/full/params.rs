@@ -23,20 +23,22 @@ pub enum ParamError {
     },
 }
 
-/// Patella height presets of the study (patellar tendon length).
+/// Patella height presets of the study, as RIG.md states them twice: a
+/// patellar tendon length and a Blackburne–Peel ratio ([`HeightRule`]
+/// says which sets the tendon).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum PatellaHeight {
-    /// 40 mm tendon (Blackburne–Peel 0.5).
+    /// 40 mm tendon listed, Blackburne–Peel 0.5.
     Baja,
-    /// 60 mm tendon (Blackburne–Peel 0.8).
+    /// 60 mm tendon, Blackburne–Peel 0.8.
     Neutral,
-    /// 80 mm tendon (Blackburne–Peel 1.0).
+    /// 80 mm tendon listed, Blackburne–Peel 1.0.
     Alta,
 }
 
 impl PatellaHeight {
-    /// Patellar tendon length in mm.
+    /// The patellar tendon length RIG.md lists (mm).
     pub fn tendon_mm(self) -> f64 {
         match self {
             PatellaHeight::Baja => 40.0,
@@ -44,6 +46,31 @@ impl PatellaHeight {
             PatellaHeight::Alta => 80.0,
         }
     }
+
+    /// The Blackburne–Peel ratio RIG.md gives the condition.
+    pub fn blackburne_peel(self) -> f64 {
+        match self {
+            PatellaHeight::Baja => 0.5,
+            PatellaHeight::Neutral => 0.8,
+            PatellaHeight::Alta => 1.0,
+        }
+    }
+}
+
+/// Which of RIG.md's two statements of the patella heights sets the baja
+/// and alta tendons (neutral is 60 mm under both; `protocols_height`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HeightRule {
+    /// The tendon lengths as listed: 40 / 60 / 80 mm.
+    TendonLengths,
+    /// The Blackburne–Peel ratios 0.5 / 0.8 / 1.0: the baja and alta
+    /// tendons put the button's inferior articular pole (BP − 0.8) × its
+    /// articular length from neutral's, read on the model at 30° of the
+    /// flexing DKB (the calibrated set's rule, docs/knee-model.md §4
+    /// "Fifth pass").
+    #[default]
+    BlackburnePeel,
 }
 
 /// Parameters of [`super::FullKnee`]. Lengths mm, angles degrees, forces N,
@@ -81,7 +108,8 @@ pub struct FullKneeParams {
     pub tuberosity_si_mm: f64,
     /// M-L position of the tuberosity slot (tibial frame, + lateral).
     pub tuberosity_ml_mm: f64,
-    /// Sensitivity 2: patellar tendon length (40 / 60 / 80 = baja / neutral / alta).
+    /// Sensitivity 2: patellar tendon length (60 = neutral; the study presets
+    /// set baja and alta by `patella_heights`).
     pub patellar_tendon_mm: f64,
     /// Sensitivity 3: patella composite thickness (anterior face to dome apex).
     pub patella_composite_mm: f64,
@@ -118,6 +146,10 @@ pub struct FullKneeParams {
     /// turns anteriorly by the flexion about the femoral M-L axis through
     /// the origin). Issue 21 candidate.
     pub quad_line_flexion_ratio: f64,
+    /// How the study's baja and alta presets set the tendon
+    /// (`protocols_height::tendon_mm`); the knee itself runs on
+    /// `patellar_tendon_mm` and ignores this.
+    pub patella_heights: HeightRule,
     /// Distance of the patellar tendon hinge below the patella centre.
     pub pt_attach_si_mm: f64,
     /// Height of the patellar tendon hinge above the dome apex.
@@ -201,20 +233,21 @@ impl Default for FullKneeParams {
             friction: 0.04,
             friction_slip_mm_s: 0.2,
             friction_filter_ms: 50.0,
-            tuberosity_ap_mm: 61.0,
-            tuberosity_si_mm: -42.5,
+            tuberosity_ap_mm: 79.5,
+            tuberosity_si_mm: -42.2,
             tuberosity_ml_mm: 0.0,
             patellar_tendon_mm: 60.0,
             patella_composite_mm: 22.0,
-            quad_sagittal_deg: -5.0,
+            quad_sagittal_deg: -15.7,
             q_angle_deg: 0.0,
             quad_reference_mm: 300.0,
-            quad_attach_si_mm: 20.0,
-            quad_attach_height_mm: 14.5,
+            quad_attach_si_mm: 22.5,
+            quad_attach_height_mm: 11.3,
             quad_hinge_posterior_face: false,
             quad_line_flexion_ratio: 0.0,
-            pt_attach_si_mm: 27.5,
-            pt_attach_height_mm: 9.0,
+            patella_heights: HeightRule::BlackburnePeel,
+            pt_attach_si_mm: 30.0,
+            pt_attach_height_mm: 7.9,
             strap_modulus_gpa: 40.0,
             strap_width_mm: 6.0,
             strap_thickness_mm: 3.0,
@@ -231,7 +264,7 @@ impl Default for FullKneeParams {
             vivo_kp: 0.2,
             vivo_ki: 40.0,
             solve_period_ms: 20.0,
-            resolve_tension_n: 10.0,
+            resolve_tension_n: 2.0,
             hold_between_solves: false,
             tol_force_n: 0.1,
             tol_moment_nmm: 5.0,
@@ -241,7 +274,9 @@ impl Default for FullKneeParams {
 }
 
 impl FullKneeParams {
-    /// The defaults with a patella-height preset.
+    /// The defaults with a patella-height preset's listed tendon length
+    /// (RIG.md's 40 / 60 / 80 mm, whatever the height rule;
+    /// `protocols_height::params_for` applies the rule).
     pub fn with_height(h: PatellaHeight) -> Self {
         FullKneeParams {
             patellar_tendon_mm: h.tendon_mm(),
