@@ -85,7 +85,7 @@ pub fn pole_height_mm(params: &FullKneeParams, geo: Option<Arc<KneeGeometry>>) -
         let flex = 0.5 * max * (1.0 - (TAU * f * i as f64 * dt).cos());
         let o = k.step(&VivoTargets::study(flex, 200.0, true), 500.0, dt);
         if flex + 1e-9 >= READ_FLEXION_DEG {
-            let [_, tibia, patella] = o.poses;
+            let [_, tibia, patella] = k.poses();
             let pole = tibia.inverse() * (patella * Point3::new(0.0, dome, -r));
             let plateau = 0.5 * (o.lowest_points_mm[0][2] + o.lowest_points_mm[1][2]);
             let h = pole.z - plateau;
