@@ -127,13 +127,29 @@ def undelta(values):
     return out
 
 
+# Width and struct format of the values a `bytes` column of a float or
+# double field holds.
+PLANES = {FieldDescriptor.TYPE_FLOAT: (4, "f"), FieldDescriptor.TYPE_DOUBLE: (8, "d")}
+
+
+def from_planes(data, field):
+    """The values of a float or double column stored in byte planes: byte j
+    of value k of n at j*n + k (the .proto's batch rules)."""
+    width, fmt = PLANES[field.type]
+    if len(data) % width:
+        raise SystemExit(f"{field.full_name}: a column of {len(data)} bytes, not whole values")
+    n = len(data) // width
+    values = bytes(data[j * n + k] for k in range(n) for j in range(width))
+    return list(struct.unpack(f"<{n}{fmt}", values))
+
+
 def expand(batch, cls):
     """[(log_time, sample message)] of one batch."""
     times = undelta(batch.log_time_ns)
     n = len(times)
     columns = {}
     for field, values in batch.ListFields():
-        columns[field.name] = list(values)
+        columns[field.name] = values if field.type == FieldDescriptor.TYPE_BYTES else list(values)
     samples = [cls() for _ in range(n)]
 
     def fill(desc, targets, prefix):
@@ -145,6 +161,8 @@ def expand(batch, cls):
                     getattr(t, field.name).SetInParent()
                 continue
             col = columns.get(name, [])
+            if field.type in PLANES:
+                col = from_planes(col, field)
             if field.type in INTEGERS:
                 col = undelta(col)
             if repeated(field):

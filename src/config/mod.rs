@@ -247,8 +247,9 @@ pub struct RecordingSection {
     pub data_dir: PathBuf,
     /// Capacity of the queue between loop and recorder (records).
     pub queue_capacity: usize,
-    /// zstd level of the MCAP chunks.
-    pub zstd_level: u32,
+    /// zstd level of the MCAP chunks: 1–19, or −7…−1 for zstd's fast
+    /// levels (the default, `recording::recorder::ZSTD_LEVEL`).
+    pub zstd_level: i32,
     /// Message encoding of the high-rate channels: `"protobuf"` (the
     /// default: smaller and cheaper to write, see the README's benchmark)
     /// or `"json"`; low-rate channels are JSON either way.
@@ -271,7 +272,7 @@ impl Default for RecordingSection {
         RecordingSection {
             data_dir: PathBuf::from("data"),
             queue_capacity: 65_536,
-            zstd_level: 1,
+            zstd_level: crate::recording::recorder::ZSTD_LEVEL,
             encoding: RecordingEncoding::default(),
         }
     }
@@ -453,8 +454,12 @@ impl LoadedConfig {
                 "must be at least 1024",
             ));
         }
-        if !(1..=19).contains(&c.recording.zstd_level) {
-            return Err(self.invalid("recording.zstd_level", c.recording.zstd_level, "must be 1–19"));
+        if !(-7..=19).contains(&c.recording.zstd_level) || c.recording.zstd_level == 0 {
+            return Err(self.invalid(
+                "recording.zstd_level",
+                c.recording.zstd_level,
+                "must be 1–19 or −7…−1 (zstd's fast levels)",
+            ));
         }
         if let Err((key, value, reason)) = c.tune.validate() {
             return Err(self.invalid(&format!("tune.{key}"), value, reason));

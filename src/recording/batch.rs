@@ -58,6 +58,60 @@ enum Col {
     Str,
 }
 
+impl Col {
+    /// Bytes per value of a column stored in byte planes.
+    fn width(self) -> Option<usize> {
+        match self {
+            Col::Float | Col::Floats => Some(4),
+            Col::Double => Some(8),
+            _ => None,
+        }
+    }
+}
+
+/// Append `values` (values of `w` bytes, one after another) to `out` in
+/// byte planes: byte `j` of value `k` of `n` at `j·n + k`
+/// (`proto/kneerig/recording.proto`). `values.len()` is a multiple of `w`.
+pub fn to_planes(out: &mut Vec<u8>, values: &[u8], w: usize) {
+    let n = values.len() / w;
+    let start = out.len();
+    out.resize(start + n * w, 0);
+    let dst = &mut out[start..];
+    if w == 4 {
+        // The recorder's case (floats), without bounds checks.
+        let (p0, rest) = dst.split_at_mut(n);
+        let (p1, rest) = rest.split_at_mut(n);
+        let (p2, p3) = rest.split_at_mut(n);
+        for ((((v, a), b), c), d) in values.chunks_exact(4).zip(p0).zip(p1).zip(p2).zip(p3) {
+            (*a, *b, *c, *d) = (v[0], v[1], v[2], v[3]);
+        }
+        return;
+    }
+    for (k, v) in values.chunks_exact(w).enumerate() {
+        for (j, &b) in v.iter().enumerate() {
+            dst[j * n + k] = b;
+        }
+    }
+}
+
+/// The values of byte planes `planes` (of values of `w` bytes) one after
+/// another, into `out` (cleared first); `None` if the length is not a
+/// multiple of `w`.
+pub fn from_planes(out: &mut Vec<u8>, planes: &[u8], w: usize) -> Option<()> {
+    if !planes.len().is_multiple_of(w) {
+        return None;
+    }
+    let n = planes.len() / w;
+    out.clear();
+    out.resize(planes.len(), 0);
+    for (j, plane) in planes.chunks_exact(n.max(1)).enumerate() {
+        for (k, &b) in plane.iter().enumerate() {
+            out[k * w + j] = b;
+        }
+    }
+    Some(())
+}
+
 #[derive(Debug, Clone)]
 struct Leaf {
     /// The batch column's field number.
@@ -176,12 +230,16 @@ fn walk(
         };
         let column = bd.get_field_by_name(&name).ok_or_else(|| format!("no column {name}"))?;
         let want = match col {
-            Col::Delta => column.kind() == PKind::Sint64,
-            Col::Floats => column.kind() == PKind::Float,
-            _ => column.kind() == f.kind(),
+            Col::Delta => column.kind() == PKind::Sint64 && column.is_list(),
+            // Byte planes (`planes`).
+            Col::Float | Col::Double | Col::Floats => column.kind() == PKind::Bytes && !column.is_list(),
+            _ => column.kind() == f.kind() && column.is_list(),
         };
-        if !(want && column.is_list()) {
-            return Err(format!("column {name} is not a repeated field of the sample's type"));
+        if !want {
+            return Err(format!(
+                "column {name} is not the column form of the sample's field (`bytes` for a float or double, a \
+                 repeated field of its type else)"
+            ));
         }
         nodes.push(Node::Leaf(f.number(), leaves.len()));
         leaves.push(Leaf {
@@ -295,10 +353,12 @@ impl Batcher {
                 what: "each field once in a sample (the recorder's encoders write a field once)",
             });
         }
-        for (i, leaf) in plan.leaves.iter().enumerate() {
-            if seen & (1 << i) == 0 {
-                put_leaf(leaf, &mut cols[i], &mut prev[i], None);
-            }
+        // The fields the encoder left out (at their default), lowest first.
+        let mut missing = !seen & ((1u64 << plan.leaves.len()) - 1);
+        while missing != 0 {
+            let i = missing.trailing_zeros() as usize;
+            put_leaf(&plan.leaves[i], &mut cols[i], &mut prev[i], None);
+            missing &= missing - 1;
         }
         self.end_sample(log_ns, order);
         Ok(true)
@@ -323,10 +383,15 @@ impl Batcher {
         pb::bytes(out, LOG_TIME, &self.times);
         pb::bytes(out, ORDER, &self.orders);
         for (leaf, c) in self.plan.leaves.iter().zip(&mut self.cols) {
-            if leaf.col == Col::Str {
-                out.extend_from_slice(c);
-            } else {
-                pb::bytes(out, leaf.column, c);
+            match leaf.col.width() {
+                Some(w) => {
+                    if !c.is_empty() {
+                        pb::key_len(out, leaf.column, c.len());
+                        to_planes(out, c, w);
+                    }
+                }
+                None if leaf.col == Col::Str => out.extend_from_slice(c),
+                None => pb::bytes(out, leaf.column, c),
             }
             c.clear();
         }
@@ -384,9 +449,26 @@ impl<'a> Columns<'a> {
         }
     }
 
+    #[inline]
     fn put(&mut self, k: u32, v: Wire<'_>) {
         if let Some(i) = self.leaf(k) {
             put_leaf(&self.leaves[i], &mut self.cols[i], &mut self.prev[i], Some(v));
+        }
+    }
+
+    /// A float or double `v` (`bytes`, little-endian) of field `k`:
+    /// appended to its column as they are when the column is a `col` (the
+    /// encoders' case; the bytes `put_leaf` appends), else through
+    /// `put_leaf`. One well-predicted compare instead of `put_leaf`'s
+    /// dispatch on the column and the wire type, per field of every sample.
+    #[inline]
+    fn fixed<const W: usize>(&mut self, k: u32, col: Col, bytes: [u8; W], v: Wire<'_>) {
+        if let Some(i) = self.leaf(k) {
+            if self.leaves[i].col == col {
+                self.cols[i].extend_from_slice(&bytes);
+            } else {
+                put_leaf(&self.leaves[i], &mut self.cols[i], &mut self.prev[i], Some(v));
+            }
         }
     }
 
@@ -421,28 +503,37 @@ impl<'a> Columns<'a> {
 
 impl pb::Out for Columns<'_> {
     fn uint(&mut self, field: u32, v: u64) {
-        if v != 0 {
-            self.put(field, Wire::Varint(v));
+        if v != 0
+            && let Some(i) = self.leaf(field)
+        {
+            if self.leaves[i].col == Col::Delta {
+                // `put_leaf`'s delta coding, without its dispatch.
+                let x = v as i64;
+                pb::varint(&mut self.cols[i], zigzag(x.wrapping_sub(self.prev[i])));
+                self.prev[i] = x;
+            } else {
+                put_leaf(&self.leaves[i], &mut self.cols[i], &mut self.prev[i], Some(Wire::Varint(v)));
+            }
         }
     }
     fn float(&mut self, field: u32, v: f32) {
         if v.to_bits() != 0 {
-            self.put(field, Wire::Fixed32(v.to_bits()));
+            self.fixed(field, Col::Float, v.to_le_bytes(), Wire::Fixed32(v.to_bits()));
         }
     }
     fn double(&mut self, field: u32, v: f64) {
         if v.to_bits() != 0 {
-            self.put(field, Wire::Fixed64(v.to_bits()));
+            self.fixed(field, Col::Double, v.to_le_bytes(), Wire::Fixed64(v.to_bits()));
         }
     }
     fn optional_double(&mut self, field: u32, v: Option<f64>) {
         if let Some(v) = v {
-            self.put(field, Wire::Fixed64(v.to_bits()));
+            self.fixed(field, Col::Double, v.to_le_bytes(), Wire::Fixed64(v.to_bits()));
         }
     }
     fn optional_float(&mut self, field: u32, v: Option<f32>) {
         if let Some(v) = v {
-            self.put(field, Wire::Fixed32(v.to_bits()));
+            self.fixed(field, Col::Float, v.to_le_bytes(), Wire::Fixed32(v.to_bits()));
         }
     }
     fn floats(&mut self, field: u32, v: &[f32]) {
@@ -471,6 +562,7 @@ impl pb::Out for Columns<'_> {
 /// One sample's value of `leaf` (`None`: the field left out, its default)
 /// appended to its column `c`; `prev` is the column's last integer (delta
 /// coding).
+#[inline]
 fn put_leaf(leaf: &Leaf, c: &mut Vec<u8>, prev: &mut i64, v: Option<Wire<'_>>) {
     match leaf.col {
         Col::Delta => {
@@ -531,7 +623,7 @@ pub fn expand(
 ) -> Result<(), WireError> {
     let mut times: &[u8] = &[];
     let mut orders: &[u8] = &[];
-    let mut cols = vec![Cursor::default(); plan.leaves.len()];
+    let mut raw: Vec<&[u8]> = vec![&[]; plan.leaves.len()];
     let mut strings: Vec<Vec<&[u8]>> = vec![Vec::new(); plan.leaves.len()];
     for field in pb::fields(batch) {
         let (k, v) = field?;
@@ -543,12 +635,32 @@ pub fn expand(
                     if plan.leaves[i].col == Col::Str {
                         strings[i].push(v.bytes());
                     } else {
-                        cols[i].bytes = v.bytes();
+                        raw[i] = v.bytes();
                     }
                 }
             }
         }
     }
+    // The byte-plane columns back as values one after another.
+    let mut values: Vec<Vec<u8>> = vec![Vec::new(); plan.leaves.len()];
+    for ((l, r), v) in plan.leaves.iter().zip(&raw).zip(&mut values) {
+        if let Some(w) = l.col.width() {
+            from_planes(v, r, w).ok_or(WireError {
+                at: 0,
+                what: "a float or double column whose length is not a whole number of values",
+            })?;
+        }
+    }
+    let mut cols: Vec<Cursor<'_>> = plan
+        .leaves
+        .iter()
+        .zip(&raw)
+        .zip(&values)
+        .map(|((l, r), v)| Cursor {
+            bytes: if l.col.width().is_some() { v } else { r },
+            ..Cursor::default()
+        })
+        .collect();
     let mut log = Vec::with_capacity(BATCH_SAMPLES);
     let (mut at, mut prev) = (0, 0i64);
     while at < times.len() {
@@ -837,6 +949,70 @@ mod tests {
         let ev = Record::Timing(Default::default());
         assert!(!b.push_with(0, 0, |c| proto::encode_into(&ev, c)).unwrap());
         assert!(b.is_empty());
+    }
+
+    /// Byte planes: byte `j` of value `k` of `n` at `j·n + k`, for floats
+    /// and doubles, and back.
+    #[test]
+    fn byte_planes_put_byte_j_of_value_k_at_j_n_plus_k() {
+        let floats: Vec<u8> = (0u8..12).collect();
+        let mut out = vec![0xAA];
+        to_planes(&mut out, &floats, 4);
+        assert_eq!(out, [0xAA, 0, 4, 8, 1, 5, 9, 2, 6, 10, 3, 7, 11]);
+        let mut back = Vec::new();
+        from_planes(&mut back, &out[1..], 4).unwrap();
+        assert_eq!(back, floats);
+        let doubles: Vec<u8> = (0u8..16).collect();
+        let mut out = Vec::new();
+        to_planes(&mut out, &doubles, 8);
+        assert_eq!(out, [0, 8, 1, 9, 2, 10, 3, 11, 4, 12, 5, 13, 6, 14, 7, 15]);
+        from_planes(&mut back, &out, 8).unwrap();
+        assert_eq!(back, doubles);
+        assert!(from_planes(&mut back, &[1, 2, 3], 4).is_none());
+        from_planes(&mut back, &[], 4).unwrap();
+        assert!(back.is_empty());
+    }
+
+    /// A closed batch holds its float and double columns in byte planes
+    /// (what `tests/recording_protobuf.py` reads back by the `.proto`'s
+    /// rules), its integer columns delta-coded.
+    #[test]
+    fn a_closed_batch_holds_its_float_columns_in_byte_planes() {
+        let plan = own_plans()
+            .into_iter()
+            .find(|p| p.batch == "kneerig.ControlBatch")
+            .unwrap();
+        let mut b = Batcher::new(plan);
+        let (setpoints, phases) = ([1.5f32, -2.25, 1e-3], [Some(0.25f64), None, Some(-7.0)]);
+        for k in 0..3 {
+            let r = Record::Control(ControlRecord {
+                t_us: 1000 * k as u64,
+                tick: k as u64,
+                phase: phases[k],
+                setpoint_n: f64::from(setpoints[k]),
+                ..ControlRecord::default()
+            });
+            assert!(b.push_with(k as u64, k as u64, |c| proto::encode_into(&r, c)).unwrap());
+        }
+        let mut msg = Vec::new();
+        b.close(&mut msg).unwrap();
+        let column = |n: u32| {
+            pb::fields(&msg)
+                .map(|f| f.unwrap())
+                .find(|(k, _)| *k == n)
+                .map(|(_, v)| v.bytes().to_vec())
+                .unwrap()
+        };
+        // `setpoint_n` (7): float planes.
+        let values: Vec<[u8; 4]> = setpoints.iter().map(|v| v.to_le_bytes()).collect();
+        let planes: Vec<u8> = (0..4).flat_map(|j| values.iter().map(move |v| v[j])).collect();
+        assert_eq!(column(7), planes);
+        // `phase` (6): double planes, NaN for the absent one.
+        let values: Vec<[u8; 8]> = phases.iter().map(|p| p.unwrap_or(f64::NAN).to_le_bytes()).collect();
+        let planes: Vec<u8> = (0..8).flat_map(|j| values.iter().map(move |v| v[j])).collect();
+        assert_eq!(column(6), planes);
+        // `tick` (4): delta-coded sint64, 0, 1, 1 (zigzag 0, 2, 2).
+        assert_eq!(column(4), [0, 2, 2]);
     }
 
     /// Samples through a batch come back byte for byte as their own

@@ -111,6 +111,13 @@ pub fn bytes(buf: &mut Vec<u8>, field: u32, v: &[u8]) {
     }
 }
 
+/// The key and length of a length-delimited field of `len` bytes, which
+/// the caller appends next.
+pub fn key_len(buf: &mut Vec<u8>, field: u32, len: usize) {
+    key(buf, field, LEN);
+    varint(buf, len as u64);
+}
+
 /// A nested message field, always written (present even when empty): `body`
 /// appends the message's fields, then its length is put in front of them.
 pub fn message(buf: &mut Vec<u8>, field: u32, body: impl FnOnce(&mut Vec<u8>)) {

@@ -188,8 +188,8 @@ impl Recorder {
 pub struct RecorderOptions {
     /// Queue capacity (records).
     pub capacity: usize,
-    /// zstd level of the chunks.
-    pub zstd_level: u32,
+    /// zstd level of the chunks (negative: zstd's fast levels).
+    pub zstd_level: i32,
     /// Whether the loop waits for room (lockstep) instead of dropping.
     pub blocking: bool,
     /// Condyle geometry for the derived lowest points.
@@ -202,13 +202,30 @@ impl Default for RecorderOptions {
     fn default() -> Self {
         RecorderOptions {
             capacity: 1 << 16,
-            zstd_level: 1,
+            zstd_level: ZSTD_LEVEL,
             blocking: true,
             condyles: CondyleParams::default(),
             encoding: Encoding::default(),
         }
     }
 }
+
+/// The chunks' zstd level: the first fast level (`--fast=3`). On the byte
+/// planes of the batches' float columns it makes a five-cycle DKB's file
+/// about 1 MB smaller than level 1 made it of the columns as values, in
+/// about half the recorder's zstd time (README, benchmark).
+pub const ZSTD_LEVEL: i32 = -3;
+
+/// How long the recorder sleeps on empty queues. Every wake-up is a
+/// context switch, on the loop's own core when they share one (`bench dkb
+/// --cpu 1`), and the loop's caches refill after it: at 500 µs the
+/// wake-ups alone cost the lockstep loop about 0.2 µs per tick. A queue of
+/// 65 536 records holds some 40 ms of the lockstep loop's records.
+const IDLE_WAIT: Duration = Duration::from_millis(5);
+/// The sleep instead when the last wake-up drained more than a quarter of
+/// the smaller queue: a small `recording.queue_capacity` is not left to
+/// fill (the lockstep loop would wait on it).
+const BUSY_WAIT: Duration = Duration::from_micros(500);
 
 /// Flush a chunk to disk at least this often, so a crash loses at most this
 /// much of the run.
@@ -230,10 +247,11 @@ const CHUNK_SIZE: usize = 1 << 20;
 /// in the summary still say where each chunk is and what time it spans;
 /// readers scan a chunk's records (the MCAP spec makes message indexes
 /// optional; `mcap`'s readers, python's and Foxglove read such files).
-pub fn write_options(zstd_level: u32) -> WriteOptions {
+pub fn write_options(zstd_level: i32) -> WriteOptions {
     WriteOptions::new()
         .compression(Some(Compression::Zstd))
-        .compression_level(zstd_level)
+        // `mcap::Writer` takes no fast level: at least level 1.
+        .compression_level(zstd_level.max(1) as u32)
         // Compress in the recorder thread itself: zstd's worker threads
         // (one per physical CPU by default) cost more CPU in hand-offs and
         // locks than they save at level 1 (`kneerig bench dkb`).
@@ -284,7 +302,7 @@ pub fn start_with_side(
         BufWriter::with_capacity(1 << 16, file),
         PROFILE,
         LIBRARY,
-        zstd_level as i32,
+        zstd_level,
         CHUNK_SIZE,
     )
     .map_err(io_err)?;
@@ -325,6 +343,7 @@ pub fn start_with_side(
     } else {
         (None, None)
     };
+    let side_cap = if side_capacity > 0 { side_capacity } else { capacity };
     let counters = Arc::new(RecorderCounters::default());
     let c = counters.clone();
     let p = path.to_path_buf();
@@ -349,6 +368,9 @@ pub fn start_with_side(
             };
             let mut deriver = Deriver::with_encoding(condyles, encoding);
             let mut last_flush = Instant::now();
+            // Records drained since the last sleep, against a quarter of
+            // the smaller queue.
+            let (mut since_sleep, busy) = (0u64, (capacity.min(side_cap) / 4) as u64);
             loop {
                 let mut drained = 0u64;
                 while let Ok(r) = consumer.pop().or_else(|e| side.as_mut().map_or(Err(e), |s| s.pop())) {
@@ -397,8 +419,10 @@ pub fn start_with_side(
                     if consumer.is_abandoned() && consumer.is_empty() && side_done {
                         break;
                     }
-                    std::thread::sleep(Duration::from_micros(500));
+                    std::thread::sleep(if since_sleep > busy { BUSY_WAIT } else { std::env::var("KR_SLEEP").ok().and_then(|v| v.parse().ok()).map_or(IDLE_WAIT, Duration::from_micros) });
+                    since_sleep = 0;
                 }
+                since_sleep += drained;
             }
             out.close_batches(&mut w);
             let first_error = out.first_error;
