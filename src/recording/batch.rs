@@ -512,7 +512,12 @@ impl pb::Out for Columns<'_> {
                 pb::varint(&mut self.cols[i], zigzag(x.wrapping_sub(self.prev[i])));
                 self.prev[i] = x;
             } else {
-                put_leaf(&self.leaves[i], &mut self.cols[i], &mut self.prev[i], Some(Wire::Varint(v)));
+                put_leaf(
+                    &self.leaves[i],
+                    &mut self.cols[i],
+                    &mut self.prev[i],
+                    Some(Wire::Varint(v)),
+                );
             }
         }
     }

@@ -419,7 +419,7 @@ pub fn start_with_side(
                     if consumer.is_abandoned() && consumer.is_empty() && side_done {
                         break;
                     }
-                    std::thread::sleep(if since_sleep > busy { BUSY_WAIT } else { std::env::var("KR_SLEEP").ok().and_then(|v| v.parse().ok()).map_or(IDLE_WAIT, Duration::from_micros) });
+                    std::thread::sleep(if since_sleep > busy { BUSY_WAIT } else { IDLE_WAIT });
                     since_sleep = 0;
                 }
                 since_sleep += drained;
