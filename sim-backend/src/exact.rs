@@ -26,7 +26,7 @@ const TANH_ONE: f64 = 19.5;
 /// `round` gives it. Larger, infinite and NaN inputs go to the library.
 #[inline]
 pub fn round(x: f64) -> f64 {
-    if !(x.abs() < ROUND_EXACT) {
+    if x.abs() >= ROUND_EXACT || x.is_nan() {
         return x.round();
     }
     let t = (x as i64) as f64;
