@@ -103,16 +103,8 @@ fn preset(h: PatellaHeight) -> FullKneeParams {
 /// a solve on a 10 N change of tension) with RIG.md's listed tendon lengths.
 fn previous(h: PatellaHeight) -> FullKneeParams {
     FullKneeParams {
-        tuberosity_ap_mm: 61.0,
-        tuberosity_si_mm: -42.5,
-        quad_sagittal_deg: -5.0,
-        quad_attach_height_mm: 14.5,
-        quad_attach_si_mm: 20.0,
-        pt_attach_height_mm: 9.0,
-        pt_attach_si_mm: 27.5,
-        patella_heights: sim_backend::knee::full::HeightRule::TendonLengths,
-        resolve_tension_n: 10.0,
-        ..FullKneeParams::with_height(h)
+        patellar_tendon_mm: h.tendon_mm(),
+        ..FullKneeParams::before_fifth_pass()
     }
 }
 

@@ -259,15 +259,7 @@ fn a_knee_that_loses_its_equilibrium_is_reported_as_a_vivo_fault() {
     // one the loss is reported 7 times between 0.3 s and 1.2 s)
     let slip = FullKneeParams {
         q_angle_deg: 20.0,
-        tuberosity_ap_mm: 61.0,
-        tuberosity_si_mm: -42.5,
-        quad_sagittal_deg: -5.0,
-        quad_attach_height_mm: 14.5,
-        quad_attach_si_mm: 20.0,
-        pt_attach_height_mm: 9.0,
-        pt_attach_si_mm: 27.5,
-        resolve_tension_n: 10.0,
-        ..FullKneeParams::default()
+        ..FullKneeParams::before_fifth_pass()
     };
     let r = run_with(slip, VivoProgram::hold(30.0, 0.05, 1), 300.0, 2.0, 1.5);
     println!("Q-angle 20°: faults {:?}", r.faults);

@@ -345,16 +345,10 @@ fn newton_tangent_matches_finite_differences() {
 fn a_diverging_first_solve_is_retried_from_another_flexion() {
     // the extensor set before issue 21's fifth pass, where this was found
     let p = FullKneeParams {
-        tuberosity_ap_mm: 61.0,
         tuberosity_si_mm: -43.5,
-        quad_sagittal_deg: -5.0,
-        quad_attach_height_mm: 14.5,
-        quad_attach_si_mm: 20.0,
-        pt_attach_si_mm: 27.5,
         pt_attach_height_mm: 9.5,
-        resolve_tension_n: 10.0,
         patellar_tendon_mm: 40.0,
-        ..FullKneeParams::default()
+        ..FullKneeParams::before_fifth_pass()
     };
     let mut knee = FullKnee::with_geometry(p, geometry()).expect("model");
     for k in 0..=2000 {

@@ -126,15 +126,8 @@ fn full_knee_runs_contact_on_the_tka_dm_surfaces() {
 fn search_rounding() -> FullKneeParams {
     // the extensor set before issue 21's fifth pass, where this was found
     FullKneeParams {
-        tuberosity_ap_mm: 61.0,
-        tuberosity_si_mm: -42.5,
-        quad_sagittal_deg: -5.0,
-        quad_attach_height_mm: 14.5,
-        quad_attach_si_mm: 20.0,
-        pt_attach_si_mm: 27.5,
         pt_attach_height_mm: 9.5,
-        resolve_tension_n: 10.0,
-        ..FullKneeParams::default()
+        ..FullKneeParams::before_fifth_pass()
     }
 }
 

@@ -284,6 +284,26 @@ impl FullKneeParams {
         }
     }
 
+    /// The extensor set calibrated before issue 21's fifth pass
+    /// (docs/knee-model.md §4: tuberosity slot A-P 61 / S-I −42.5 mm,
+    /// sagittal angle −5°, hinges 14.5 / 20 mm and 9 / 27.5 mm, a solve on a
+    /// 10 N change of tension, RIG.md's listed tendon lengths), for the
+    /// before/after figures and the scenario tests that were found on it.
+    pub fn before_fifth_pass() -> Self {
+        FullKneeParams {
+            tuberosity_ap_mm: 61.0,
+            tuberosity_si_mm: -42.5,
+            quad_sagittal_deg: -5.0,
+            quad_attach_height_mm: 14.5,
+            quad_attach_si_mm: 20.0,
+            pt_attach_height_mm: 9.0,
+            pt_attach_si_mm: 27.5,
+            patella_heights: HeightRule::TendonLengths,
+            resolve_tension_n: 10.0,
+            ..Self::default()
+        }
+    }
+
     /// Check ranges; the first bad value is reported.
     pub fn validate(&self) -> Result<(), ParamError> {
         let pos: [(&'static str, f64); 13] = [
