@@ -15,6 +15,7 @@
 //! `cargo run --release --example recording_layouts -- FILE.mcap`
 
 use kneerig::recording::decode::Decoder;
+use kneerig::recording::pb::{bytes as packed, varint};
 use serde_json::Value;
 use std::collections::BTreeMap;
 
@@ -94,22 +95,15 @@ fn resolution(topic: &str, col: &str) -> Option<f64> {
     }
 }
 
-fn varint(b: &mut Vec<u8>, mut v: u64) {
-    while v >= 0x80 {
-        b.push((v as u8) | 0x80);
-        v >>= 7;
+/// `values` onto `col` delta-coded as zigzag varints (`sint64`), the first
+/// from 0.
+fn deltas(col: &mut Vec<u8>, values: impl Iterator<Item = i64>) {
+    let mut prev = 0i64;
+    for v in values {
+        let d = v - prev;
+        varint(col, ((d << 1) ^ (d >> 63)) as u64);
+        prev = v;
     }
-    b.push(v as u8);
-}
-
-fn zigzag(v: i64) -> u64 {
-    ((v << 1) ^ (v >> 63)) as u64
-}
-
-fn packed(b: &mut Vec<u8>, field: u32, body: &[u8]) {
-    varint(b, u64::from(field << 3 | 2));
-    varint(b, body.len() as u64);
-    b.extend_from_slice(body);
 }
 
 /// One batch of samples `r` of `ch` as a columnar message.
@@ -117,35 +111,18 @@ fn batch(topic: &str, ch: &Channel, r: std::ops::Range<usize>, quantise: bool, f
     let mut b = Vec::new();
     let mut col = Vec::new();
     let mut field = 1;
-    // log times: the first absolute, then deltas
-    col.clear();
-    let mut prev = 0i64;
-    for k in r.clone() {
-        let t = ch.log_ns[k] as i64;
-        varint(&mut col, zigzag(t - prev));
-        prev = t;
-    }
+    // log times and orders: the first absolute, then deltas
+    deltas(&mut col, r.clone().map(|k| ch.log_ns[k] as i64));
     packed(&mut b, field, &col);
     field += 1;
     col.clear();
-    let mut prev = 0i64;
-    for k in r.clone() {
-        let o = ch.order[k] as i64;
-        varint(&mut col, zigzag(o - prev));
-        prev = o;
-    }
+    deltas(&mut col, r.clone().map(|k| ch.order[k] as i64));
     packed(&mut b, field, &col);
     for (name, c) in &ch.columns {
         field += 1;
         col.clear();
         match c.kind {
-            Kind::Int => {
-                let mut prev = 0i64;
-                for k in r.clone() {
-                    varint(&mut col, zigzag(c.ints[k] - prev));
-                    prev = c.ints[k];
-                }
-            }
+            Kind::Int => deltas(&mut col, r.clone().map(|k| c.ints[k])),
             Kind::Float => {
                 let res = resolution(topic, name).filter(|_| quantise);
                 let q: Option<Vec<i64>> = res.and_then(|res| {
@@ -161,13 +138,7 @@ fn batch(topic: &str, ch: &Channel, r: std::ops::Range<usize>, quantise: bool, f
                     *fallbacks += 1;
                 }
                 match q {
-                    Some(q) => {
-                        let mut prev = 0i64;
-                        for v in q {
-                            varint(&mut col, zigzag(v - prev));
-                            prev = v;
-                        }
-                    }
+                    Some(q) => deltas(&mut col, q.into_iter()),
                     None => {
                         for k in r.clone() {
                             if c.double {

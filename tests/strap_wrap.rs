@@ -94,6 +94,13 @@ fn neutral_and_baja_wrap_by_65_degrees_and_alta_less_than_neutral() {
             last = w;
         }
     }
+    // a lower patella wraps more at every angle, and sooner (the earlier
+    // version of this test's ordering, kept)
+    for d in (50..=110).step_by(5) {
+        let (b, n, a) = (at(&baja, d as f64).0, at(&neutral, d as f64).0, at(&alta, d as f64).0);
+        assert!(b + 1.0 >= n && n + 1.0 >= a, "at {d}°: {b:.1} / {n:.1} / {a:.1} N");
+    }
+    assert!(onsets[0] < onsets[1], "baja's onset after neutral's: {onsets:?}");
     // alta wraps less than neutral at every degree up to 80°
     for d in 0..=80 {
         let (a, n) = (at(&alta, d as f64).0, at(&neutral, d as f64).0);

@@ -12,7 +12,7 @@
 //!
 //! `cargo run --release -p sim-backend --example patella_height`
 
-use nalgebra::Point3;
+use sim_backend::knee::full::protocols_height::{articular_length_mm, pole_above_tibia_mm};
 use sim_backend::knee::full::{FullKnee, FullKneeParams, PatellaHeight};
 use sim_backend::knee::{KneeModel, VivoTargets};
 
@@ -22,8 +22,7 @@ const ANGLES: [f64; 4] = [20.0, 30.0, 45.0, 60.0];
 /// `ANGLES`, and the button's articular length (mm).
 fn heights(h: PatellaHeight) -> ([f64; 4], f64) {
     let p = FullKneeParams::with_height(h);
-    let r = p.implant.patella.base_radius();
-    let dome = p.implant.patella.dome_height;
+    let len = articular_length_mm(&p);
     let mut k = FullKnee::new(p).expect("the calibrated model builds");
     let dt = 0.001;
     let steps = (0.5 / 0.015 / dt) as usize;
@@ -31,18 +30,13 @@ fn heights(h: PatellaHeight) -> ([f64; 4], f64) {
     let mut next = 0;
     for i in 0..=steps {
         let flex = 60.0 * (1.0 - (std::f64::consts::TAU * 0.015 * i as f64 * dt).cos());
-        let o = k.step(&VivoTargets::study(flex, 200.0, true), 500.0, dt);
+        k.step(&VivoTargets::study(flex, 200.0, true), 500.0, dt);
         if next < ANGLES.len() && flex + 1e-9 >= ANGLES[next] {
-            let [_, tibia, patella] = k.poses();
-            // The button's base circle, patella frame (z superior, y
-            // anterior from the dome apex): its inferior and superior edge.
-            let pole = tibia.inverse() * (patella * Point3::new(0.0, dome, -r));
-            let plateau = 0.5 * (o.lowest_points_mm[0][2] + o.lowest_points_mm[1][2]);
-            out[next] = pole.z - plateau;
+            out[next] = pole_above_tibia_mm(&k);
             next += 1;
         }
     }
-    (out, 2.0 * r)
+    (out, len)
 }
 
 fn main() {

@@ -261,6 +261,14 @@ pub fn own_plans() -> Vec<Plan> {
         .collect()
 }
 
+/// `x` onto a delta column as its difference from `prev` (zigzag varint),
+/// `prev` becoming `x`.
+#[inline]
+fn put_delta(c: &mut Vec<u8>, prev: &mut i64, x: i64) {
+    pb::varint(c, zigzag(x.wrapping_sub(*prev)));
+    *prev = x;
+}
+
 fn zigzag(v: i64) -> u64 {
     ((v << 1) ^ (v >> 63)) as u64
 }
@@ -508,9 +516,7 @@ impl pb::Out for Columns<'_> {
         {
             if self.leaves[i].col == Col::Delta {
                 // `put_leaf`'s delta coding, without its dispatch.
-                let x = v as i64;
-                pb::varint(&mut self.cols[i], zigzag(x.wrapping_sub(self.prev[i])));
-                self.prev[i] = x;
+                put_delta(&mut self.cols[i], &mut self.prev[i], v as i64);
             } else {
                 put_leaf(
                     &self.leaves[i],
@@ -570,11 +576,7 @@ impl pb::Out for Columns<'_> {
 #[inline]
 fn put_leaf(leaf: &Leaf, c: &mut Vec<u8>, prev: &mut i64, v: Option<Wire<'_>>) {
     match leaf.col {
-        Col::Delta => {
-            let x = v.map_or(0, Wire::uint) as i64;
-            pb::varint(c, zigzag(x.wrapping_sub(*prev)));
-            *prev = x;
-        }
+        Col::Delta => put_delta(c, prev, v.map_or(0, Wire::uint) as i64),
         Col::Varint => pb::varint(c, v.map_or(0, Wire::uint)),
         Col::Float => {
             let bits = match v {

@@ -67,8 +67,19 @@ pub fn articular_length_mm(params: &FullKneeParams) -> f64 {
 }
 
 /// Height of the button's inferior articular pole (its base circle's
-/// inferior edge) above the tibial articular surface (the mean S-I of the
-/// condyles' lowest points, tibial frame), mm, at [`READ_FLEXION_DEG`] of
+/// inferior edge, patella frame: `dome_height` anterior of the dome apex,
+/// the base radius inferior) above the tibial articular surface (the mean
+/// S-I of the condyles' lowest points, tibial frame) of `knee` as its last
+/// step left it, mm.
+pub fn pole_above_tibia_mm(knee: &FullKnee) -> f64 {
+    let b = &knee.params().implant.patella;
+    let [_, tibia, patella] = knee.poses();
+    let pole = tibia.inverse() * (patella * Point3::new(0.0, b.dome_height, -b.base_radius()));
+    let lp = knee.outputs().lowest_points_mm;
+    pole.z - 0.5 * (lp[0][2] + lp[1][2])
+}
+
+/// [`pole_above_tibia_mm`] at [`READ_FLEXION_DEG`] of
 /// the flexing half of a DKB (500 N, 200 N, I-E locked, 0.015 Hz to 80°,
 /// 1 ms tick) with `params` as given (its `patellar_tendon_mm`).
 pub fn pole_height_mm(params: &FullKneeParams, geo: Option<Arc<KneeGeometry>>) -> Result<f64, HeightError> {
@@ -76,19 +87,14 @@ pub fn pole_height_mm(params: &FullKneeParams, geo: Option<Arc<KneeGeometry>>) -
         Some(g) => g,
         None => Arc::new(KneeGeometry::parametric(params)?),
     };
-    let r = params.implant.patella.base_radius();
-    let dome = params.implant.patella.dome_height;
     let mut k = FullKnee::with_geometry(params.clone(), geo)?;
     let (dt, f, max) = (0.001, 0.015, 80.0);
     let mut i = 0usize;
     loop {
         let flex = 0.5 * max * (1.0 - (TAU * f * i as f64 * dt).cos());
-        let o = k.step(&VivoTargets::study(flex, 200.0, true), 500.0, dt);
+        k.step(&VivoTargets::study(flex, 200.0, true), 500.0, dt);
         if flex + 1e-9 >= READ_FLEXION_DEG {
-            let [_, tibia, patella] = k.poses();
-            let pole = tibia.inverse() * (patella * Point3::new(0.0, dome, -r));
-            let plateau = 0.5 * (o.lowest_points_mm[0][2] + o.lowest_points_mm[1][2]);
-            let h = pole.z - plateau;
+            let h = pole_above_tibia_mm(&k);
             return if h.is_finite() {
                 Ok(h)
             } else {
