@@ -121,14 +121,26 @@ struct Leaf {
     presence: bool,
 }
 
-/// One level of the sample message: its fields in field order.
+/// A field of the sample message.
 #[derive(Debug, Clone)]
 enum Node {
     /// A scalar field: (sample field number, leaf index).
     Leaf(u32, usize),
     /// A nested message: (sample field number, its fields).
-    Message(u32, Vec<Node>),
+    Message(u32, Level),
 }
+
+/// One level of the sample message: its fields in field order, and where
+/// each field number's node is.
+#[derive(Debug, Clone)]
+struct Level {
+    nodes: Vec<Node>,
+    /// Index into `nodes` by field number ([`NO_NODE`]: no such field).
+    by_field: Vec<u8>,
+}
+
+/// `Level::by_field`'s mark of a field number the level does not have.
+const NO_NODE: u8 = u8::MAX;
 
 /// The layout of one batch schema over its sample schema.
 #[derive(Debug, Clone)]
@@ -137,7 +149,7 @@ pub struct Plan {
     pub sample: String,
     /// The batch message's full name.
     pub batch: String,
-    nodes: Vec<Node>,
+    top: Level,
     leaves: Vec<Leaf>,
 }
 
@@ -182,7 +194,7 @@ impl Plan {
             }
         }
         let mut leaves = Vec::new();
-        let nodes = walk(&sd, &bd, "", &mut leaves).map_err(bad)?;
+        let top = walk(&sd, &bd, "", &mut leaves).map_err(bad)?;
         if leaves.len() > MAX_COLUMNS {
             return Err(bad(format!("{} columns, more than {MAX_COLUMNS}", leaves.len())));
         }
@@ -196,18 +208,13 @@ impl Plan {
         Ok(Plan {
             sample: sample.to_string(),
             batch: batch.to_string(),
-            nodes,
+            top,
             leaves,
         })
     }
 }
 
-fn walk(
-    sd: &MessageDescriptor,
-    bd: &MessageDescriptor,
-    prefix: &str,
-    leaves: &mut Vec<Leaf>,
-) -> Result<Vec<Node>, String> {
+fn walk(sd: &MessageDescriptor, bd: &MessageDescriptor, prefix: &str, leaves: &mut Vec<Leaf>) -> Result<Level, String> {
     let mut nodes = Vec::new();
     for f in sd.fields() {
         let name = format!("{prefix}{}", f.name());
@@ -248,7 +255,19 @@ fn walk(
             presence: f.supports_presence(),
         });
     }
-    Ok(nodes)
+    let mut by_field = Vec::new();
+    for (i, n) in nodes.iter().enumerate() {
+        let (Node::Leaf(k, _) | Node::Message(k, _)) = n;
+        let k = *k as usize;
+        if k > 1024 || i >= usize::from(NO_NODE) {
+            return Err(format!("field number {k} of {prefix}: too large for the column plan"));
+        }
+        if by_field.len() <= k {
+            by_field.resize(k + 1, NO_NODE);
+        }
+        by_field[k] = i as u8;
+    }
+    Ok(Level { nodes, by_field })
 }
 
 /// The plans of every batch schema of `proto/` (the recorder's own).
@@ -261,14 +280,6 @@ pub fn own_plans() -> Vec<Plan> {
         .collect()
 }
 
-/// `x` onto a delta column as its difference from `prev` (zigzag varint),
-/// `prev` becoming `x`.
-#[inline]
-fn put_delta(c: &mut Vec<u8>, prev: &mut i64, x: i64) {
-    pb::varint(c, zigzag(x.wrapping_sub(*prev)));
-    *prev = x;
-}
-
 fn zigzag(v: i64) -> u64 {
     ((v << 1) ^ (v >> 63)) as u64
 }
@@ -279,33 +290,62 @@ fn unzigzag(v: u64) -> i64 {
 
 /// Builds one channel's batch from its samples' protobuf encoding; reused
 /// batch after batch, so it allocates nothing once its columns have grown.
+///
+/// A push stores each value where it will be coded, and the coding is
+/// done at [`Batcher::close`], column by column: a `float` or `double`
+/// goes straight into its byte planes (a block of `width × stride` bytes,
+/// byte `j` of sample `n` at `j·stride + n`, copied out as it is when the
+/// batch holds `stride` samples), an integer, enum or bool into a block of
+/// `stride` values that are delta- and varint-coded at the close, as are
+/// the samples' log times and orders.
 #[derive(Debug, Clone)]
 pub struct Batcher {
     plan: Plan,
+    /// The columns written as bytes as they come (strings, `repeated
+    /// float`).
     cols: Vec<Vec<u8>>,
-    prev: Vec<i64>,
-    times: Vec<u8>,
-    orders: Vec<u8>,
-    prev_time: i64,
-    prev_order: i64,
-    first: Option<(u64, u64)>,
+    /// The plane blocks of the `float` and `double` columns (empty for the
+    /// others).
+    planes: Vec<Vec<u8>>,
+    /// The value blocks of the integer, enum and bool columns (empty for
+    /// the others).
+    ints: Vec<Vec<u64>>,
+    /// The samples' log times (ns) and orders.
+    times: Vec<u64>,
+    orders: Vec<u64>,
+    /// Samples a block holds (grows if a batch is not closed at
+    /// [`BATCH_SAMPLES`]).
+    stride: usize,
     n: usize,
+    /// Where the close codes a column before its length is known.
+    scratch: Vec<u8>,
 }
 
 impl Batcher {
     /// An empty batch of `plan`.
     pub fn new(plan: Plan) -> Self {
         let k = plan.leaves.len();
+        let stride = BATCH_SAMPLES;
+        let planes = plan
+            .leaves
+            .iter()
+            .map(|l| vec![0u8; plane_width(l.col) * stride])
+            .collect();
+        let ints = plan
+            .leaves
+            .iter()
+            .map(|l| vec![0u64; if is_int(l.col) { stride } else { 0 }])
+            .collect();
         Batcher {
             plan,
-            cols: vec![Vec::with_capacity(256); k],
-            prev: vec![0; k],
-            times: Vec::with_capacity(256),
-            orders: Vec::with_capacity(256),
-            prev_time: 0,
-            prev_order: 0,
-            first: None,
+            cols: vec![Vec::new(); k],
+            planes,
+            ints,
+            times: vec![0; stride],
+            orders: vec![0; stride],
+            stride,
             n: 0,
+            scratch: Vec::with_capacity(1024),
         }
     }
 
@@ -341,14 +381,27 @@ impl Batcher {
         order: u64,
         encode: impl FnOnce(&mut Columns<'_>) -> bool,
     ) -> Result<bool, WireError> {
-        let Batcher { plan, cols, prev, .. } = self;
+        if self.n == self.stride {
+            self.grow();
+        }
+        let Batcher {
+            plan,
+            cols,
+            planes,
+            ints,
+            stride,
+            n,
+            ..
+        } = self;
         let mut c = Columns {
-            nodes: &plan.nodes,
+            level: &plan.top,
             leaves: &plan.leaves,
             cols,
-            prev,
+            planes,
+            ints,
+            stride: *stride,
+            n: *n,
             seen: 0,
-            j: 0,
             twice: false,
         };
         if !encode(&mut c) {
@@ -365,49 +418,163 @@ impl Batcher {
         let mut missing = !seen & ((1u64 << plan.leaves.len()) - 1);
         while missing != 0 {
             let i = missing.trailing_zeros() as usize;
-            put_leaf(&plan.leaves[i], &mut cols[i], &mut prev[i], None);
+            let at = Slot {
+                plane: &mut planes[i],
+                ints: &mut ints[i],
+                stride: *stride,
+                n: *n,
+            };
+            put_leaf(&plan.leaves[i], &mut cols[i], at, None);
             missing &= missing - 1;
         }
-        self.end_sample(log_ns, order);
+        self.times[self.n] = log_ns;
+        self.orders[self.n] = order;
+        self.n += 1;
         Ok(true)
     }
 
-    /// The sample's log time and order, once its columns are written.
-    fn end_sample(&mut self, log_ns: u64, order: u64) {
-        pb::varint(&mut self.times, zigzag((log_ns as i64).wrapping_sub(self.prev_time)));
-        pb::varint(&mut self.orders, zigzag((order as i64).wrapping_sub(self.prev_order)));
-        self.prev_time = log_ns as i64;
-        self.prev_order = order as i64;
-        self.first.get_or_insert((log_ns, order));
-        self.n += 1;
+    /// Twice the samples per block, the planes moved to their new places
+    /// (a batch not closed at [`BATCH_SAMPLES`]).
+    fn grow(&mut self) {
+        let (old, new) = (self.stride, self.stride * 2);
+        for (l, p) in self.plan.leaves.iter().zip(&mut self.planes) {
+            let w = plane_width(l.col);
+            let mut q = vec![0u8; w * new];
+            for j in 0..w {
+                q[j * new..j * new + old].copy_from_slice(&p[j * old..(j + 1) * old]);
+            }
+            *p = q;
+        }
+        for v in self.ints.iter_mut().filter(|v| !v.is_empty()) {
+            v.resize(new, 0);
+        }
+        self.times.resize(new, 0);
+        self.orders.resize(new, 0);
+        self.stride = new;
     }
 
     /// Close the batch: its message into `out` (cleared first), and its
     /// first sample's log time and order; `None` (and `out` untouched) if
     /// it holds no sample.
     pub fn close(&mut self, out: &mut Vec<u8>) -> Option<(u64, u64)> {
-        let first = self.first.take()?;
+        let (n, stride) = (self.n, self.stride);
+        if n == 0 {
+            return None;
+        }
+        let first = (self.times[0], self.orders[0]);
         out.clear();
-        pb::bytes(out, LOG_TIME, &self.times);
-        pb::bytes(out, ORDER, &self.orders);
-        for (leaf, c) in self.plan.leaves.iter().zip(&mut self.cols) {
-            match leaf.col.width() {
-                Some(w) => {
-                    if !c.is_empty() {
-                        pb::key_len(out, leaf.column, c.len());
-                        to_planes(out, c, w);
+        let scratch = &mut self.scratch;
+        put_deltas(out, scratch, LOG_TIME, &self.times[..n]);
+        put_deltas(out, scratch, ORDER, &self.orders[..n]);
+        for (((leaf, c), p), v) in self
+            .plan
+            .leaves
+            .iter()
+            .zip(&mut self.cols)
+            .zip(&self.planes)
+            .zip(&self.ints)
+        {
+            match leaf.col {
+                Col::Float | Col::Double => {
+                    // Every sample has a value (its default if left out).
+                    let w = plane_width(leaf.col);
+                    pb::key_len(out, leaf.column, w * n);
+                    if n == stride {
+                        out.extend_from_slice(p);
+                    } else {
+                        for plane in p.chunks_exact(stride) {
+                            out.extend_from_slice(&plane[..n]);
+                        }
                     }
                 }
-                None if leaf.col == Col::Str => out.extend_from_slice(c),
-                None => pb::bytes(out, leaf.column, c),
+                Col::Floats => {
+                    if !c.is_empty() {
+                        pb::key_len(out, leaf.column, c.len());
+                        to_planes(out, c, 4);
+                    }
+                }
+                Col::Str => out.extend_from_slice(c),
+                Col::Delta => put_deltas(out, scratch, leaf.column, &v[..n]),
+                Col::Varint => put_varints(out, scratch, leaf.column, &v[..n]),
             }
             c.clear();
         }
-        self.times.clear();
-        self.orders.clear();
-        self.prev.iter_mut().for_each(|p| *p = 0);
-        (self.prev_time, self.prev_order, self.n) = (0, 0, 0);
+        self.n = 0;
         Some(first)
+    }
+}
+
+/// `values` as a packed `sint64` field `field` of their differences
+/// (zigzag varints, the first from 0), coded in `scratch` first.
+fn put_deltas(out: &mut Vec<u8>, scratch: &mut Vec<u8>, field: u32, values: &[u64]) {
+    scratch.clear();
+    let mut prev = 0i64;
+    for &x in values {
+        push_varint(scratch, zigzag((x as i64).wrapping_sub(prev)));
+        prev = x as i64;
+    }
+    pb::key_len(out, field, scratch.len());
+    out.extend_from_slice(scratch);
+}
+
+/// `values` as a packed varint field `field`, coded in `scratch` first.
+fn put_varints(out: &mut Vec<u8>, scratch: &mut Vec<u8>, field: u32, values: &[u64]) {
+    scratch.clear();
+    for &v in values {
+        push_varint(scratch, v);
+    }
+    pb::key_len(out, field, scratch.len());
+    out.extend_from_slice(scratch);
+}
+
+/// [`pb::varint`], inlined into the close's loops.
+#[inline(always)]
+fn push_varint(buf: &mut Vec<u8>, mut v: u64) {
+    while v >= 0x80 {
+        buf.push((v as u8) | 0x80);
+        v >>= 7;
+    }
+    buf.push(v as u8);
+}
+
+/// Bytes per sample of a column written into byte planes as it goes
+/// (`float`, `double`); 0 for the others.
+fn plane_width(col: Col) -> usize {
+    match col {
+        Col::Float => 4,
+        Col::Double => 8,
+        _ => 0,
+    }
+}
+
+/// Whether a column's values are kept as integers until the close.
+fn is_int(col: Col) -> bool {
+    matches!(col, Col::Delta | Col::Varint)
+}
+
+/// Where a sample's value of a plane or integer column goes: sample `n` of
+/// blocks `stride` values long.
+struct Slot<'p> {
+    plane: &'p mut [u8],
+    ints: &'p mut [u64],
+    stride: usize,
+    n: usize,
+}
+
+impl Slot<'_> {
+    /// Byte `j` of `bytes` to byte `j` of the sample in plane `j`.
+    #[inline]
+    fn put<const W: usize>(self, bytes: [u8; W]) {
+        let Slot { plane, stride, n, .. } = self;
+        for (j, b) in bytes.into_iter().enumerate() {
+            plane[j * stride + n] = b;
+        }
+    }
+
+    /// The sample's integer.
+    #[inline]
+    fn int(self, v: u64) {
+        self.ints[self.n] = v;
     }
 }
 
@@ -416,35 +583,31 @@ impl Batcher {
 /// through nested messages, to their leaves.
 pub struct Columns<'a> {
     /// The message level being written (the sample, or a nested message).
-    nodes: &'a [Node],
+    level: &'a Level,
     leaves: &'a [Leaf],
     cols: &'a mut [Vec<u8>],
-    prev: &'a mut [i64],
+    planes: &'a mut [Vec<u8>],
+    ints: &'a mut [Vec<u64>],
+    stride: usize,
+    /// The sample's index in the batch.
+    n: usize,
     /// Leaves written.
     seen: u64,
-    /// Cursor into `nodes` (fields come in field order).
-    j: usize,
     /// A leaf was written twice.
     twice: bool,
 }
 
 impl<'a> Columns<'a> {
     /// The node of field `k` at this level, if the plan has it.
-    fn find(&mut self, k: u32) -> Option<&'a Node> {
-        let nodes = self.nodes;
-        let number = |n: &Node| match n {
-            Node::Leaf(k, _) | Node::Message(k, _) => *k,
-        };
-        if nodes.get(self.j).is_some_and(|n| number(n) > k) {
-            self.j = 0;
-        }
-        while nodes.get(self.j).is_some_and(|n| number(n) < k) {
-            self.j += 1;
-        }
-        nodes.get(self.j).filter(|n| number(n) == k)
+    #[inline]
+    fn find(&self, k: u32) -> Option<&'a Node> {
+        let level = self.level;
+        let i = *level.by_field.get(k as usize)?;
+        level.nodes.get(usize::from(i))
     }
 
     /// The leaf of field `k` at this level, marked written.
+    #[inline]
     fn leaf(&mut self, k: u32) -> Option<usize> {
         match self.find(k) {
             Some(Node::Leaf(_, i)) => {
@@ -457,25 +620,47 @@ impl<'a> Columns<'a> {
         }
     }
 
+    /// Sample `n`'s place in column `i`'s blocks.
     #[inline]
-    fn put(&mut self, k: u32, v: Wire<'_>) {
-        if let Some(i) = self.leaf(k) {
-            put_leaf(&self.leaves[i], &mut self.cols[i], &mut self.prev[i], Some(v));
+    fn slot(&mut self, i: usize) -> Slot<'_> {
+        Slot {
+            plane: &mut self.planes[i],
+            ints: &mut self.ints[i],
+            stride: self.stride,
+            n: self.n,
         }
     }
 
-    /// A float or double `v` (`bytes`, little-endian) of field `k`:
-    /// appended to its column as they are when the column is a `col` (the
-    /// encoders' case; the bytes `put_leaf` appends), else through
-    /// `put_leaf`. One well-predicted compare instead of `put_leaf`'s
-    /// dispatch on the column and the wire type, per field of every sample.
+    /// Value `v` of leaf `i`, through `put_leaf`.
+    fn put_at(&mut self, i: usize, v: Wire<'_>) {
+        let at = Slot {
+            plane: &mut self.planes[i],
+            ints: &mut self.ints[i],
+            stride: self.stride,
+            n: self.n,
+        };
+        put_leaf(&self.leaves[i], &mut self.cols[i], at, Some(v));
+    }
+
+    #[inline]
+    fn put(&mut self, k: u32, v: Wire<'_>) {
+        if let Some(i) = self.leaf(k) {
+            self.put_at(i, v);
+        }
+    }
+
+    /// A float or double `v` (`bytes`, little-endian) of field `k`: into
+    /// its planes when the column is a `col` (the encoders' case; the
+    /// bytes `put_leaf` writes), else through `put_leaf`. One
+    /// well-predicted compare instead of `put_leaf`'s dispatch on the
+    /// column and the wire type, per field of every sample.
     #[inline]
     fn fixed<const W: usize>(&mut self, k: u32, col: Col, bytes: [u8; W], v: Wire<'_>) {
         if let Some(i) = self.leaf(k) {
             if self.leaves[i].col == col {
-                self.cols[i].extend_from_slice(&bytes);
+                self.slot(i).put(bytes);
             } else {
-                put_leaf(&self.leaves[i], &mut self.cols[i], &mut self.prev[i], Some(v));
+                self.put_at(i, v);
             }
         }
     }
@@ -483,14 +668,13 @@ impl<'a> Columns<'a> {
     /// `body` on the nested message of field `k` (a message the plan does
     /// not have: its fields go nowhere).
     fn within<R>(&mut self, k: u32, body: impl FnOnce(&mut Self) -> R) -> R {
-        let (nodes, j) = (self.nodes, self.j);
-        self.nodes = match self.find(k) {
+        let level = self.level;
+        self.level = match self.find(k) {
             Some(Node::Message(_, sub)) => sub,
-            _ => &[],
+            _ => &EMPTY_LEVEL,
         };
-        self.j = 0;
         let r = body(self);
-        (self.nodes, self.j) = (nodes, j);
+        self.level = level;
         r
     }
 
@@ -510,28 +694,28 @@ impl<'a> Columns<'a> {
 }
 
 impl pb::Out for Columns<'_> {
+    #[inline]
     fn uint(&mut self, field: u32, v: u64) {
+        // A zero is left out as the wire format leaves it out (its column
+        // gets the default when the sample ends).
         if v != 0
             && let Some(i) = self.leaf(field)
         {
-            if self.leaves[i].col == Col::Delta {
-                // `put_leaf`'s delta coding, without its dispatch.
-                put_delta(&mut self.cols[i], &mut self.prev[i], v as i64);
+            if is_int(self.leaves[i].col) {
+                // `put_leaf`'s integer case, without its dispatch.
+                self.slot(i).int(v);
             } else {
-                put_leaf(
-                    &self.leaves[i],
-                    &mut self.cols[i],
-                    &mut self.prev[i],
-                    Some(Wire::Varint(v)),
-                );
+                self.put_at(i, Wire::Varint(v));
             }
         }
     }
+    #[inline]
     fn float(&mut self, field: u32, v: f32) {
         if v.to_bits() != 0 {
             self.fixed(field, Col::Float, v.to_le_bytes(), Wire::Fixed32(v.to_bits()));
         }
     }
+    #[inline]
     fn double(&mut self, field: u32, v: f64) {
         if v.to_bits() != 0 {
             self.fixed(field, Col::Double, v.to_le_bytes(), Wire::Fixed64(v.to_bits()));
@@ -570,21 +754,26 @@ impl pb::Out for Columns<'_> {
     }
 }
 
+/// The level of a message the plan does not have.
+static EMPTY_LEVEL: Level = Level {
+    nodes: Vec::new(),
+    by_field: Vec::new(),
+};
+
 /// One sample's value of `leaf` (`None`: the field left out, its default)
-/// appended to its column `c`; `prev` is the column's last integer (delta
-/// coding).
+/// appended to its column `c`, or put in its blocks at `at` (`float`,
+/// `double`, integers).
 #[inline]
-fn put_leaf(leaf: &Leaf, c: &mut Vec<u8>, prev: &mut i64, v: Option<Wire<'_>>) {
+fn put_leaf(leaf: &Leaf, c: &mut Vec<u8>, at: Slot<'_>, v: Option<Wire<'_>>) {
     match leaf.col {
-        Col::Delta => put_delta(c, prev, v.map_or(0, Wire::uint) as i64),
-        Col::Varint => pb::varint(c, v.map_or(0, Wire::uint)),
+        Col::Delta | Col::Varint => at.int(v.map_or(0, Wire::uint)),
         Col::Float => {
             let bits = match v {
                 Some(Wire::Fixed32(b)) => b,
                 _ if leaf.presence => f32::NAN.to_bits(),
                 _ => 0,
             };
-            c.extend_from_slice(&bits.to_le_bytes());
+            at.put(bits.to_le_bytes());
         }
         Col::Double => {
             let bits = match v {
@@ -592,7 +781,7 @@ fn put_leaf(leaf: &Leaf, c: &mut Vec<u8>, prev: &mut i64, v: Option<Wire<'_>>) {
                 _ if leaf.presence => f64::NAN.to_bits(),
                 _ => 0,
             };
-            c.extend_from_slice(&bits.to_le_bytes());
+            at.put(bits.to_le_bytes());
         }
         Col::Floats => {
             if let Some(Wire::Len(b)) = v {
@@ -691,7 +880,7 @@ pub fn expand(
     for (k, &t) in log.iter().enumerate() {
         order = order.wrapping_add(unzigzag(pb::read_varint(orders, &mut at)?));
         buf.clear();
-        write_sample(&plan.nodes, &plan.leaves, &mut cols, &strings, k, buf)?;
+        write_sample(&plan.top.nodes, &plan.leaves, &mut cols, &strings, k, buf)?;
         f(t, order as u64, buf);
     }
     Ok(())
@@ -716,7 +905,7 @@ fn write_sample(
     for n in nodes {
         match n {
             Node::Message(num, sub) => pb::message(b, *num, |b| {
-                if let Err(e) = write_sample(sub, leaves, cols, strings, k, b) {
+                if let Err(e) = write_sample(&sub.nodes, leaves, cols, strings, k, b) {
                     err = Some(e);
                 }
             }),
@@ -1061,5 +1250,46 @@ mod tests {
         let mut again = Vec::new();
         expand(&plan, &msg, &mut Vec::new(), |t, o, s| again.push((t, o, s.to_vec()))).unwrap();
         assert_eq!(again, vec![(9, 9, want[3].2.clone())]);
+    }
+
+    #[test]
+    fn batches_of_a_full_block_and_beyond_expand_to_their_samples() {
+        // 7 samples: planes copied plane by plane out of a block of
+        // BATCH_SAMPLES; BATCH_SAMPLES: the block as it is; more: the
+        // blocks grown while the batch stays open.
+        let plan = own_plans()
+            .into_iter()
+            .find(|p| p.batch == "kneerig.ControlBatch")
+            .unwrap();
+        let mut b = Batcher::new(plan.clone());
+        for n in [7, BATCH_SAMPLES, 2 * BATCH_SAMPLES + 3, 1] {
+            let mut want = Vec::new();
+            for k in 0..n as u64 {
+                let r = Record::Control(ControlRecord {
+                    t_us: 1000 * k + 17,
+                    tick: k * k,
+                    phase: (k % 3 != 0).then_some(0.1 * k as f64),
+                    setpoint_n: 10.0 - 3.0 * k as f64,
+                    measured_n: 1e5 / (k as f64 + 0.5),
+                    p: -(k as f64),
+                    saturated: k % 5 == 2,
+                    ..ControlRecord::default()
+                });
+                let mut m = Vec::new();
+                assert!(proto::encode_record(&r, &mut m));
+                // Fields straight into the columns, as the recorder does.
+                assert!(
+                    b.push_with(1_000_000 * k, 2 * k + 1, |c| proto::encode_into(&r, c))
+                        .unwrap()
+                );
+                want.push((1_000_000 * k, 2 * k + 1, m));
+            }
+            let mut msg = Vec::new();
+            assert_eq!(b.close(&mut msg), Some((0, 1)), "{n} samples");
+            let mut got = Vec::new();
+            expand(&plan, &msg, &mut Vec::new(), |t, o, s| got.push((t, o, s.to_vec()))).unwrap();
+            assert_eq!(got.len(), n);
+            assert!(got == want, "{n} samples expand to other samples");
+        }
     }
 }

@@ -7,9 +7,33 @@
 use crate::backend::RigEvent;
 use crate::kinematics::{CondyleParams, axial_rotation_deg, grood_suntay, isometry, lowest_points};
 use crate::recording::proto::{self, Encoding};
-use crate::recording::record::{CH_LOG, CH_LOWEST, CH_PF_KIN, CH_TF, CH_TF_KIN, CHANNELS, Record};
+use crate::recording::record::{
+    CH_LOG, CH_LOWEST, CH_PF_KIN, CH_TF, CH_TF_KIN, CHANNELS, Record, ShadowKinematics, ShadowLowest, ShadowRecord,
+};
 use firmware_protocol::{JointCoords, RigidBody, TrackerFrame};
 use serde::Serialize;
+
+/// A derived message as the deriver hands it to the recorder.
+#[derive(Debug, Clone, Copy)]
+pub enum Derived<'a> {
+    /// Serialised in its channel's encoding.
+    Bytes(&'a [u8]),
+    /// A sample of a batched protobuf channel, as a record whose encoder
+    /// writes the channel's schema (the shadow's kinematics and lowest
+    /// points are the same schemas): the recorder puts its fields straight
+    /// into the open batch, with no message in between.
+    Sample(&'a Record),
+}
+
+impl<'a> Derived<'a> {
+    /// The serialised message, if it is one.
+    pub fn bytes(self) -> Option<&'a [u8]> {
+        match self {
+            Derived::Bytes(b) => Some(b),
+            Derived::Sample(_) => None,
+        }
+    }
+}
 
 /// The deriver's state: the latest frame of each body, and the buffer the
 /// derived messages are serialised into.
@@ -123,7 +147,7 @@ impl Deriver {
     /// The derived messages of `record`, each handed to `out` as (channel
     /// index, rig time µs, its payload in the channel's encoding). Typed payloads serialised
     /// straight into one reused buffer: nothing is allocated per message.
-    pub fn derive(&mut self, record: &Record, out: &mut impl FnMut(usize, u64, serde_json::Result<&[u8]>)) {
+    pub fn derive(&mut self, record: &Record, out: &mut impl FnMut(usize, u64, serde_json::Result<Derived<'_>>)) {
         match record {
             Record::Rig(RigEvent::Tracker(f), t) => self.tracker(f, *t, out),
             Record::Event(e) => {
@@ -148,21 +172,21 @@ impl Deriver {
         ch: usize,
         t_us: u64,
         msg: &impl Serialize,
-        out: &mut impl FnMut(usize, u64, serde_json::Result<&[u8]>),
+        out: &mut impl FnMut(usize, u64, serde_json::Result<Derived<'_>>),
     ) {
         self.buf.clear();
         match serde_json::to_writer(&mut self.buf, msg) {
-            Ok(()) => out(ch, t_us, Ok(&self.buf)),
+            Ok(()) => out(ch, t_us, Ok(Derived::Bytes(&self.buf))),
             Err(e) => out(ch, t_us, Err(e)),
         }
     }
 
-    fn tracker(&mut self, f: &TrackerFrame, t: u64, out: &mut impl FnMut(usize, u64, serde_json::Result<&[u8]>)) {
+    fn tracker(&mut self, f: &TrackerFrame, t: u64, out: &mut impl FnMut(usize, u64, serde_json::Result<Derived<'_>>)) {
         if f.visible && self.protobuf(CH_TF) {
             let [w, x, y, z] = f.pose.q_wxyz.map(f64::from);
             let t_m = metres(f.pose.t_mm);
             proto::frame_transform(&mut self.buf, f.t_us, "tracker", f.body.name(), t_m, [x, y, z, w]);
-            out(CH_TF, t, Ok(&self.buf));
+            out(CH_TF, t, Ok(Derived::Bytes(&self.buf)));
         } else if f.visible {
             let [w, x, y, z] = f.pose.q_wxyz;
             let [x_m, y_m, z_m] = metres(f.pose.t_mm);
@@ -197,18 +221,30 @@ impl Deriver {
         let pf_kin = kin("patella", grood_suntay(&femur, &patella));
         let [m, l] = lowest_points(&femur, &tibia, &self.condyles);
         if self.protobuf(CH_TF_KIN) {
-            for (ch, k) in [(CH_TF_KIN, &tf_kin), (CH_PF_KIN, &pf_kin)] {
-                proto::joint_kinematics(&mut self.buf, k.t_us, k.frame, k.body, k.relative_to, &k.coords);
-                out(ch, t, Ok(&self.buf));
-            }
+            let sample = |k: &Kinematics<'static>| ShadowKinematics {
+                t_us: k.t_us,
+                frame: k.frame,
+                body: k.body,
+                relative_to: k.relative_to,
+                coords: k.coords,
+            };
+            let tf = Record::Shadow(ShadowRecord::TfKinematics(sample(&tf_kin)));
+            let pf = Record::Shadow(ShadowRecord::PfKinematics(sample(&pf_kin)));
+            out(CH_TF_KIN, t, Ok(Derived::Sample(&tf)));
+            out(CH_PF_KIN, t, Ok(Derived::Sample(&pf)));
         } else {
             self.emit(CH_TF_KIN, t, &tf_kin, out);
             self.emit(CH_PF_KIN, t, &pf_kin, out);
         }
         if self.protobuf(CH_LOWEST) {
-            let axial = axial_rotation_deg(&[m, l]);
-            proto::lowest_points(&mut self.buf, f.t_us, f.frame, &m, &l, axial);
-            out(CH_LOWEST, t, Ok(&self.buf));
+            let lowest = Record::Shadow(ShadowRecord::Lowest(ShadowLowest {
+                t_us: f.t_us,
+                frame: f.frame,
+                medial_mm: m,
+                lateral_mm: l,
+                axial_rotation_deg: axial_rotation_deg(&[m, l]),
+            }));
+            out(CH_LOWEST, t, Ok(Derived::Sample(&lowest)));
             return;
         }
         let lowest = Lowest {
@@ -250,7 +286,11 @@ mod tests {
                 rms_mm: 0.1,
             };
             d.derive(&Record::Rig(RigEvent::Tracker(f), f.t_us), &mut |ch, t, v| {
-                got.push((ch, t, serde_json::from_slice::<serde_json::Value>(v.unwrap()).unwrap()))
+                got.push((
+                    ch,
+                    t,
+                    serde_json::from_slice::<serde_json::Value>(v.unwrap().bytes().unwrap()).unwrap(),
+                ))
             });
         }
         let chans: Vec<usize> = got.iter().map(|g| g.0).collect();

@@ -14,7 +14,7 @@
 use crate::kinematics::CondyleParams;
 use crate::recording::batch;
 use crate::recording::chunked::ChunkedWriter;
-use crate::recording::derived::Deriver;
+use crate::recording::derived::{Derived, Deriver};
 use crate::recording::proto::{self, Encoding};
 use crate::recording::record::{CHANNELS, Record, json_schema};
 use mcap::{Compression, WriteOptions};
@@ -359,6 +359,7 @@ pub fn start_with_side(
                 seq: vec![0u32; CHANNELS.len()],
                 ids,
                 counters: c,
+                unpublished: 0,
                 first_error: None,
                 order: 0,
                 global_order: encoding == Encoding::Protobuf,
@@ -373,35 +374,60 @@ pub fn start_with_side(
             let (mut since_sleep, busy) = (0u64, (capacity.min(side_cap) / 4) as u64);
             loop {
                 let mut drained = 0u64;
-                while let Ok(r) = consumer.pop().or_else(|e| side.as_mut().map_or(Err(e), |s| s.pop())) {
-                    drained += 1;
-                    let (ch, t_us) = r.channel();
-                    if let Record::Event(e) = &r {
-                        log_event(e);
-                    }
-                    if let Record::Supervisor(t) = &r {
-                        log_transition(t);
-                    }
-                    if protobuf[ch] {
-                        // A protobuf channel never gets JSON: a record its
-                        // encoder does not know is an error, not a fallback.
-                        if !out.write_record(&mut w, ch, t_us, &r, &mut buf) {
-                            out.fail(mcap::McapError::Io(std::io::Error::other(format!(
-                                "no protobuf encoder for a record of channel {}",
-                                CHANNELS[ch].0
-                            ))));
-                        }
+                loop {
+                    // The loop's queue first, then the side queue's; up to
+                    // 4096 records at a time, read where they lie.
+                    let q = if !consumer.is_empty() {
+                        &mut consumer
+                    } else if let Some(s) = side.as_mut().filter(|s| !s.is_empty()) {
+                        s
                     } else {
-                        match r.write_json(&mut buf) {
-                            Ok(()) => out.write(&mut w, ch, t_us, &buf),
-                            Err(e) => out.fail(mcap::McapError::Io(std::io::Error::other(e))),
+                        break;
+                    };
+                    let Ok(chunk) = q.read_chunk(q.slots().min(4096)) else {
+                        break;
+                    };
+                    let (a, b) = chunk.as_slices();
+                    for r in a.iter().chain(b) {
+                        let (ch, t_us) = r.channel();
+                        if let Record::Event(e) = r {
+                            log_event(e);
                         }
+                        if let Record::Supervisor(t) = r {
+                            log_transition(t);
+                        }
+                        if protobuf[ch] {
+                            // A protobuf channel never gets JSON: a record its
+                            // encoder does not know is an error, not a fallback.
+                            if !out.write_record(&mut w, ch, t_us, r, &mut buf) {
+                                out.fail(mcap::McapError::Io(std::io::Error::other(format!(
+                                    "no protobuf encoder for a record of channel {}",
+                                    CHANNELS[ch].0
+                                ))));
+                            }
+                        } else {
+                            match r.write_json(&mut buf) {
+                                Ok(()) => out.write(&mut w, ch, t_us, &buf),
+                                Err(e) => out.fail(mcap::McapError::Io(std::io::Error::other(e))),
+                            }
+                        }
+                        deriver.derive(r, &mut |ch, t, payload| match payload {
+                            Ok(Derived::Bytes(bytes)) => out.write(&mut w, ch, t, bytes),
+                            Ok(Derived::Sample(d)) => {
+                                if !out.write_record(&mut w, ch, t, d, &mut buf) {
+                                    out.fail(mcap::McapError::Io(std::io::Error::other(format!(
+                                        "no protobuf encoder for a derived sample of channel {}",
+                                        CHANNELS[ch].0
+                                    ))));
+                                }
+                            }
+                            Err(e) => out.fail(mcap::McapError::Io(std::io::Error::other(e))),
+                        });
                     }
-                    deriver.derive(&r, &mut |ch, t, payload| match payload {
-                        Ok(bytes) => out.write(&mut w, ch, t, bytes),
-                        Err(e) => out.fail(mcap::McapError::Io(std::io::Error::other(e))),
-                    });
-                    if drained.is_multiple_of(4096) && last_flush.elapsed() >= FLUSH_EVERY {
+                    drained += chunk.len() as u64;
+                    chunk.commit_all();
+                    out.publish();
+                    if last_flush.elapsed() >= FLUSH_EVERY {
                         break;
                     }
                 }
@@ -425,6 +451,7 @@ pub fn start_with_side(
                 since_sleep += drained;
             }
             out.close_batches(&mut w);
+            out.publish();
             let first_error = out.first_error;
             w.finish().map_err(|e| mcap_err(mcap::McapError::Io(e)))?;
             if let Some(e) = first_error {
@@ -469,6 +496,9 @@ struct Out {
     seq: Vec<u32>,
     ids: Vec<u16>,
     counters: Arc<RecorderCounters>,
+    /// Messages written and not yet added to `counters` (one atomic add
+    /// per batch of records drained, not one per message).
+    unpublished: u64,
     first_error: Option<mcap::McapError>,
     /// Messages (samples) written so far, every channel.
     order: u64,
@@ -514,7 +544,7 @@ impl Out {
                 self.seq[ch] = self.seq[ch].wrapping_add(1);
                 self.order = order;
                 self.samples[ch] += 1;
-                self.counters.written.fetch_add(1, Ordering::Relaxed);
+                self.unpublished += 1;
                 if full {
                     self.close_batch(w, ch);
                 }
@@ -534,7 +564,7 @@ impl Out {
             let full = b.len() >= batch::BATCH_SAMPLES;
             match pushed {
                 Ok(()) => {
-                    self.counters.written.fetch_add(1, Ordering::Relaxed);
+                    self.unpublished += 1;
                 }
                 Err(e) => self.fail(mcap::McapError::Io(std::io::Error::other(e))),
             }
@@ -550,7 +580,7 @@ impl Out {
         };
         match w.write_message(self.ids[ch], seq, t_ns, t_ns, data) {
             Ok(()) => {
-                self.counters.written.fetch_add(1, Ordering::Relaxed);
+                self.unpublished += 1;
             }
             Err(e) => self.fail(mcap::McapError::Io(e)),
         }
@@ -571,6 +601,14 @@ impl Out {
     fn close_batches<W: std::io::Write>(&mut self, w: &mut ChunkedWriter<W>) {
         for ch in 0..self.batchers.len() {
             self.close_batch(w, ch);
+        }
+    }
+
+    /// Add the messages written since the last call to the counters.
+    fn publish(&mut self) {
+        if self.unpublished > 0 {
+            self.counters.written.fetch_add(self.unpublished, Ordering::Relaxed);
+            self.unpublished = 0;
         }
     }
 
