@@ -101,8 +101,15 @@ fn real_main() -> anyhow::Result<ExitCode> {
         Command::Bench(BenchCommand::Sweep(args)) => Ok(kneerig::sweep::cli::bench_command(args)?),
         Command::Bench(BenchCommand::Dkb(args)) => {
             let rig = kneerig::study::StudyRig::from_option(args.config.as_deref())?;
-            let r = kneerig::study::bench::bench_dkb_on(&rig, args.patella, args.cycles, &args.data_dir, args.cpu)
-                .context("bench dkb failed")?;
+            let r = kneerig::study::bench::bench_dkb_on(
+                &rig,
+                args.patella,
+                args.cycles,
+                &args.data_dir,
+                args.cpu,
+                args.pairs,
+            )
+            .context("bench dkb failed")?;
             if args.json {
                 println!("{}", serde_json::to_string(&r)?);
             } else {
@@ -142,6 +149,15 @@ fn real_main() -> anyhow::Result<ExitCode> {
                     r.recorded_over_unrecorded_cpu,
                     r.recording_bytes.unwrap_or(0) as f64 * 1e-6
                 );
+                if r.pairs.len() > 1 {
+                    let ratios: Vec<String> = r.pairs.iter().map(|p| format!("{:.3}", p.ratio)).collect();
+                    println!(
+                        "{} pairs (unrecorded, recorded), CPU ratios {} (median {:.3}; the figures above are its pair)",
+                        r.pairs.len(),
+                        ratios.join(" "),
+                        r.recorded_over_unrecorded_cpu
+                    );
+                }
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -151,6 +151,10 @@ pub struct Plan {
     pub batch: String,
     top: Level,
     leaves: Vec<Leaf>,
+    /// For a flat sample message (top-level integers, enums, bools, floats
+    /// and doubles only, numbers below 64): each leaf's field number. Its
+    /// batches keep a row of values per sample ([`Batcher::push_flat`]).
+    flat: Option<Vec<u32>>,
 }
 
 /// A batch schema that does not fit its sample schema.
@@ -205,11 +209,22 @@ impl Plan {
                 leaves.len()
             )));
         }
+        let flat = top
+            .nodes
+            .iter()
+            .enumerate()
+            .map(|(j, n)| match n {
+                Node::Leaf(k, i) if *i == j && *k < 64 && !matches!(leaves[*i].col, Col::Str | Col::Floats) => Some(*k),
+                _ => None,
+            })
+            .collect::<Option<Vec<u32>>>()
+            .filter(|f| f.len() == leaves.len());
         Ok(Plan {
             sample: sample.to_string(),
             batch: batch.to_string(),
             top,
             leaves,
+            flat,
         })
     }
 }
@@ -297,7 +312,11 @@ fn unzigzag(v: u64) -> i64 {
 /// byte `j` of sample `n` at `j·stride + n`, copied out as it is when the
 /// batch holds `stride` samples), an integer, enum or bool into a block of
 /// `stride` values that are delta- and varint-coded at the close, as are
-/// the samples' log times and orders.
+/// the samples' log times and orders. A flat plan's batch (the loop's
+/// 1 kHz channels) keeps a row of values per sample instead, appended as
+/// the encoder wrote them into a [`Row`] ([`Batcher::push_flat`]), and its
+/// columns are gathered from the rows at the close: per field, one store
+/// on the recorder's hot path and a tight loop at the close.
 #[derive(Debug, Clone)]
 pub struct Batcher {
     plan: Plan,
@@ -319,13 +338,110 @@ pub struct Batcher {
     n: usize,
     /// Where the close codes a column before its length is known.
     scratch: Vec<u8>,
+    /// A flat plan's samples, a row of values (integers, floats' and
+    /// doubles' bits) per sample in leaf order; `planes` and `ints` are then
+    /// one sample's blocks, a row's way in for [`Batcher::push_with`].
+    rows: Option<Vec<u64>>,
+    /// The row [`Batcher::push_flat`] fills.
+    row: Row,
+    /// One column of the rows, gathered at the close.
+    gather: Vec<u64>,
+}
+
+/// One sample of a flat message as its encoder writes it: each field's
+/// value (integer, or a float's or double's bits) in the slot of its
+/// number, under the wire format's rules (a zero, a `None` left out).
+#[derive(Debug, Clone)]
+pub struct Row {
+    vals: [u64; 64],
+    /// Slots written.
+    set: u64,
+    /// A slot was written twice.
+    twice: bool,
+    /// A field a row does not hold (a string, a repeated or nested field,
+    /// a number from 64 up) was written.
+    other: bool,
+}
+
+impl Row {
+    #[inline]
+    fn put(&mut self, field: u32, v: u64) {
+        if field >= 64 {
+            self.other = true;
+            return;
+        }
+        let bit = 1u64 << field;
+        self.twice |= self.set & bit != 0;
+        self.set |= bit;
+        self.vals[field as usize] = v;
+    }
+}
+
+impl pb::Out for Row {
+    #[inline]
+    fn uint(&mut self, field: u32, v: u64) {
+        if v != 0 {
+            self.put(field, v);
+        }
+    }
+    #[inline]
+    fn float(&mut self, field: u32, v: f32) {
+        if v.to_bits() != 0 {
+            self.put(field, u64::from(v.to_bits()));
+        }
+    }
+    #[inline]
+    fn double(&mut self, field: u32, v: f64) {
+        if v.to_bits() != 0 {
+            self.put(field, v.to_bits());
+        }
+    }
+    #[inline]
+    fn optional_double(&mut self, field: u32, v: Option<f64>) {
+        if let Some(v) = v {
+            self.put(field, v.to_bits());
+        }
+    }
+    #[inline]
+    fn optional_float(&mut self, field: u32, v: Option<f32>) {
+        if let Some(v) = v {
+            self.put(field, u64::from(v.to_bits()));
+        }
+    }
+    fn floats(&mut self, _field: u32, _v: &[f32]) {
+        self.other = true;
+    }
+    fn string(&mut self, _field: u32, _v: &str) {
+        self.other = true;
+    }
+    fn message(&mut self, _field: u32, _body: impl FnOnce(&mut Self)) {
+        self.other = true;
+    }
+}
+
+/// The value a flat plan's row holds for a leaf left out: its default (NaN
+/// if it has presence), as `put_leaf` gives it.
+fn row_default(leaf: &Leaf) -> u64 {
+    match leaf.col {
+        Col::Float if leaf.presence => u64::from(f32::NAN.to_bits()),
+        Col::Double if leaf.presence => f64::NAN.to_bits(),
+        _ => 0,
+    }
 }
 
 impl Batcher {
     /// An empty batch of `plan`.
     pub fn new(plan: Plan) -> Self {
+        let flat = plan.flat.is_some();
+        Self::with_rows(plan, flat)
+    }
+
+    /// An empty batch of `plan`, keeping rows (a flat plan's way) or not.
+    fn with_rows(plan: Plan, rows: bool) -> Self {
         let k = plan.leaves.len();
-        let stride = BATCH_SAMPLES;
+        let rows = rows.then(|| Vec::with_capacity(k * BATCH_SAMPLES));
+        // A flat plan's blocks hold one sample.
+        let stride = if rows.is_some() { 1 } else { BATCH_SAMPLES };
         let planes = plan
             .leaves
             .iter()
@@ -341,11 +457,19 @@ impl Batcher {
             cols: vec![Vec::new(); k],
             planes,
             ints,
-            times: vec![0; stride],
-            orders: vec![0; stride],
+            times: vec![0; BATCH_SAMPLES],
+            orders: vec![0; BATCH_SAMPLES],
             stride,
             n: 0,
             scratch: Vec::with_capacity(1024),
+            rows,
+            gather: Vec::with_capacity(BATCH_SAMPLES),
+            row: Row {
+                vals: [0; 64],
+                set: 0,
+                twice: false,
+                other: false,
+            },
         }
     }
 
@@ -370,6 +494,57 @@ impl Batcher {
         read
     }
 
+    /// Add one record's sample of a flat plan: `encode` writes its fields
+    /// into a [`Row`] (`proto::encode_into`), a slot per field number, and
+    /// the row is appended as it is; the columns are made from the rows at
+    /// the close. The batch is bit for bit the one [`Batcher::push_with`]
+    /// builds. `None`, with nothing added, if the plan is not flat (use
+    /// [`Batcher::push_with`]); `Some(Ok(false))`, with nothing added, if
+    /// `encode` has no fields for it; an error if it wrote a field twice
+    /// or one a flat sample does not have.
+    pub fn push_flat(
+        &mut self,
+        log_ns: u64,
+        order: u64,
+        encode: impl FnOnce(&mut Row) -> bool,
+    ) -> Option<Result<bool, WireError>> {
+        self.rows.as_ref()?;
+        if self.n == self.times.len() {
+            self.grow();
+        }
+        let row = &mut self.row;
+        row.set = 0;
+        row.twice = false;
+        row.other = false;
+        if !encode(row) {
+            return Some(Ok(false));
+        }
+        if row.twice || row.other {
+            return Some(Err(WireError {
+                at: 0,
+                what: "each field of a flat sample once (the recorder's encoders write a field once)",
+            }));
+        }
+        let (set, vals) = (row.set, &row.vals);
+        let (Some(rows), Some(flat)) = (self.rows.as_mut(), self.plan.flat.as_deref()) else {
+            return Some(Err(WireError {
+                at: 0,
+                what: "rows of a plan that is not flat",
+            }));
+        };
+        for (&k, leaf) in flat.iter().zip(&self.plan.leaves) {
+            rows.push(if set >> k & 1 != 0 {
+                vals[k as usize]
+            } else {
+                row_default(leaf)
+            });
+        }
+        self.times[self.n] = log_ns;
+        self.orders[self.n] = order;
+        self.n += 1;
+        Some(Ok(true))
+    }
+
     /// Add one record's sample straight into the columns: `encode` writes
     /// its fields into them (`proto::encode_into`) under the wire
     /// format's rules, with no message in between; the batch is bit for
@@ -381,9 +556,10 @@ impl Batcher {
         order: u64,
         encode: impl FnOnce(&mut Columns<'_>) -> bool,
     ) -> Result<bool, WireError> {
-        if self.n == self.stride {
+        if self.n == self.times.len() {
             self.grow();
         }
+        let flat = self.rows.is_some();
         let Batcher {
             plan,
             cols,
@@ -393,6 +569,8 @@ impl Batcher {
             n,
             ..
         } = self;
+        // A flat plan's sample goes into its one-sample blocks first.
+        let n = &if flat { 0 } else { *n };
         let mut c = Columns {
             level: &plan.top,
             leaves: &plan.leaves,
@@ -427,6 +605,15 @@ impl Batcher {
             put_leaf(&plan.leaves[i], &mut cols[i], at, None);
             missing &= missing - 1;
         }
+        if let Some(rows) = self.rows.as_mut() {
+            for ((leaf, p), v) in self.plan.leaves.iter().zip(&self.planes).zip(&self.ints) {
+                rows.push(match leaf.col {
+                    Col::Float => u64::from(u32::from_le_bytes(p[..4].try_into().expect("4 bytes"))),
+                    Col::Double => u64::from_le_bytes(p[..8].try_into().expect("8 bytes")),
+                    _ => v[0],
+                });
+            }
+        }
         self.times[self.n] = log_ns;
         self.orders[self.n] = order;
         self.n += 1;
@@ -436,6 +623,13 @@ impl Batcher {
     /// Twice the samples per block, the planes moved to their new places
     /// (a batch not closed at [`BATCH_SAMPLES`]).
     fn grow(&mut self) {
+        let len = self.times.len() * 2;
+        self.times.resize(len, 0);
+        self.orders.resize(len, 0);
+        if self.rows.is_some() {
+            // Rows grow as they come; the one-sample blocks stay.
+            return;
+        }
         let (old, new) = (self.stride, self.stride * 2);
         for (l, p) in self.plan.leaves.iter().zip(&mut self.planes) {
             let w = plane_width(l.col);
@@ -448,8 +642,6 @@ impl Batcher {
         for v in self.ints.iter_mut().filter(|v| !v.is_empty()) {
             v.resize(new, 0);
         }
-        self.times.resize(new, 0);
-        self.orders.resize(new, 0);
         self.stride = new;
     }
 
@@ -466,6 +658,12 @@ impl Batcher {
         let scratch = &mut self.scratch;
         put_deltas(out, scratch, LOG_TIME, &self.times[..n]);
         put_deltas(out, scratch, ORDER, &self.orders[..n]);
+        if let Some(rows) = self.rows.as_mut() {
+            close_rows(out, scratch, &mut self.gather, &self.plan.leaves, rows, n);
+            rows.clear();
+            self.n = 0;
+            return Some(first);
+        }
         for (((leaf, c), p), v) in self
             .plan
             .leaves
@@ -501,6 +699,35 @@ impl Batcher {
         }
         self.n = 0;
         Some(first)
+    }
+}
+
+/// A flat plan's columns from its `n` rows (`leaves.len()` values each),
+/// column after column in leaf order, as the blocks of the other plans
+/// give them.
+fn close_rows(
+    out: &mut Vec<u8>,
+    scratch: &mut Vec<u8>,
+    gather: &mut Vec<u64>,
+    leaves: &[Leaf],
+    rows: &[u64],
+    n: usize,
+) {
+    let width = leaves.len();
+    for (c, leaf) in leaves.iter().enumerate() {
+        gather.clear();
+        gather.extend(rows.chunks_exact(width).map(|r| r[c]));
+        match leaf.col {
+            Col::Float | Col::Double => {
+                let w = plane_width(leaf.col);
+                pb::key_len(out, leaf.column, w * n);
+                for j in 0..w {
+                    out.extend(gather.iter().map(|&v| (v >> (8 * j)) as u8));
+                }
+            }
+            Col::Delta => put_deltas(out, scratch, leaf.column, gather),
+            _ => put_varints(out, scratch, leaf.column, gather),
+        }
     }
 }
 
@@ -1117,24 +1344,48 @@ mod tests {
                 _ => "kneerig.LowestPointsBatch",
             }
         };
-        let mut tested = std::collections::BTreeSet::new();
+        let (mut tested, mut flat) = (std::collections::BTreeSet::new(), std::collections::BTreeSet::new());
         for i in 0..records(0).len() {
             let name = schema(&records(0)[i]);
             let plan = plans.iter().find(|p| p.batch == name).unwrap().clone();
-            let (mut direct, mut via_wire) = (Batcher::new(plan.clone()), Batcher::new(plan));
+            let (mut direct, mut via_wire) = (Batcher::new(plan.clone()), Batcher::new(plan.clone()));
+            // A flat plan's rows, filled by `push_flat` (the recorder's
+            // way), against its samples in blocks as the other plans keep
+            // them.
+            let (mut rows, mut blocks) = (Batcher::new(plan.clone()), Batcher::with_rows(plan.clone(), false));
             for k in 0..7u64 {
                 let r = records(k).swap_remove(i);
                 let mut m = Vec::new();
                 assert!(proto::encode_record(&r, &mut m));
                 via_wire.push(k * 10, k, &m).unwrap();
                 assert!(direct.push_with(k * 10, k, |c| proto::encode_into(&r, c)).unwrap());
+                assert!(blocks.push_with(k * 10, k, |c| proto::encode_into(&r, c)).unwrap());
+                match rows.push_flat(k * 10, k, |row| proto::encode_into(&r, row)) {
+                    Some(added) => assert!(added.unwrap()),
+                    None => assert!(rows.push_with(k * 10, k, |c| proto::encode_into(&r, c)).unwrap()),
+                }
             }
-            let (mut a, mut b) = (Vec::new(), Vec::new());
+            let (mut a, mut b, mut c, mut d) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
             assert_eq!(direct.close(&mut a), via_wire.close(&mut b));
             assert_eq!(a, b, "{name}");
+            assert_eq!(rows.close(&mut c), blocks.close(&mut d));
+            assert_eq!(c, d, "{name}: rows and blocks");
+            assert_eq!(a, c, "{name}");
+            if plan.flat.is_some() {
+                flat.insert(name);
+            }
             tested.insert(name);
         }
         assert_eq!(tested.len(), BATCHED.len(), "every batched schema: {tested:?}");
+        // The loop's 1 kHz channels are flat (the recorder's fast way).
+        for name in [
+            "kneerig.QuadLoadBatch",
+            "kneerig.PfLoadBatch",
+            "kneerig.DriveFeedbackBatch",
+            "kneerig.ControlBatch",
+        ] {
+            assert!(flat.contains(name), "{name} is not flat: {flat:?}");
+        }
         // A record without a protobuf form adds nothing.
         let plan = plans
             .iter()

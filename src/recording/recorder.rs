@@ -528,7 +528,8 @@ impl Out {
         let order = self.order + 1;
         let pushed = match self.batchers[ch].as_mut() {
             Some(b) => b
-                .push_with(t_us * 1000, order, |c| proto::encode_into(r, c))
+                .push_flat(t_us * 1000, order, |row| proto::encode_into(r, row))
+                .unwrap_or_else(|| b.push_with(t_us * 1000, order, |c| proto::encode_into(r, c)))
                 .map(|added| (added, b.len() >= batch::BATCH_SAMPLES)),
             None => {
                 if !proto::encode_record(r, buf) {

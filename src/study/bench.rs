@@ -9,6 +9,10 @@
 //! 3. the same with the full knee, nothing recorded;
 //! 4. the same with the recorder: the study's run as `sim dkb` makes it.
 //!
+//! With `--pairs N`, 3 and 4 run N times in turn (3, 4, 3, 4, …) and the
+//! figures are those of the pair whose recorded-over-unrecorded CPU ratio
+//! is the median; every pair is listed.
+//!
 //! CPU time is the process's user + system time (`/proc/self/stat`, all
 //! threads, 10 ms resolution), so rig time over CPU time is the real-time
 //! factor on one core whatever the scheduler does; wall time is the loop's.
@@ -80,6 +84,19 @@ impl Measured {
     }
 }
 
+/// One pair of full-knee runs, unrecorded then recorded.
+#[derive(Debug, Clone, Serialize)]
+pub struct Pair {
+    /// CPU time per tick of the unrecorded run (µs).
+    pub unrecorded_us_per_tick: f64,
+    /// CPU time per tick of the recorded run (µs).
+    pub recorded_us_per_tick: f64,
+    /// Recorded over unrecorded CPU time.
+    pub ratio: f64,
+    /// The recorded run's real-time factor on one core (rig over CPU time).
+    pub recorded_realtime_factor: f64,
+}
+
 /// Where the recorded closed loop's CPU time goes, per tick (µs).
 #[derive(Debug, Clone, Serialize)]
 pub struct Breakdown {
@@ -120,8 +137,11 @@ pub struct DkbBench {
     pub recording: Option<PathBuf>,
     /// Its size (bytes).
     pub recording_bytes: Option<u64>,
-    /// CPU time of the recorded full-knee run over the unrecorded one.
+    /// CPU time of the recorded full-knee run over the unrecorded one (of
+    /// the median pair).
     pub recorded_over_unrecorded_cpu: f64,
+    /// Every pair of full-knee runs (unrecorded, then recorded), in order.
+    pub pairs: Vec<Pair>,
     /// The CPU every thread of the bench was pinned to, if any: then wall
     /// time is one core's too.
     pub pinned_cpu: Option<usize>,
@@ -177,6 +197,7 @@ pub fn bench_dkb_on(
     cycles: u32,
     data_dir: &std::path::Path,
     cpu: Option<usize>,
+    pairs: u32,
 ) -> Result<DkbBench, StudyError> {
     std::thread::scope(|s| {
         let h = s.spawn(|| {
@@ -196,7 +217,7 @@ pub fn bench_dkb_on(
                 }
                 pinned = Some(c);
             }
-            let mut b = bench_dkb(rig, patella, cycles, data_dir)?;
+            let mut b = bench_dkb(rig, patella, cycles, data_dir, pairs)?;
             b.pinned_cpu = pinned;
             Ok(b)
         });
@@ -211,12 +232,14 @@ pub fn bench_dkb_on(
 }
 
 /// Run the benchmark: `cycles` of the DKB, `patella`, recordings under
-/// `data_dir`, on the calling thread (and the threads it starts).
+/// `data_dir`, the full knee's two runs `pairs` times (at least once), on
+/// the calling thread (and the threads it starts).
 pub fn bench_dkb(
     rig: &StudyRig,
     patella: Patella,
     cycles: u32,
     data_dir: &std::path::Path,
+    pairs: u32,
 ) -> Result<DkbBench, StudyError> {
     setup::check_common(cycles, setup::DKB_FREQUENCY_HZ)?;
     let cfg = rig.config_for(patella)?;
@@ -267,22 +290,49 @@ pub fn bench_dkb(
     )?;
     // 3. and 4. The full knee, unrecorded and recorded, on the geometry
     // built once above (as the study commands share theirs).
-    let (full, _) = closed_loop(
-        &cfg,
-        &profile,
-        data_dir,
-        false,
-        "loop + rig, full knee, unrecorded",
-        Some(geo.clone()),
-    )?;
-    let (rec, s) = closed_loop(
-        &cfg,
-        &profile,
-        data_dir,
-        true,
-        "loop + rig, full knee, recorded",
-        Some(geo),
-    )?;
+    let mut runs = Vec::new();
+    for k in 0..pairs.max(1) {
+        let (full, _) = closed_loop(
+            &cfg,
+            &profile,
+            data_dir,
+            false,
+            "loop + rig, full knee, unrecorded",
+            Some(geo.clone()),
+        )?;
+        let (rec, s) = closed_loop(
+            &cfg,
+            &profile,
+            data_dir,
+            true,
+            "loop + rig, full knee, recorded",
+            Some(geo.clone()),
+        )?;
+        // One recording is kept: the last pair's (the others are the same
+        // run again).
+        if k + 1 < pairs.max(1)
+            && let Some(path) = &s.recording
+        {
+            let _ = std::fs::remove_file(path);
+        }
+        runs.push((full, rec, s));
+    }
+    let pair_list: Vec<Pair> = runs
+        .iter()
+        .map(|(full, rec, _)| Pair {
+            unrecorded_us_per_tick: full.cpu_us_per_tick,
+            recorded_us_per_tick: rec.cpu_us_per_tick,
+            ratio: rec.cpu_s / full.cpu_s,
+            recorded_realtime_factor: rec.realtime_factor_cpu,
+        })
+        .collect();
+    // The pair of the median ratio (the lower middle one of an even count).
+    let mut order: Vec<usize> = (0..runs.len()).collect();
+    order.sort_by(|&a, &b| pair_list[a].ratio.total_cmp(&pair_list[b].ratio));
+    let median = order[(order.len() - 1) / 2];
+    let last = runs.len() - 1;
+    let recording = runs[last].2.recording.clone();
+    let (full, rec, s) = runs.swap_remove(median);
 
     let breakdown = Breakdown {
         knee_step_us: knee.cpu_us_per_tick,
@@ -302,13 +352,13 @@ pub fn bench_dkb(
         realtime_factor_one_core: factor,
         meets_target: factor >= TARGET_FACTOR,
         quad_rmse_n: s.quad_rmse_n,
-        recording_bytes: s
-            .recording
+        recording_bytes: recording
             .as_ref()
             .and_then(|p| std::fs::metadata(p).ok())
             .map(|m| m.len()),
         recorded_over_unrecorded_cpu: rec.cpu_s / full.cpu_s,
-        recording: s.recording,
+        recording,
+        pairs: pair_list,
         pinned_cpu: None,
     })
 }
