@@ -12,7 +12,7 @@ use kneerig::study::setup::{self, Patella, StudyRig};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
-fn thread_cpu_s() -> f64 {
+fn process_cpu_s() -> f64 {
     kneerig::study::bench::process_cpu_s()
 }
 
@@ -62,14 +62,14 @@ fn main() {
             condyles: c.condyles(),
             encoding: kneerig::recording::proto::Encoding::Protobuf,
         };
-        let cpu0 = thread_cpu_s();
+        let cpu0 = process_cpu_s();
         let (mut sink, rec) = recorder::start(&path, RunMetadata::default(), opts).expect("start");
         for r in &records {
             sink.push(*r);
         }
         drop(sink);
         rec.finish().expect("finish");
-        let cpu = thread_cpu_s() - cpu0;
+        let cpu = process_cpu_s() - cpu0;
         size = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
         if k == 0 {
             use std::hash::{Hash, Hasher};
