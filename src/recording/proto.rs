@@ -211,12 +211,7 @@ pub fn frame_transform(b: &mut Vec<u8>, t_us: u64, parent: &str, child: &str, t_
     });
 }
 
-/// `kneerig.JointKinematics`.
-pub fn joint_kinematics(b: &mut Vec<u8>, t_us: u64, frame: u32, body: &str, relative_to: &str, c: &JointCoords) {
-    b.clear();
-    joint_kinematics_into(b, t_us, frame, body, relative_to, c)
-}
-
+/// `kneerig.JointKinematics` (the derived channels' and the shadow's).
 fn joint_kinematics_into<O: pb::Out>(b: &mut O, t_us: u64, frame: u32, body: &str, relative_to: &str, c: &JointCoords) {
     b.uint(1, t_us);
     b.uint(2, u64::from(frame));
@@ -225,12 +220,7 @@ fn joint_kinematics_into<O: pb::Out>(b: &mut O, t_us: u64, frame: u32, body: &st
     b.message(5, |b| joint_coords(b, c));
 }
 
-/// `kneerig.LowestPoints`.
-pub fn lowest_points(b: &mut Vec<u8>, t_us: u64, frame: u32, medial: &[f64; 3], lateral: &[f64; 3], axial_deg: f64) {
-    b.clear();
-    lowest_points_into(b, t_us, frame, medial, lateral, axial_deg)
-}
-
+/// `kneerig.LowestPoints` (the derived channel's and the shadow's).
 fn lowest_points_into<O: pb::Out>(
     b: &mut O,
     t_us: u64,
