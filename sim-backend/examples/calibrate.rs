@@ -56,20 +56,6 @@ const KEYS: [(&str, f64, f64); 7] = [
     ("pt_attach_si_mm", 19.0, 32.0),
 ];
 
-fn field<'a>(p: &'a mut FullKneeParams, key: &str) -> Option<&'a mut f64> {
-    Some(match key {
-        "tuberosity_ap_mm" => &mut p.tuberosity_ap_mm,
-        "tuberosity_si_mm" => &mut p.tuberosity_si_mm,
-        "quad_sagittal_deg" => &mut p.quad_sagittal_deg,
-        "quad_attach_height_mm" => &mut p.quad_attach_height_mm,
-        "pt_attach_height_mm" => &mut p.pt_attach_height_mm,
-        "quad_attach_si_mm" => &mut p.quad_attach_si_mm,
-        "pt_attach_si_mm" => &mut p.pt_attach_si_mm,
-        "patellar_tendon_mm" => &mut p.patellar_tendon_mm,
-        _ => return None,
-    })
-}
-
 /// What one candidate produced on the neutral tendon.
 #[derive(Debug, Clone, Copy)]
 struct Metrics {
@@ -240,7 +226,7 @@ impl Search {
     fn params(&self, x: &[f64; 7]) -> FullKneeParams {
         let mut p = self.base.clone();
         for ((k, _, _), v) in KEYS.iter().zip(x) {
-            *field(&mut p, k).expect("searched key") = *v;
+            *p.extensor_mut(k).expect("searched key") = *v;
         }
         p
     }
@@ -337,7 +323,7 @@ fn print(label: &str, p: &FullKneeParams, m: Option<Metrics>, wrap: bool) {
     println!("{label}:");
     let mut q = p.clone();
     for (k, _, _) in KEYS {
-        println!("  {k} = {}", *field(&mut q, k).expect("key"));
+        println!("  {k} = {}", *q.extensor_mut(k).expect("key"));
     }
     match m {
         Some(m) => {
@@ -409,7 +395,7 @@ fn main() {
             eprintln!("`{k}`: `{v}` is not a number");
             std::process::exit(2);
         };
-        match field(&mut base, k) {
+        match base.extensor_mut(k) {
             Some(f) => *f = v,
             None => {
                 eprintln!(
@@ -453,7 +439,7 @@ fn main() {
             };
             let mut x0 = [0.0; 7];
             for (v, (k, _, _)) in x0.iter_mut().zip(KEYS) {
-                *v = *field(&mut base, k).expect("key");
+                *v = *base.extensor_mut(k).expect("key");
             }
             let (x, mut f, m) = s.nelder_mead(x0, iterations);
             let best = s.params(&x);

@@ -187,22 +187,6 @@ fn candidates() {
     }
 }
 
-/// A set of the extensor dimensions the calibrator searches, by key.
-fn set_key(p: &mut FullKneeParams, key: &str, v: f64) -> bool {
-    let f = match key {
-        "tuberosity_ap_mm" => &mut p.tuberosity_ap_mm,
-        "tuberosity_si_mm" => &mut p.tuberosity_si_mm,
-        "quad_sagittal_deg" => &mut p.quad_sagittal_deg,
-        "quad_attach_height_mm" => &mut p.quad_attach_height_mm,
-        "quad_attach_si_mm" => &mut p.quad_attach_si_mm,
-        "pt_attach_height_mm" => &mut p.pt_attach_height_mm,
-        "pt_attach_si_mm" => &mut p.pt_attach_si_mm,
-        _ => return false,
-    };
-    *f = v;
-    true
-}
-
 /// The neutral calibration figures of the tests (`knee_calibration`: three
 /// 10 s isolated cycles per angle, one DKB cycle to 80° at 1 ms).
 fn neutral_targets(p: &FullKneeParams, geo: &std::sync::Arc<sim_backend::knee::full::KneeGeometry>) -> String {
@@ -263,7 +247,7 @@ fn heights(sets: &[(String, Vec<(String, f64)>)], with_neutral: bool) {
     for (label, keys) in sets {
         let mut base = FullKneeParams::default();
         for (k, v) in keys {
-            assert!(set_key(&mut base, k, *v), "unknown key {k}");
+            *base.extensor_mut(k).unwrap_or_else(|| panic!("unknown key {k}")) = *v;
         }
         println!("# {label} {keys:?}");
         if with_neutral {

@@ -436,10 +436,11 @@ impl Batcher {
         Self::with_rows(plan, flat)
     }
 
-    /// An empty batch of `plan`, keeping rows (a flat plan's way) or not.
+    /// An empty batch of `plan`, keeping rows (a flat plan's way; only a
+    /// flat plan can) or not.
     fn with_rows(plan: Plan, rows: bool) -> Self {
         let k = plan.leaves.len();
-        let rows = rows.then(|| Vec::with_capacity(k * BATCH_SAMPLES));
+        let rows = (rows && plan.flat.is_some()).then(|| Vec::with_capacity(k * BATCH_SAMPLES));
         // A flat plan's blocks hold one sample.
         let stride = if rows.is_some() { 1 } else { BATCH_SAMPLES };
         let planes = plan
@@ -570,7 +571,7 @@ impl Batcher {
             ..
         } = self;
         // A flat plan's sample goes into its one-sample blocks first.
-        let n = &if flat { 0 } else { *n };
+        let n = if flat { 0 } else { *n };
         let mut c = Columns {
             level: &plan.top,
             leaves: &plan.leaves,
@@ -578,7 +579,7 @@ impl Batcher {
             planes,
             ints,
             stride: *stride,
-            n: *n,
+            n,
             seen: 0,
             twice: false,
         };
@@ -600,7 +601,7 @@ impl Batcher {
                 plane: &mut planes[i],
                 ints: &mut ints[i],
                 stride: *stride,
-                n: *n,
+                n,
             };
             put_leaf(&plan.leaves[i], &mut cols[i], at, None);
             missing &= missing - 1;
@@ -737,7 +738,7 @@ fn put_deltas(out: &mut Vec<u8>, scratch: &mut Vec<u8>, field: u32, values: &[u6
     scratch.clear();
     let mut prev = 0i64;
     for &x in values {
-        push_varint(scratch, zigzag((x as i64).wrapping_sub(prev)));
+        pb::varint(scratch, zigzag((x as i64).wrapping_sub(prev)));
         prev = x as i64;
     }
     pb::key_len(out, field, scratch.len());
@@ -748,20 +749,10 @@ fn put_deltas(out: &mut Vec<u8>, scratch: &mut Vec<u8>, field: u32, values: &[u6
 fn put_varints(out: &mut Vec<u8>, scratch: &mut Vec<u8>, field: u32, values: &[u64]) {
     scratch.clear();
     for &v in values {
-        push_varint(scratch, v);
+        pb::varint(scratch, v);
     }
     pb::key_len(out, field, scratch.len());
     out.extend_from_slice(scratch);
-}
-
-/// [`pb::varint`], inlined into the close's loops.
-#[inline(always)]
-fn push_varint(buf: &mut Vec<u8>, mut v: u64) {
-    while v >= 0x80 {
-        buf.push((v as u8) | 0x80);
-        v >>= 7;
-    }
-    buf.push(v as u8);
 }
 
 /// Bytes per sample of a column written into byte planes as it goes

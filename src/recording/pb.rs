@@ -14,20 +14,11 @@ const FIXED32: u32 = 5;
 /// Append `v` as a base-128 varint.
 #[inline]
 pub fn varint(buf: &mut Vec<u8>, mut v: u64) {
-    if v < 0x80 {
-        // One byte: most of a batch's deltas, enums and bools.
-        buf.push(v as u8);
-        return;
-    }
-    // On the stack first, then one append (one capacity check).
-    let (mut tmp, mut n) = ([0u8; 10], 0);
     while v >= 0x80 {
-        tmp[n] = (v as u8) | 0x80;
+        buf.push((v as u8) | 0x80);
         v >>= 7;
-        n += 1;
     }
-    tmp[n] = v as u8;
-    buf.extend_from_slice(&tmp[..=n]);
+    buf.push(v as u8);
 }
 
 fn key(buf: &mut Vec<u8>, field: u32, wire: u32) {

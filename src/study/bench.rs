@@ -330,8 +330,7 @@ pub fn bench_dkb(
     let mut order: Vec<usize> = (0..runs.len()).collect();
     order.sort_by(|&a, &b| pair_list[a].ratio.total_cmp(&pair_list[b].ratio));
     let median = order[(order.len() - 1) / 2];
-    let last = runs.len() - 1;
-    let recording = runs[last].2.recording.clone();
+    let recording = runs.last().and_then(|(_, _, s)| s.recording.clone());
     let (full, rec, s) = runs.swap_remove(median);
 
     let breakdown = Breakdown {

@@ -304,6 +304,24 @@ impl FullKneeParams {
         }
     }
 
+    /// The extensor dimension named `key` (its field name: the tuberosity
+    /// slot, the quadriceps line and hinge, the tendon hinge, the patellar
+    /// tendon), for the tools that set them by name (`examples/calibrate.rs`,
+    /// `examples/wrap_onset.rs`); `None` for any other name.
+    pub fn extensor_mut(&mut self, key: &str) -> Option<&mut f64> {
+        Some(match key {
+            "tuberosity_ap_mm" => &mut self.tuberosity_ap_mm,
+            "tuberosity_si_mm" => &mut self.tuberosity_si_mm,
+            "quad_sagittal_deg" => &mut self.quad_sagittal_deg,
+            "quad_attach_height_mm" => &mut self.quad_attach_height_mm,
+            "quad_attach_si_mm" => &mut self.quad_attach_si_mm,
+            "pt_attach_height_mm" => &mut self.pt_attach_height_mm,
+            "pt_attach_si_mm" => &mut self.pt_attach_si_mm,
+            "patellar_tendon_mm" => &mut self.patellar_tendon_mm,
+            _ => return None,
+        })
+    }
+
     /// Check ranges; the first bad value is reported.
     pub fn validate(&self) -> Result<(), ParamError> {
         let pos: [(&'static str, f64); 13] = [
