@@ -4,6 +4,10 @@
 //! loop, the knee or the noise of two whole runs subtracted.
 //!
 //! `cargo run --release --example recorder_replay [REPS] [CPU] [CYCLES]`
+//!
+//! `REPLAY_ZSTD=L` replays at zstd level `L` instead of the config's;
+//! `REPLAY_KEEP=FILE` keeps the first replay's recording as `FILE` (to
+//! `cmp` the bytes two builds write). The file's hash is printed.
 
 use kneerig::recording::record::Record;
 use kneerig::recording::recorder::{self, RecordSink, RecorderOptions, RunMetadata};
@@ -57,7 +61,10 @@ fn main() {
         let path = dir.join(format!("replay-{k}.mcap"));
         let opts = RecorderOptions {
             capacity: c.recording.queue_capacity,
-            zstd_level: c.recording.zstd_level,
+            zstd_level: std::env::var("REPLAY_ZSTD")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(c.recording.zstd_level),
             blocking: true,
             condyles: c.condyles(),
             encoding: kneerig::recording::proto::Encoding::Protobuf,

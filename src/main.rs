@@ -152,10 +152,11 @@ fn real_main() -> anyhow::Result<ExitCode> {
                 if r.pairs.len() > 1 {
                     let ratios: Vec<String> = r.pairs.iter().map(|p| format!("{:.3}", p.ratio)).collect();
                     println!(
-                        "{} pairs (unrecorded, recorded), CPU ratios {} (median {:.3}; the figures above are its pair)",
+                        "{} pairs (unrecorded, recorded), CPU ratios {} (median {:.3}; the figures above are its pair); fastest recorded / fastest unrecorded {:.3}",
                         r.pairs.len(),
                         ratios.join(" "),
-                        r.recorded_over_unrecorded_cpu
+                        r.recorded_over_unrecorded_cpu,
+                        r.fastest_recorded_over_fastest_unrecorded_cpu
                     );
                 }
             }

@@ -268,7 +268,11 @@ fn a_run_killed_with_sigkill_is_recovered_to_its_last_chunk() {
     let s = mcap::Summary::read(&rec)
         .unwrap()
         .expect("the recovered file is finalised");
-    assert!(s.stats.as_ref().unwrap().message_count > 1000);
+    // More than a thousand samples come back (a batch message of a 1 kHz
+    // channel holds up to a second's samples, so count samples, not
+    // messages).
+    let samples = kneerig::recording::decode::json_messages(&rec, |_| true).unwrap().len();
+    assert!(samples > 1000, "{samples} samples recovered");
     let ctl = messages(&rec, |t| t == "/control");
     let last = ctl.last().unwrap().log_time as f64 * 1e-9;
     // Chunks are flushed every second: at most about a second is lost.

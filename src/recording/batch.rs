@@ -13,10 +13,13 @@
 use crate::recording::pb::{self, Wire, WireError};
 use prost_reflect::{DescriptorPool, Kind as PKind, MessageDescriptor};
 
-/// Samples per batch (50 ms of a 1 kHz channel, 0.5 s of a 100 Hz one; a
-/// batch is closed at every chunk flush anyway): the five-cycle DKB's file
-/// is 30.1 MB at 20, 28.6 at 50, 27.9 at 100 (`examples/recording_layouts.rs`).
-pub const BATCH_SAMPLES: usize = 50;
+/// Samples per batch (1 s of a 1 kHz channel; every batch is closed at a
+/// chunk flush anyway, at least once a second).
+/// Fewer, longer batches are smaller and cheaper to write: the five-cycle
+/// DKB's file at zstd −3 is 27.9 MB at 50, 26.9 at 100, 26.3 at 200, 25.9
+/// at 400 and 25.6 at 1000, and the recorder's instructions per tick fall
+/// by 9 % from 50 to 400 and 1 % more to 1000 (`examples/recorder_replay`).
+pub const BATCH_SAMPLES: usize = 1000;
 
 /// The sample schemas recorded in batches, and their batch schemas.
 pub const BATCHED: &[(&str, &str)] = &[
@@ -344,6 +347,9 @@ pub struct Batcher {
     rows: Option<Vec<u64>>,
     /// The row [`Batcher::push_flat`] fills.
     row: Row,
+    /// A flat plan's row of defaults (each leaf's [`row_default`] in the
+    /// slot of its number), the row a sample starts from.
+    defaults: [u64; 64],
     /// One column of the rows, gathered at the close.
     gather: Vec<u64>,
 }
@@ -453,7 +459,14 @@ impl Batcher {
             .iter()
             .map(|l| vec![0u64; if is_int(l.col) { stride } else { 0 }])
             .collect();
+        let mut defaults = [0u64; 64];
+        if let Some(flat) = &plan.flat {
+            for (&f, leaf) in flat.iter().zip(&plan.leaves) {
+                defaults[f as usize] = row_default(leaf);
+            }
+        }
         Batcher {
+            defaults,
             plan,
             cols: vec![Vec::new(); k],
             planes,
@@ -526,20 +539,18 @@ impl Batcher {
                 what: "each field of a flat sample once (the recorder's encoders write a field once)",
             }));
         }
-        let (set, vals) = (row.set, &row.vals);
         let (Some(rows), Some(flat)) = (self.rows.as_mut(), self.plan.flat.as_deref()) else {
             return Some(Err(WireError {
                 at: 0,
                 what: "rows of a plan that is not flat",
             }));
         };
-        for (&k, leaf) in flat.iter().zip(&self.plan.leaves) {
-            rows.push(if set >> k & 1 != 0 {
-                vals[k as usize]
-            } else {
-                row_default(leaf)
-            });
-        }
+        // A slot the encoder left out holds its leaf's default.
+        let (set, vals, defaults) = (row.set, &row.vals, &self.defaults);
+        rows.extend(flat.iter().map(|&k| {
+            let k = k as usize & 63;
+            if set >> k & 1 != 0 { vals[k] } else { defaults[k] }
+        }));
         self.times[self.n] = log_ns;
         self.orders[self.n] = order;
         self.n += 1;
@@ -735,24 +746,49 @@ fn close_rows(
 /// `values` as a packed `sint64` field `field` of their differences
 /// (zigzag varints, the first from 0), coded in `scratch` first.
 fn put_deltas(out: &mut Vec<u8>, scratch: &mut Vec<u8>, field: u32, values: &[u64]) {
-    scratch.clear();
-    let mut prev = 0i64;
+    let buf = room(scratch, values.len());
+    let (mut at, mut prev) = (0, 0i64);
     for &x in values {
-        pb::varint(scratch, zigzag((x as i64).wrapping_sub(prev)));
+        at = varint_at(buf, at, zigzag((x as i64).wrapping_sub(prev)));
         prev = x as i64;
     }
-    pb::key_len(out, field, scratch.len());
-    out.extend_from_slice(scratch);
+    pb::key_len(out, field, at);
+    out.extend_from_slice(&buf[..at]);
 }
 
 /// `values` as a packed varint field `field`, coded in `scratch` first.
 fn put_varints(out: &mut Vec<u8>, scratch: &mut Vec<u8>, field: u32, values: &[u64]) {
-    scratch.clear();
+    let buf = room(scratch, values.len());
+    let mut at = 0;
     for &v in values {
-        pb::varint(scratch, v);
+        at = varint_at(buf, at, v);
     }
-    pb::key_len(out, field, scratch.len());
-    out.extend_from_slice(scratch);
+    pb::key_len(out, field, at);
+    out.extend_from_slice(&buf[..at]);
+}
+
+/// `scratch` as a buffer with room for `n` varints (it keeps its length
+/// from close to close, so it is only zeroed when it grows).
+fn room(scratch: &mut Vec<u8>, n: usize) -> &mut [u8] {
+    let need = n * 10;
+    if scratch.len() < need {
+        scratch.resize(need, 0);
+    }
+    scratch
+}
+
+/// Code `v` as a varint at `buf[at..]` (room for ten bytes) and return
+/// where it ends: `pb::varint`'s bytes, with an index in a slice instead
+/// of a push per byte.
+#[inline]
+fn varint_at(buf: &mut [u8], mut at: usize, mut v: u64) -> usize {
+    while v >= 0x80 {
+        buf[at] = (v as u8) | 0x80;
+        v >>= 7;
+        at += 1;
+    }
+    buf[at] = v as u8;
+    at + 1
 }
 
 /// Bytes per sample of a column written into byte planes as it goes

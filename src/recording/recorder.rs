@@ -210,11 +210,11 @@ impl Default for RecorderOptions {
     }
 }
 
-/// The chunks' zstd level: the first fast level (`--fast=3`). On the byte
-/// planes of the batches' float columns it makes a five-cycle DKB's file
-/// about 1 MB smaller than level 1 made it of the columns as values, in
-/// about half the recorder's zstd time (README, benchmark).
-pub const ZSTD_LEVEL: i32 = -3;
+/// The chunks' zstd level: fast level 6 (`--fast=6`). With batches of
+/// [`batch::BATCH_SAMPLES`] a five-cycle DKB's file is 28.0 MB at −6 (27.9
+/// at −5, 29.7 at −7), and −6 takes 2 % fewer of the recorder's
+/// instructions than −5 and 7 % fewer than −3 (README, benchmark).
+pub const ZSTD_LEVEL: i32 = -6;
 
 /// How long the recorder sleeps on empty queues. Every wake-up is a
 /// context switch, on the loop's own core when they share one (`bench dkb

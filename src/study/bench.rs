@@ -11,7 +11,10 @@
 //!
 //! With `--pairs N`, 3 and 4 run N times in turn (3, 4, 3, 4, …) and the
 //! figures are those of the pair whose recorded-over-unrecorded CPU ratio
-//! is the median; every pair is listed.
+//! is the median; every pair is listed, and the fastest recorded run's CPU
+//! time over the fastest unrecorded run's is given too (on a shared VM a
+//! run is only ever slowed by its neighbours, so the fastest of several
+//! runs is the steadiest estimate of each run's own cost).
 //!
 //! CPU time is the process's user + system time (`/proc/self/stat`, all
 //! threads, 10 ms resolution), so rig time over CPU time is the real-time
@@ -142,6 +145,9 @@ pub struct DkbBench {
     pub recorded_over_unrecorded_cpu: f64,
     /// Every pair of full-knee runs (unrecorded, then recorded), in order.
     pub pairs: Vec<Pair>,
+    /// CPU time of the fastest recorded full-knee run over the fastest
+    /// unrecorded one (over every pair; the median pair's ratio with one).
+    pub fastest_recorded_over_fastest_unrecorded_cpu: f64,
     /// The CPU every thread of the bench was pinned to, if any: then wall
     /// time is one core's too.
     pub pinned_cpu: Option<usize>,
@@ -326,6 +332,7 @@ pub fn bench_dkb(
             recorded_realtime_factor: rec.realtime_factor_cpu,
         })
         .collect();
+    let fastest_ratio = fastest_ratio(&pair_list);
     // The pair of the median ratio (the lower middle one of an even count).
     let mut order: Vec<usize> = (0..runs.len()).collect();
     order.sort_by(|&a, &b| pair_list[a].ratio.total_cmp(&pair_list[b].ratio));
@@ -358,13 +365,41 @@ pub fn bench_dkb(
         recorded_over_unrecorded_cpu: rec.cpu_s / full.cpu_s,
         recording,
         pairs: pair_list,
+        fastest_recorded_over_fastest_unrecorded_cpu: fastest_ratio,
         pinned_cpu: None,
     })
+}
+
+/// CPU time of the fastest recorded run over the fastest unrecorded one,
+/// whichever pairs they are in.
+pub fn fastest_ratio(pairs: &[Pair]) -> f64 {
+    let fastest = |f: fn(&Pair) -> f64| pairs.iter().map(f).fold(f64::INFINITY, f64::min);
+    fastest(|p| p.recorded_us_per_tick) / fastest(|p| p.unrecorded_us_per_tick)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_fastest_ratio_takes_each_runs_fastest_from_any_pair() {
+        let pair = |u: f64, r: f64| Pair {
+            unrecorded_us_per_tick: u,
+            recorded_us_per_tick: r,
+            ratio: r / u,
+            recorded_realtime_factor: 1e3 / r,
+        };
+        // The pairs' ratios are 1.4, 0.83 and 1.79 (the second pair's
+        // unrecorded run and the third's recorded run were slowed); the
+        // fastest runs, 4.0 and 5.0 µs a tick, are in different pairs.
+        let pairs = [pair(4.0, 5.6), pair(6.0, 5.0), pair(4.2, 7.5)];
+        assert!(
+            (fastest_ratio(&pairs) - 1.25).abs() < 1e-12,
+            "{}",
+            fastest_ratio(&pairs)
+        );
+        assert!((fastest_ratio(&pairs[..1]) - 1.4).abs() < 1e-12);
+    }
 
     #[test]
     fn cpu_time_is_read_and_grows_while_spinning() {
