@@ -347,8 +347,9 @@ pub struct Batcher {
     rows: Option<Vec<u64>>,
     /// The row [`Batcher::push_flat`] fills.
     row: Row,
-    /// A flat plan's row of defaults (each leaf's [`row_default`] in the
-    /// slot of its number), the row a sample starts from.
+    /// A flat plan's row of defaults: each leaf's [`row_default`] in the
+    /// slot of its number, what a row holds for a field its encoder left
+    /// out.
     defaults: [u64; 64],
     /// One column of the rows, gathered at the close.
     gather: Vec<u64>,

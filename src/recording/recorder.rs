@@ -212,8 +212,9 @@ impl Default for RecorderOptions {
 
 /// The chunks' zstd level: fast level 6 (`--fast=6`). With batches of
 /// [`batch::BATCH_SAMPLES`] a five-cycle DKB's file is 28.0 MB at −6 (27.9
-/// at −5, 29.7 at −7), and −6 takes 2 % fewer of the recorder's
-/// instructions than −5 and 7 % fewer than −3 (README, benchmark).
+/// at −5, 29.7 at −7, too close to a third of the 89.8 MB JSON one), and
+/// −6 takes 2 % fewer of the recorder's instructions than −5 and 6.5 %
+/// fewer than −3 (README, benchmark).
 pub const ZSTD_LEVEL: i32 = -6;
 
 /// How long the recorder sleeps on empty queues. Every wake-up is a
