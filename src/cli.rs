@@ -349,8 +349,9 @@ pub struct BenchDkbArgs {
     pub cpu: Option<usize>,
     /// Run the full knee's unrecorded and recorded runs this many times,
     /// one after the other in pairs: the figures are the pair with the
-    /// median CPU ratio, and every pair's figures are listed (a shared
-    /// machine's slow spells then fall on both runs of a pair).
+    /// median CPU ratio, every pair's figures are listed (a shared
+    /// machine's slow spells then fall on both runs of a pair), and the
+    /// fastest recorded run's CPU time over the fastest unrecorded run's.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=50))]
     pub pairs: u32,
     /// Print the results as one JSON object.

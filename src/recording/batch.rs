@@ -1533,14 +1533,25 @@ mod tests {
 
     #[test]
     fn batches_of_a_full_block_and_beyond_expand_to_their_samples() {
-        // 7 samples: planes copied plane by plane out of a block of
-        // BATCH_SAMPLES; BATCH_SAMPLES: the block as it is; more: the
-        // blocks grown while the batch stays open.
+        // In blocks (a plan that is not flat): 7 samples, planes copied
+        // plane by plane out of a block of BATCH_SAMPLES; BATCH_SAMPLES,
+        // the block as it is; more, the blocks grown while the batch stays
+        // open. In rows (`/control`'s flat plan, the recorder's way), the
+        // same samples.
         let plan = own_plans()
             .into_iter()
             .find(|p| p.batch == "kneerig.ControlBatch")
             .unwrap();
-        let mut b = Batcher::new(plan.clone());
+        assert!(plan.flat.is_some());
+        for (mut b, how) in [
+            (Batcher::with_rows(plan.clone(), false), "blocks"),
+            (Batcher::new(plan.clone()), "rows"),
+        ] {
+            batch_sizes_expand_to_their_samples(&plan, &mut b, how);
+        }
+    }
+
+    fn batch_sizes_expand_to_their_samples(plan: &Plan, b: &mut Batcher, how: &str) {
         for n in [7, BATCH_SAMPLES, 2 * BATCH_SAMPLES + 3, 1] {
             let mut want = Vec::new();
             for k in 0..n as u64 {
@@ -1564,11 +1575,11 @@ mod tests {
                 want.push((1_000_000 * k, 2 * k + 1, m));
             }
             let mut msg = Vec::new();
-            assert_eq!(b.close(&mut msg), Some((0, 1)), "{n} samples");
+            assert_eq!(b.close(&mut msg), Some((0, 1)), "{n} samples in {how}");
             let mut got = Vec::new();
-            expand(&plan, &msg, &mut Vec::new(), |t, o, s| got.push((t, o, s.to_vec()))).unwrap();
-            assert_eq!(got.len(), n);
-            assert!(got == want, "{n} samples expand to other samples");
+            expand(plan, &msg, &mut Vec::new(), |t, o, s| got.push((t, o, s.to_vec()))).unwrap();
+            assert_eq!(got.len(), n, "{how}");
+            assert!(got == want, "{n} samples in {how} expand to other samples");
         }
     }
 }
